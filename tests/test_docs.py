@@ -1,0 +1,19 @@
+"""The README's numbers come from the commands printed next to them."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from detector.cli import main
+
+README = Path(__file__).resolve().parent.parent / "README.md"
+
+
+def test_readme_base_parameter_table_is_the_params_output(capsys) -> None:
+    assert main(["params"]) == 0
+    printed = capsys.readouterr().out
+    table = "\n".join(line for line in printed.splitlines() if line.startswith("|"))
+    match = re.search(r"<!-- params-table:start -->\n(.*?)\n<!-- params-table:end -->", README.read_text(), re.S)
+    assert match is not None, "README lost its params-table markers"
+    assert match.group(1) == table

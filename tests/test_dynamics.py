@@ -1,0 +1,202 @@
+"""The analytic model against MuJoCo and Pinocchio on the same MJCF, and against its own derivatives.
+
+Seeded random states with |q| <= pi, |qd| <= 3 rad/s, |qdd| <= 10 rad/s^2, on the paper's arm and on two
+others (``conftest.ARMS``), each generating its own MJCF.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from detector import AnalyticModel, ArmParams
+from detector.reference import MujocoReference, PinocchioReference, random_states
+
+TORQUE_ATOL = 1e-9  # N m
+N_STATES = 25
+
+
+@pytest.fixture
+def setup(arm: ArmParams) -> tuple[AnalyticModel, MujocoReference, PinocchioReference]:
+    return AnalyticModel(arm), MujocoReference(arm), PinocchioReference(arm)
+
+
+STATES = random_states(N_STATES, seed=7)
+
+
+def test_inverse_dynamics_matches_mujoco_and_pinocchio(setup) -> None:
+    model, mj, pn = setup
+    for q, qd, qdd in STATES:
+        tau = model.inverse_dynamics(q, qd, qdd)
+        np.testing.assert_allclose(tau, mj.inverse_dynamics(q, qd, qdd), atol=TORQUE_ATOL, rtol=0)
+        np.testing.assert_allclose(tau, pn.inverse_dynamics(q, qd, qdd), atol=TORQUE_ATOL, rtol=0)
+
+
+def test_mass_matrix_matches_fullM_and_crba(setup) -> None:
+    model, mj, pn = setup
+    for q, _, _ in STATES:
+        m = model.mass_matrix(q)
+        np.testing.assert_allclose(m, mj.mass_matrix(q), atol=1e-12, rtol=0)
+        np.testing.assert_allclose(m, pn.mass_matrix(q), atol=1e-12, rtol=0)
+        np.testing.assert_allclose(m, m.T, atol=0)
+        assert np.linalg.eigvalsh(m).min() > 0
+
+
+def test_gravity_and_coriolis_match_qfrc_bias(setup) -> None:
+    model, mj, _ = setup
+    for q, qd, _ in STATES:
+        np.testing.assert_allclose(model.gravity(q), mj.bias(q, np.zeros(3)), atol=TORQUE_ATOL, rtol=0)
+        bias = model.coriolis_matrix(q, qd) @ qd + model.gravity(q)
+        np.testing.assert_allclose(bias, mj.bias(q, qd), atol=TORQUE_ATOL, rtol=0)
+
+
+def test_coriolis_matrix_matches_pinocchio(setup) -> None:
+    model, _, pn = setup
+    for q, qd, _ in STATES:
+        np.testing.assert_allclose(model.coriolis_matrix(q, qd), pn.coriolis_matrix(q, qd), atol=1e-12, rtol=0)
+
+
+def test_mdot_minus_2c_is_skew_symmetric(setup) -> None:
+    """Eq. 3.1, with M_dot = dM/dq . qd by central differences."""
+    model, _, _ = setup
+    eps = 1e-6
+    for q, qd, _ in STATES:
+        m_dot = (model.mass_matrix(q + eps * qd) - model.mass_matrix(q - eps * qd)) / (2 * eps)
+        s = m_dot - 2.0 * model.coriolis_matrix(q, qd)
+        np.testing.assert_allclose(s, -s.T, atol=1e-7, rtol=0)
+
+
+def test_friction_is_viscous(arm: ArmParams) -> None:
+    qd = np.array([0.3, -1.0, 2.0])
+    np.testing.assert_allclose(AnalyticModel(arm).friction(qd), np.array(arm.viscous_friction) * qd, atol=0)
+
+
+def test_regressor_times_parameters_is_inverse_dynamics(setup) -> None:
+    model, mj, _ = setup
+    x = model.parameters()
+    for q, qd, qdd in STATES:
+        np.testing.assert_allclose(model.regressor(q, qd, qdd) @ x, mj.inverse_dynamics(q, qd, qdd), atol=TORQUE_ATOL)
+        np.testing.assert_allclose(
+            model.standard_regressor(q, qd, qdd) @ model.standard_parameters(),
+            model.inverse_dynamics(q, qd, qdd),
+            atol=TORQUE_ATOL,
+        )
+
+
+def test_momentum_regressor(setup) -> None:
+    model, mj, _ = setup
+    x = model.parameters()
+    for q, qd, _ in STATES:
+        p = mj.mass_matrix(q) @ qd
+        np.testing.assert_allclose(model.momentum_regressor(q, qd) @ x, p, atol=1e-12)
+        np.testing.assert_allclose(model.momentum(q, qd), p, atol=1e-12)
+
+
+def test_beta_regressor_against_kinetic_energy_gradient(setup) -> None:
+    """beta = G + f_v qd - C^T qd with C^T qd = dT/dq, T = qd^T M(q) qd / 2 differentiated numerically."""
+    model, mj, _ = setup
+    x = model.parameters()
+    eps = 1e-6
+    for q, qd, _ in STATES:
+        grad_t = np.array(
+            [
+                (qd @ mj.mass_matrix(q + eps * e) @ qd - qd @ mj.mass_matrix(q - eps * e) @ qd) / (4 * eps)
+                for e in np.eye(3)
+            ]
+        )
+        expected = mj.bias(q, np.zeros(3)) + model.friction(qd) - grad_t
+        np.testing.assert_allclose(model.beta_regressor(q, qd) @ x, expected, atol=1e-6)
+        np.testing.assert_allclose(
+            model.beta(q, qd),
+            model.gravity(q) + model.friction(qd) - model.coriolis_matrix(q, qd).T @ qd,
+            atol=1e-12,
+        )
+
+
+def test_momentum_balance_closes(setup) -> None:
+    """p_dot = tau - beta (eq. 3.3, tau_ext = 0): d/dt(M qd) by differences along a state's motion."""
+    model, _, _ = setup
+    h = 1e-6
+    for q, qd, qdd in STATES[:5]:
+        p_dot = (
+            model.momentum(q + h * qd + h**2 / 2 * qdd, qd + h * qdd)
+            - model.momentum(q - h * qd + h**2 / 2 * qdd, qd - h * qdd)
+        ) / (2 * h)
+        np.testing.assert_allclose(p_dot, model.inverse_dynamics(q, qd, qdd) - model.beta(q, qd), atol=1e-6)
+
+
+def test_base_columns_match_pinocchio_regressor(setup) -> None:
+    """Base regressor = Pinocchio's computeJointTorqueRegressor at the kept columns (< 30), friction = diag(qd)."""
+    model, _, pn = setup
+    # Pinocchio's joint frames are our body frames: the standard parameters must coincide.
+    np.testing.assert_allclose(pn.standard_parameters(), model.standard_parameters()[:30], atol=1e-12)
+    cols = np.array(model.base.columns)
+    inertial = cols[cols < 30]
+    for q, qd, qdd in STATES:
+        y_pin = pn.torque_regressor(q, qd, qdd)
+        y = model.regressor(q, qd, qdd)
+        np.testing.assert_allclose(y[:, : len(inertial)], y_pin[:, inertial], atol=1e-10)
+        np.testing.assert_allclose(y[:, len(inertial) :], np.diag(qd), atol=0)
+        # The grouping: Pinocchio's full regressor times its own parameters equals Y X.
+        np.testing.assert_allclose(
+            y_pin @ pn.standard_parameters() + model.friction(qd), y @ model.parameters(), atol=TORQUE_ATOL
+        )
+
+
+def test_base_regressor_has_full_column_rank(arm: ArmParams) -> None:
+    model = AnalyticModel(arm)
+    w = np.vstack([model.regressor(q, qd, qdd) for q, qd, qdd in random_states(30, seed=3)])
+    assert np.linalg.matrix_rank(w) == model.base.size
+    w_std = np.vstack([model.standard_regressor(q, qd, qdd) for q, qd, qdd in random_states(30, seed=3)])
+    assert np.linalg.matrix_rank(w_std) == model.base.size
+
+
+def test_paper_arm_base_parameters() -> None:
+    """The grouping of the paper's arm follows Khalil's rules with a_2 = 0.5 (values checked by hand)."""
+    model = AnalyticModel(ArmParams())
+    defs = dict(d.split(" = ") for d in model.base.definitions())
+    assert model.base.size == 18
+    assert defs["Izz1R"] == "Izz1 + Iyy2 + 0.25*m3 + Iyy3"
+    assert defs["mx2R"] == "mx2 + 0.5*m3"
+    assert defs["Ixx2R"] == "Ixx2 - Iyy2 - 0.25*m3"
+    assert defs["Izz2R"] == "Izz2 + 0.25*m3"
+    x = dict(zip(model.base.names, model.parameters(), strict=True))
+    # Izz1 = 0.3; Iyy2 about its origin = 0.7/3 + 10 * 0.25^2; Iyy3 = 0.95/12 + 5 * 0.2^2.
+    assert x["Izz1R"] == pytest.approx(0.3 + (0.7 / 3 + 0.625) + 1.25 + (0.95 / 12 + 0.2))
+    assert x["mx2R"] == pytest.approx(10 * 0.25 + 0.5 * 5)
+    assert x["mx3"] == pytest.approx(5 * 0.2)
+
+
+def test_ee_kinematics_match_mujoco(setup) -> None:
+    model, mj, _ = setup
+    eps = 1e-7
+    for q, qd, _ in STATES:
+        np.testing.assert_allclose(model.ee_position(q), mj.ee_position(q), atol=1e-14)
+        jac = model.ee_jacobian(q)
+        np.testing.assert_allclose(jac, mj.ee_jacobian(q), atol=1e-14)
+        fd = np.column_stack(
+            [(model.ee_position(q + eps * e) - model.ee_position(q - eps * e)) / (2 * eps) for e in np.eye(3)]
+        )
+        np.testing.assert_allclose(jac, fd, atol=1e-8)
+        jac_dot_fd = (model.ee_jacobian(q + eps * qd) - model.ee_jacobian(q - eps * qd)) / (2 * eps)
+        np.testing.assert_allclose(model.ee_jacobian_dot(q, qd), jac_dot_fd, atol=1e-7)
+
+
+def test_ee_force_through_xfrc_is_jacobian_transpose(setup) -> None:
+    """A force at the ee written as xfrc_applied (force + (p_ee - p_com) x F) gives J^T F (eq. 2.4)."""
+    model, mj, _ = setup
+    rng = np.random.default_rng(11)
+    for q, _, _ in STATES:
+        force = rng.uniform(-30.0, 30.0, 3)
+        generalized = mj.generalized_force_of_ee_force(q, force)
+        np.testing.assert_allclose(generalized, mj.ee_jacobian(q).T @ force, atol=TORQUE_ATOL)
+        np.testing.assert_allclose(generalized, model.ee_jacobian(q).T @ force, atol=TORQUE_ATOL)
+
+
+def test_agreement_summary_is_tight() -> None:
+    from detector.reference import agreement
+
+    result = agreement(ArmParams(), n_states=20, seed=0)
+    for name in ("inverse_dynamics_mujoco", "inverse_dynamics_pinocchio", "regressor_times_x_mujoco", "bias_mujoco"):
+        assert getattr(result, name) < TORQUE_ATOL, name
+    assert result.max_torque > 10.0  # the sample exercises the model
