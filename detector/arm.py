@@ -15,10 +15,11 @@ is therefore vertical (along z) and links 2 and 3 lie along their body x axes.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from detector._validate import non_negative, vector
 from detector.exceptions import InvalidParameterError
 
 __all__ = ["N_JOINTS", "ArmParams", "LinkInertia", "link_inertias"]
@@ -27,19 +28,6 @@ N_JOINTS = 3
 """The testbed's arm has three revolute joints (a spatial 3R elbow manipulator, paper section 4.1)."""
 
 Vec3 = tuple[float, float, float]
-
-
-def _vec3(name: str, value: object) -> Vec3:
-    try:
-        items = tuple(float(v) for v in value)  # type: ignore[attr-defined]
-    except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"{name} must be 3 numbers, got {value!r}") from exc
-    if len(items) != N_JOINTS:
-        raise InvalidParameterError(f"{name} must have {N_JOINTS} entries, got {len(items)}: {value!r}")
-    for i, v in enumerate(items):
-        if not math.isfinite(v):
-            raise InvalidParameterError(f"{name}[{i}] must be finite, got {v!r}")
-    return items  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
@@ -77,21 +65,15 @@ class ArmParams:
     mass_scale: Vec3 = (1.0, 1.0, 1.0)
     com_scale: Vec3 = (1.0, 1.0, 1.0)
     inertia_scale: Vec3 = (1.0, 1.0, 1.0)
-    payload_mass: float = field(default=0.0)
+    payload_mass: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name in ("gravity", "payload_mass"):
-                try:
-                    v = float(value)
-                except (TypeError, ValueError) as exc:
-                    raise InvalidParameterError(f"ArmParams.{f.name} must be a number, got {value!r}") from exc
-                if not math.isfinite(v) or v < 0.0:
-                    raise InvalidParameterError(f"ArmParams.{f.name} must be finite and >= 0, got {value!r}")
-                object.__setattr__(self, f.name, v)
+                object.__setattr__(self, f.name, non_negative("ArmParams", f.name, value))
             else:
-                object.__setattr__(self, f.name, _vec3(f"ArmParams.{f.name}", value))
+                object.__setattr__(self, f.name, vector("ArmParams", f.name, value, N_JOINTS))
         for name in ("masses", "radii", "lengths", "mass_scale", "inertia_scale"):
             for i, v in enumerate(getattr(self, name)):
                 if v <= 0.0:

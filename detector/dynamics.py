@@ -42,6 +42,7 @@ from detector.arm import N_JOINTS, ArmParams, link_inertias
 from detector.base_parameters import BaseParameters, find_base_parameters
 from detector.spatial import (
     coriolis_factor,
+    cross,
     force_cross,
     inertia_regressor,
     motion_cross,
@@ -111,7 +112,7 @@ class AnalyticModel:
             z = rot[:, 2]
             rotations.append(rot)
             origins.append(pos)
-            screws.append(np.concatenate([z, np.cross(pos, z)]))
+            screws.append(np.concatenate([z, cross(pos, z)]))
             xforms.append(plucker_from_world(rot, pos))
         velocities = []
         v = np.zeros(6)
@@ -134,7 +135,7 @@ class AnalyticModel:
         """
         ch = self._chain(q)
         p_e = ch.origins[-1] + ch.rotations[-1] @ self._ee_pos
-        return np.column_stack([np.cross(ch.rotations[j][:, 2], p_e - ch.origins[j]) for j in range(self.n)])
+        return np.column_stack([cross(ch.rotations[j][:, 2], p_e - ch.origins[j]) for j in range(self.n)])
 
     def ee_jacobian_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Time derivative of :meth:`ee_jacobian` along the motion, 3x3.
@@ -145,12 +146,12 @@ class AnalyticModel:
         ch = self._chain(q, qd)
         p_e = ch.origins[-1] + ch.rotations[-1] @ self._ee_pos
         v_e = ch.velocities[-1]
-        pd_e = v_e[3:] + np.cross(v_e[:3], p_e)
+        pd_e = v_e[3:] + cross(v_e[:3], p_e)
         cols = []
         for j in range(self.n):
             w, z, o = ch.velocities[j][:3], ch.rotations[j][:, 2], ch.origins[j]
-            od = ch.velocities[j][3:] + np.cross(w, o)
-            cols.append(np.cross(np.cross(w, z), p_e - o) + np.cross(z, pd_e - od))
+            od = ch.velocities[j][3:] + cross(w, o)
+            cols.append(cross(cross(w, z), p_e - o) + cross(z, pd_e - od))
         return np.column_stack(cols)
 
     # ------------------------------------------------------------------ dynamics

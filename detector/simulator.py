@@ -13,8 +13,9 @@ import numpy as np
 from detector.arm import N_JOINTS, ArmParams
 from detector.exceptions import ModelFileError
 from detector.mjcf import to_mjcf
+from detector.spatial import cross
 
-__all__ = ["load_model", "ee_force_to_xfrc"]
+__all__ = ["load_model", "ee_force_to_xfrc", "Simulator"]
 
 _REQUIRED = (
     [(mujoco.mjtObj.mjOBJ_JOINT, f"joint{i + 1}") for i in range(N_JOINTS)]
@@ -89,4 +90,74 @@ def ee_force_to_xfrc(force_world: np.ndarray, ee_position_world: np.ndarray, com
         ``[F; (p_ee - p_com) x F]``, the 6-vector to write into ``data.xfrc_applied[body]``.
     """
     force = np.asarray(force_world, dtype=float)
-    return np.concatenate([force, np.cross(np.asarray(ee_position_world) - np.asarray(com_world), force)])
+    return np.concatenate(
+        [force, cross(np.asarray(ee_position_world, dtype=float) - np.asarray(com_world, dtype=float), force)]
+    )
+
+
+class Simulator:
+    """Owns the MuJoCo ``MjModel``/``MjData`` of the simulated arm and steps it at 1 kHz.
+
+    One physics step is split around the control, because after a plain ``mj_step`` the position and
+    velocity sensors still describe the state *before* the integration:
+
+    1. :meth:`begin_step` calls ``mj_step1`` (position and velocity stages, their sensors): ``q_sensor``
+       and ``qd_sensor`` now hold the state at the current time, fresh.
+    2. :meth:`apply` writes ``ctrl`` and the end-effector push into ``xfrc_applied`` (through
+       :func:`ee_force_to_xfrc`, using ``site_xpos`` and ``xipos`` from step 1), and returns the true
+       external torque ``J^T F`` from ``mj_jacSite`` as ground truth.
+    3. :meth:`end_step` calls ``mj_step2`` (actuation, acceleration with the applied force, the
+       ``actuatorfrc`` sensor, integration): ``tau_sensor`` holds the torque applied during the step.
+
+    Args:
+        source: the simulated arm, as for :func:`load_model`.
+    """
+
+    def __init__(self, source: ArmParams | str | Path | None = None) -> None:
+        self.model = load_model(source)
+        self.data = mujoco.MjData(self.model)
+        self.dt_s = float(self.model.opt.timestep)
+        self._ee = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        self._body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"link{N_JOINTS}")
+        n = N_JOINTS
+        # Views, not copies: they follow the data as MuJoCo writes it.
+        self.q_sensor = self.data.sensordata[0:n]
+        self.qd_sensor = self.data.sensordata[n : 2 * n]
+        self.tau_sensor = self.data.sensordata[2 * n : 3 * n]
+        self._jacp = np.zeros((3, n))
+
+    def reset(self, q0: np.ndarray) -> None:
+        """At rest at ``q0`` [rad], time 0, no force (``mj_resetData`` then ``mj_forward``)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = q0
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def begin_step(self) -> None:
+        mujoco.mj_step1(self.model, self.data)
+
+    def apply(self, tau: np.ndarray, force_world: np.ndarray) -> np.ndarray:
+        """Command ``tau`` [N m] and push with ``force_world`` [N] at the ee; return the true J^T F [N m]."""
+        self.data.ctrl[:] = tau
+        if np.any(force_world):
+            self.data.xfrc_applied[self._body] = ee_force_to_xfrc(
+                force_world, self.data.site_xpos[self._ee], self.data.xipos[self._body]
+            )
+            mujoco.mj_jacSite(self.model, self.data, self._jacp, None, self._ee)
+            return self._jacp.T @ force_world
+        self.data.xfrc_applied[self._body] = 0.0
+        return np.zeros(N_JOINTS)
+
+    def end_step(self) -> None:
+        mujoco.mj_step2(self.model, self.data)
+
+    def ee_position_world(self) -> np.ndarray:
+        """End-effector position [m] at the start of the current step (after :meth:`begin_step`)."""
+        return self.data.site_xpos[self._ee].copy()
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warnings raised so far, by name (empty when none)."""
+        return {mujoco.mjtWarning(i).name: int(w.number) for i, w in enumerate(self.data.warning) if int(w.number) > 0}

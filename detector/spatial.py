@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "cross",
     "skew",
     "motion_cross",
     "force_cross",
@@ -19,6 +20,11 @@ __all__ = [
     "inertia_regressor",
     "coriolis_factor",
 ]
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` for 3-vectors (``np.cross`` costs ~30 us a call in its generic axis handling)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def skew(w: np.ndarray) -> np.ndarray:

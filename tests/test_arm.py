@@ -65,7 +65,7 @@ def test_scales_apply_per_link() -> None:
         ("viscous_friction", (2.0, -2.0, 2.0), r"viscous_friction\[1\] must be >= 0"),
         ("dh_a", (0.0, float("inf"), 0.4), r"dh_a\[1\] must be finite"),
         ("gravity", float("nan"), r"gravity must be finite"),
-        ("payload_mass", -2.0, r"payload_mass must be finite and >= 0"),
+        ("payload_mass", -2.0, r"payload_mass must be >= 0"),
         ("mass_scale", (1.0, 1.0, 0.0), r"mass_scale\[2\] must be > 0"),
         ("masses", "heavy", r"masses must be 3 numbers"),
     ],

@@ -1,0 +1,33 @@
+"""The detector family: one abstract interface, one module per detector (as mink's ``tasks/``).
+
+=========== ============================= =========================================================
+name        class                         what
+=========== ============================= =========================================================
+momentum    :class:`MomentumObserver`     fixed-parameter generalized-momentum residual (eqs. 3.2-3.7)
+paper       :class:`PaperAdaptiveResidual` the paper's residual and adaptation, as written (3.8, 3.9)
+adaptive    :class:`AdaptiveResidual`     acceleration-free adaptive residual with a collision gate
+=========== ============================= =========================================================
+"""
+
+from detector.detectors.adaptive import AdaptiveConfig, AdaptiveResidual
+from detector.detectors.detector import Detector
+from detector.detectors.momentum import MomentumConfig, MomentumObserver
+from detector.detectors.paper import PaperAdaptiveResidual, PaperConfig
+
+__all__ = [
+    "Detector",
+    "MomentumConfig",
+    "MomentumObserver",
+    "PaperConfig",
+    "PaperAdaptiveResidual",
+    "AdaptiveConfig",
+    "AdaptiveResidual",
+    "DETECTOR_KINDS",
+]
+
+DETECTOR_KINDS = {
+    "momentum": (MomentumObserver, MomentumConfig),
+    "paper": (PaperAdaptiveResidual, PaperConfig),
+    "adaptive": (AdaptiveResidual, AdaptiveConfig),
+}
+"""The detectors by the name users see, with their config classes."""

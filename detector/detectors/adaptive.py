@@ -1,0 +1,167 @@
+"""This project's acceleration-free adaptive residual: a filtered-regressor momentum observer."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from detector._validate import non_negative, positive, vector
+from detector.detectors.detector import Detector, gain_vector
+from detector.dynamics import AnalyticModel
+from detector.exceptions import DivergenceError, InvalidParameterError
+
+__all__ = ["AdaptiveConfig", "AdaptiveResidual"]
+
+_DENORMAL_FLUSH = 1e-150  # far above the denormal range (2e-308), far below anything physical
+
+
+@dataclass(frozen=True)
+class AdaptiveConfig:
+    """Settings of the acceleration-free adaptive residual (this project's recommended values).
+
+    Attributes:
+        k: observer gain K = diag(k) [1/s], as in the momentum observer.
+        gamma: adaptation rate gamma [1/s]; the step is stable while ``dt * gamma < 2``. 0 freezes X_hat,
+            and the detector is then exactly the momentum observer.
+        lambda0: regularization lambda_0 [(N m)^2] of the residual-space normalization.
+        gate_ratio: eta; adaptation stops while any ``|r_j| > eta * T_j``.
+        holdoff_s: and stays off this long after the last such sample [s].
+        rearm_after_s: a suspicion held this long [s] is taken for a change of the arm (a payload), not a
+            contact, and adaptation resumes: a contact held that long is learned as load.
+        warmup_s: for this long after start-up [s] the gate stays open, as when a robot is commissioned in
+            free space: a wrong nominal model converges at once instead of after ``rearm_after_s`` of
+            alarm, and a contact present at start-up is learned.
+        leakage: rate [1/s] at which X_hat relaxes towards the nominal parameters while adapting, so that
+            directions the motion does not excite do not drift over long runs.
+        divergence_limit: |X_hat| entries beyond this count as diverged [parameter units].
+    """
+
+    k: float | tuple[float, float, float] = 50.0
+    gamma: float = 30.0
+    lambda0: float = 1.0
+    gate_ratio: float = 0.5
+    holdoff_s: float = 0.5
+    rearm_after_s: float = 3.0
+    warmup_s: float = 1.0
+    leakage: float = 1e-3
+    divergence_limit: float = 1e4
+
+    def __post_init__(self) -> None:
+        owner = "AdaptiveConfig"
+        object.__setattr__(self, "k", tuple(gain_vector(owner, "k", self.k)))
+        for name in ("lambda0", "gate_ratio", "rearm_after_s", "divergence_limit"):
+            object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
+        for name in ("gamma", "holdoff_s", "warmup_s", "leakage"):
+            object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
+
+
+class AdaptiveResidual(Detector):
+    """Momentum residual through a filtered regressor, with normalized gradient adaptation of X_hat.
+
+    With ``p = Y_p X`` and ``beta = Y_beta X`` (no acceleration), the filtered regressor Phi (n x c) and
+    torque z follow ``Phi_dot = K (d/dt Y_p + Y_beta - Phi)`` and ``z_dot = K (tau - z)``, discretized as
+
+    .. math::
+
+        \\Phi_{k+1} = \\Phi_k + K[(Y_{p,k+1} - Y_{p,k}) + \\Delta t (Y_{\\beta,k} - \\Phi_k)], \\quad
+        z_{k+1} = z_k + K \\Delta t (\\tau_k - z_k), \\quad r = \\Phi \\hat X - z,
+
+    which is, to round-off, the momentum observer's residual when X_hat is constant, and in free motion
+    ``r = Phi (X_hat - X)``. A gradient step on |r|^2/2, normalized in residual space so that it is stable
+    whatever K is,
+
+    .. math:: \\hat X \\leftarrow \\hat X - \\Delta t\\,\\gamma\\,\\Phi^T(\\Phi\\Phi^T + \\lambda_0 I)^{-1} r,
+
+    is taken only while no collision is suspected (the gate in :class:`AdaptiveConfig`).
+
+    Args:
+        model: nominal model; its ``parameters()`` are the initial X_hat and the target of the leakage.
+        dt_s: sample time [s].
+        config: settings.
+        thresholds: detection thresholds T_j [N m] the gate is relative to.
+    """
+
+    name = "adaptive"
+
+    def __init__(
+        self,
+        model: AnalyticModel,
+        dt_s: float,
+        config: AdaptiveConfig | None = None,
+        thresholds: tuple[float, float, float] = (2.0, 2.0, 2.0),
+    ) -> None:
+        super().__init__(model, dt_s)
+        self.config = config if config is not None else AdaptiveConfig()
+        if self.config.gamma * dt_s >= 2.0:
+            raise InvalidParameterError(
+                f"AdaptiveConfig.gamma = {self.config.gamma:g} 1/s is unstable at dt = {dt_s:g} s (needs gamma*dt < 2)"
+            )
+        self.thresholds = np.array(vector("AdaptiveResidual", "thresholds", thresholds, broadcast=True))
+        if np.any(self.thresholds <= 0.0):
+            raise InvalidParameterError(f"AdaptiveResidual.thresholds must be > 0, got {self.thresholds.tolist()}")
+        self._k = np.array(self.config.k)
+        self._x0 = model.parameters()
+        self._x = self._x0.copy()
+        c = model.base.size
+        self._phi = np.zeros((model.n, c))
+        self._z = np.zeros(model.n)
+        self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._last_suspect_s = -np.inf
+        self._suspect_since_s: float | None = None
+        self._adapting = False
+
+    @property
+    def parameters(self) -> np.ndarray:
+        return self._x.copy()
+
+    @property
+    def adapting(self) -> bool:
+        return self._adapting
+
+    def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        y_p = self.model.momentum_regressor(q, qd)
+        y_beta = self.model.beta_regressor(q, qd)
+        if self._previous is None:
+            self._previous = (y_p, y_beta, tau.copy())
+            self._advance()
+            return np.zeros(self.model.n)
+        y_p0, y_beta0, tau0 = self._previous
+        k = self._k[:, None]
+        self._phi += k * ((y_p - y_p0) + self.dt_s * (y_beta0 - self._phi))
+        # Entries that only decay would sink into denormals, which slow the arithmetic severalfold.
+        self._phi[np.abs(self._phi) < _DENORMAL_FLUSH] = 0.0
+        self._z += self._k * self.dt_s * (tau0 - self._z)
+        r = self._phi @ self._x - self._z
+        self._previous = (y_p, y_beta, tau.copy())
+        self._advance()
+        self._adapting = self._gate(r)
+        if self._adapting:
+            gram = self._phi @ self._phi.T + self.config.lambda0 * np.eye(self.model.n)
+            step = self._phi.T @ np.linalg.solve(gram, r)
+            self._x -= self.dt_s * (self.config.gamma * step + self.config.leakage * (self._x - self._x0))
+            self._check()
+        return r
+
+    def _gate(self, r: np.ndarray) -> bool:
+        """Open unless a collision is suspected: hold-off after suspicion, re-arm after a long one."""
+        t = self.time_s
+        if t <= self.config.warmup_s:
+            return True
+        if np.any(np.abs(r) > self.config.gate_ratio * self.thresholds):
+            if self._suspect_since_s is None:
+                self._suspect_since_s = t
+            self._last_suspect_s = t
+        if t - self._last_suspect_s >= self.config.holdoff_s:
+            self._suspect_since_s = None
+            return True
+        return self._suspect_since_s is not None and t - self._suspect_since_s >= self.config.rearm_after_s
+
+    def _check(self) -> None:
+        bad = ~np.isfinite(self._x) | (np.abs(self._x) > self.config.divergence_limit)
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            raise DivergenceError(
+                f"the adaptive residual diverged at t = {self.time_s:.3f} s: X_hat[{i}] "
+                f"({self.model.base.names[i]}) = {self._x[i]:.3g} (gamma = {self.config.gamma:g})"
+            )

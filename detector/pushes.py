@@ -1,0 +1,67 @@
+"""External pushes at the end-effector (paper section 4.3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from detector._validate import finite, non_negative, positive, vector
+
+__all__ = ["Push", "PAPER_PUSHES", "PAPER_CODE_PUSHES", "force_at"]
+
+
+@dataclass(frozen=True)
+class Push:
+    """A constant force at the end-effector over ``[onset_s, onset_s + duration_s)``.
+
+    Attributes:
+        onset_s: start time [s].
+        duration_s: how long it acts [s], > 0.
+        force_world: F_ext [N], world coordinates.
+    """
+
+    onset_s: float
+    duration_s: float
+    force_world: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "onset_s", non_negative("Push", "onset_s", self.onset_s))
+        object.__setattr__(self, "duration_s", positive("Push", "duration_s", self.duration_s))
+        object.__setattr__(self, "force_world", vector("Push", "force_world", self.force_world))
+
+    @property
+    def end_s(self) -> float:
+        return self.onset_s + self.duration_s
+
+    @property
+    def magnitude_n(self) -> float:
+        return float(np.linalg.norm(self.force_world))
+
+    def window_steps(self, dt_s: float) -> tuple[int, int]:
+        """The half-open range of physics steps [k0, k1) during which the push acts."""
+        finite("Push", "dt_s", dt_s)
+        return round(self.onset_s / dt_s), round(self.end_s / dt_s)
+
+
+PAPER_PUSHES: tuple[Push, ...] = (
+    Push(4.0, 1.0, (-25.0, 5.0, 0.0)),
+    Push(33.0, 0.35, (0.0, -15.0, 5.0)),
+)
+"""Section 4.3: [-25, 5, 0] N at 4 s for 1 s, and [0, -15, 5] N at 33 s for 0.35 s."""
+
+PAPER_CODE_PUSHES: tuple[Push, ...] = (
+    Push(4.0, 1.0, (-35.0, 5.0, 0.0)),
+    Push(33.0, 0.35, (0.0, -20.0, 5.0)),
+)
+"""The pushes of the paper's published code, stronger than its text says."""
+
+
+def force_at(pushes: tuple[Push, ...], step: int, dt_s: float) -> np.ndarray:
+    """Sum of the forces acting during physics step ``step`` [N], world."""
+    total = np.zeros(3)
+    for push in pushes:
+        k0, k1 = push.window_steps(dt_s)
+        if k0 <= step < k1:
+            total += push.force_world
+    return total

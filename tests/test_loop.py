@@ -1,0 +1,130 @@
+"""The closed loop: ground truth, sensors, determinism and input checks of an episode."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from detector import AnalyticModel, InvalidParameterError, SensorError
+from detector.episode import DetectorSpec, EpisodeConfig, run_episode
+from detector.events import estimate_force, find_events
+from detector.pushes import PAPER_PUSHES, Push, force_at
+from detector.reference import MujocoReference
+from detector.sensors import SensorConfig, Sensors
+from detector.thresholds import calibrate_thresholds
+
+NOISY = SensorConfig(
+    position_noise_std=1e-4, velocity_noise_std=1e-3, torque_noise_std=0.01, encoder_counts_per_rev=2**16
+)
+
+
+def test_ground_truth_is_mujocos_generalized_force_of_the_push() -> None:
+    cfg = EpisodeConfig(duration_s=1.2, pushes=(Push(0.5, 0.5, (-25.0, 5.0, 3.0)),))
+    res = run_episode(cfg, [DetectorSpec("momentum")])
+    ref = MujocoReference(cfg.arm)
+    pushed = np.flatnonzero(np.any(res.force != 0.0, axis=1))
+    assert len(pushed) == 500 and res.t[pushed[0]] == pytest.approx(0.5)
+    for k in pushed[::50]:
+        np.testing.assert_allclose(res.tau_ext[k], ref.generalized_force_of_ee_force(res.q[k], res.force[k]), atol=1e-9)
+    np.testing.assert_array_equal(res.tau_ext[np.any(res.force == 0.0, axis=1) & ~np.any(res.force, axis=1)], 0.0)
+
+
+def test_same_seed_same_run_to_the_bit() -> None:
+    cfg = EpisodeConfig(duration_s=0.6, sensors=NOISY, seed=3, pushes=(Push(0.2, 0.2, (0.0, -15.0, 5.0)),))
+    specs = [DetectorSpec("momentum"), DetectorSpec("paper"), DetectorSpec("adaptive")]
+    a, b = run_episode(cfg, specs), run_episode(cfg, specs)
+    for field in ("q", "qd", "q_sensed", "qd_sensed", "tau", "tau_ext"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    for name in a.detectors:
+        np.testing.assert_array_equal(a.detectors[name].residual, b.detectors[name].residual)
+    other = run_episode(EpisodeConfig(duration_s=0.6, sensors=NOISY, seed=4), specs[:1])
+    assert not np.array_equal(other.q_sensed, a.q_sensed)
+
+
+def test_detectors_at_a_lower_rate() -> None:
+    cfg = EpisodeConfig(duration_s=6.0, detector_decimation=5)
+    res = run_episode(cfg, [DetectorSpec("momentum")])
+    trace = res.detectors["momentum"]
+    assert len(trace.t) == 1200 and trace.t[1] == pytest.approx(0.005)
+    assert trace.metrics.pushes[0].detected and trace.metrics.pushes[0].delay_ms <= 10.0
+
+
+def test_sensor_latency_quantization_and_noise() -> None:
+    q = np.array([0.1, 0.2, 0.3])
+    sensors = Sensors(SensorConfig(latency_steps=2, encoder_counts_per_rev=1000), seed=0)
+    quantum = 2 * math.pi / 1000
+    outs = [sensors.sense_state(q + k, np.full(3, float(k)), 0.0) for k in range(4)]
+    # Two steps old (the first sample repeats until the buffer fills), quantized to 2 pi / 1000.
+    np.testing.assert_allclose(outs[3][1], np.full(3, 1.0), atol=0)
+    np.testing.assert_allclose(outs[0][1], np.zeros(3), atol=0)
+    np.testing.assert_allclose(outs[3][0], np.round((q + 1) / quantum) * quantum, atol=1e-15)
+    noisy = Sensors(SensorConfig(velocity_noise_std=0.5), seed=1)
+    samples = np.array([noisy.sense_state(q, np.zeros(3), 0.0)[1] for _ in range(4000)])
+    assert samples.std() == pytest.approx(0.5, rel=0.05)
+
+
+def test_nan_from_a_sensor_is_an_error() -> None:
+    with pytest.raises(SensorError, match=r"joint 2 velocity sensor read nan at t = 1\.500 s"):
+        Sensors().sense_state(np.zeros(3), np.array([0.0, np.nan, 0.0]), 1.5)
+
+
+def test_pushes_act_on_their_steps() -> None:
+    dt = 1e-3
+    assert np.all(force_at(PAPER_PUSHES, 3999, dt) == 0.0)
+    np.testing.assert_array_equal(force_at(PAPER_PUSHES, 4000, dt), [-25.0, 5.0, 0.0])
+    np.testing.assert_array_equal(force_at(PAPER_PUSHES, 4999, dt), [-25.0, 5.0, 0.0])
+    assert np.all(force_at(PAPER_PUSHES, 5000, dt) == 0.0)
+    np.testing.assert_array_equal(force_at(PAPER_PUSHES, 33349, dt), [0.0, -15.0, 5.0])
+    assert np.all(force_at(PAPER_PUSHES, 33350, dt) == 0.0)
+
+
+def test_calibration_formula() -> None:
+    """T = 2 m_r + 10 % of 2 m_r (section 5)."""
+    assert calibrate_thresholds(np.array([1.0, 0.5, 0.25])) == pytest.approx((2.2, 1.1, 0.55))
+    with pytest.raises(InvalidParameterError, match="must be > 0"):
+        calibrate_thresholds(np.array([1.0, 0.0, 0.25]))
+
+
+def test_events_isolation_and_identification() -> None:
+    t = np.arange(10) / 10
+    r = np.zeros((10, 3))
+    r[2:5, 0] = [3.0, -5.0, 2.5]
+    r[3, 2] = 2.5
+    r[7, 1] = -4.0
+    events = find_events(t, r, np.array([2.0, 2.0, 2.0]))
+    assert [(e.onset_s, e.end_s, e.joints) for e in events] == [(0.2, 0.5, (1, 3)), (0.7, 0.8, (2,))]
+    assert events[0].peak_residual == (-5.0, 0.0, 2.5) and events[0].isolated_link == 3
+    model = AnalyticModel()
+    q = np.array([[1.2, -0.3, 1.1]])
+    force = np.array([3.0, -7.0, 12.0])
+    np.testing.assert_allclose(
+        estimate_force(model, q, (model.ee_jacobian(q[0]).T @ force)[None])[0], force, atol=1e-10
+    )
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: Push(1.0, -0.5, (1.0, 0.0, 0.0)), r"Push\.duration_s must be > 0, got -0\.5"),
+        (lambda: Push(-1.0, 0.5, (1.0, 0.0, 0.0)), r"Push\.onset_s must be >= 0"),
+        (lambda: Push(1.0, 0.5, (1.0, float("nan"), 0.0)), r"Push\.force_world\[1\] must be finite"),
+        (lambda: SensorConfig(position_noise_std=-1e-3), r"SensorConfig\.position_noise_std must be >= 0"),
+        (lambda: SensorConfig(latency_steps=1.5), r"SensorConfig\.latency_steps must be a whole number"),
+        (lambda: EpisodeConfig(duration_s=-1.0), r"EpisodeConfig\.duration_s must be > 0"),
+        (
+            lambda: EpisodeConfig(detector_decimation=0),
+            r"EpisodeConfig\.detector_decimation must be a whole number >= 1",
+        ),
+        (lambda: EpisodeConfig(seed=-2), r"EpisodeConfig\.seed must be a whole number >= 0"),
+    ],
+)
+def test_bad_episode_input_is_rejected(make, message: str) -> None:
+    with pytest.raises(InvalidParameterError, match=message):
+        make()
+
+
+def test_duplicate_detector_names_are_rejected() -> None:
+    with pytest.raises(InvalidParameterError, match="detector names must differ"):
+        run_episode(EpisodeConfig(duration_s=0.1), [DetectorSpec("momentum"), DetectorSpec("momentum")])
