@@ -121,5 +121,6 @@ def find_base_parameters(
         coef, *_ = np.linalg.lstsq(w1, w[:, grouped], rcond=None)
         coef[np.abs(coef) < 1e-10] = 0.0
         combination[:, grouped] = coef
+    combination.flags.writeable = False  # shared by every model of this geometry
     names = tuple(STANDARD_NAMES[c] + ("R" if np.count_nonzero(combination[k]) > 1 else "") for k, c in enumerate(kept))
     return BaseParameters(columns=tuple(kept), combination=combination, names=names)

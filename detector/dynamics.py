@@ -56,6 +56,9 @@ N_STANDARD = 10 * N_JOINTS + N_JOINTS
 """Standard parameters: 10 inertial per link (Pinocchio's order) then 3 viscous friction coefficients."""
 
 
+_BASE_CACHE: dict[tuple, BaseParameters] = {}
+
+
 def _rot_x(angle: float) -> np.ndarray:
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
@@ -99,7 +102,11 @@ class AnalyticModel:
         self._offset_rot = [np.eye(3)] + [_rot_x(p.dh_alpha[i]) for i in range(N_JOINTS - 1)]
         self._ee_pos = p.ee_offset()
         self._a_g = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -p.gravity])
-        self.base: BaseParameters = find_base_parameters(self.standard_regressor)
+        # The base parameters depend on the geometry only (DH table and gravity): found once per geometry.
+        key = (p.dh_alpha, p.dh_a, p.dh_d, p.gravity)
+        if key not in _BASE_CACHE:
+            _BASE_CACHE[key] = find_base_parameters(self.standard_regressor)
+        self.base: BaseParameters = _BASE_CACHE[key]
         self._x = self.base.from_standard(self.standard_parameters())
 
     # ------------------------------------------------------------------ kinematics
@@ -136,6 +143,24 @@ class AnalyticModel:
         ch = self._chain(q)
         p_e = ch.origins[-1] + ch.rotations[-1] @ self._ee_pos
         return np.column_stack([cross(ch.rotations[j][:, 2], p_e - ch.origins[j]) for j in range(self.n)])
+
+    def ee_jacobians(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`ee_jacobian` at many configurations at once: q is n x 3, the result n x 3 x 3."""
+        q = np.asarray(q, dtype=float).reshape(-1, self.n)
+        n = len(q)
+        rot = np.broadcast_to(np.eye(3), (n, 3, 3))
+        pos = np.zeros((n, 3))
+        axes, origins = [], []
+        for i in range(self.n):
+            pos = pos + rot @ self._offset_pos[i]
+            c, s = np.cos(q[:, i]), np.sin(q[:, i])
+            rz = np.zeros((n, 3, 3))
+            rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
+            rot = rot @ self._offset_rot[i] @ rz
+            axes.append(rot[:, :, 2])
+            origins.append(pos)
+        p_e = pos + rot @ self._ee_pos
+        return np.stack([np.cross(axes[j], p_e - origins[j]) for j in range(self.n)], axis=2)
 
     def ee_jacobian_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Time derivative of :meth:`ee_jacobian` along the motion, 3x3.

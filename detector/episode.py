@@ -12,20 +12,30 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from detector import fast_episode
 from detector._validate import non_negative, positive, positive_int
 from detector.arm import N_JOINTS, ArmParams
 from detector.controller import ComputedTorqueController, ControllerGains
 from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector
 from detector.dynamics import AnalyticModel
 from detector.exceptions import InvalidParameterError
+from detector.fast_episode import LOG_FIELDS
 from detector.metrics import DetectorMetrics, evaluate
-from detector.pushes import PAPER_PUSHES, Push, force_at
+from detector.pushes import PAPER_PUSHES, Push
 from detector.sensors import SensorConfig, Sensors
 from detector.simulator import Simulator
 from detector.thresholds import PAPER_THRESHOLDS, validate_thresholds
 from detector.trajectory import CartesianPath, EllipsePath, JointTrajectory
 
-__all__ = ["DetectorSpec", "EpisodeConfig", "DetectorTrace", "EpisodeResult", "run_episode", "build_detector"]
+__all__ = [
+    "DetectorSpec",
+    "EpisodeConfig",
+    "DetectorTrace",
+    "EpisodeResult",
+    "run_episode",
+    "build_detector",
+    "ENGINES",
+]
 
 
 @dataclass(frozen=True)
@@ -173,59 +183,111 @@ class EpisodeResult:
         return out
 
 
+class _Plan:
+    """Everything both step loops need, built and validated once."""
+
+    def __init__(self, config: EpisodeConfig, detectors: Sequence[DetectorSpec]) -> None:
+        names = [spec.name for spec in detectors]
+        if len(set(names)) != len(names):
+            raise InvalidParameterError(f"detector names must differ, got {names}")
+        self.config = config
+        self.specs = tuple(detectors)
+        self.sim = Simulator(config.arm)
+        self.dt = self.sim.dt_s
+        self.n_steps = round(config.duration_s / self.dt)
+        self.decimation = config.detector_decimation
+        self.controller_model = AnalyticModel(config.controller_arm)
+        self.trajectory = JointTrajectory(self.controller_model, config.path, np.array(config.arm.q_home))
+        self.sensors = Sensors(config.sensors, seed=config.seed)
+        self.detector_models = [AnalyticModel(spec.arm) for spec in self.specs]
+
+    @staticmethod
+    def kinematic_key(arm: ArmParams) -> tuple:
+        """What the regressors depend on besides the state: the DH table and gravity."""
+        return (arm.dh_alpha, arm.dh_a, arm.dh_d, arm.gravity)
+
+    def force_rows(self, k0: int, k1: int) -> np.ndarray:
+        """The push force of steps [k0, k1) [N], world, one row per step."""
+        rows = np.zeros((k1 - k0, N_JOINTS))
+        for push in self.config.pushes:
+            a, b = push.window_steps(self.dt)
+            lo, hi = max(a, k0), min(b, k1)
+            if lo < hi:
+                rows[lo - k0 : hi - k0] += push.force_world
+        return rows
+
+
+ENGINES = ("auto", "compiled", "reference")
+
+
 def run_episode(
     config: EpisodeConfig,
     detectors: Sequence[DetectorSpec],
     progress: Callable[[float], None] | None = None,
+    engine: str = "auto",
 ) -> EpisodeResult:
     """Simulate one episode with the given detectors side by side.
 
     Args:
         config: the scenario.
         detectors: the detectors (names must differ).
-        progress: called with the fraction done, about a hundred times per episode.
+        progress: called with the fraction done, a few times per second of simulated time.
+        engine: ``compiled`` (the numba step loop of :mod:`detector.fast_episode`), ``reference`` (the
+            plain numpy loop below, with :class:`AnalyticModel` and the detector classes), or ``auto``:
+            compiled when the controller and every detector share one kinematic model (DH table and
+            gravity; their inertial and friction parameters may all differ), else reference.
 
     Raises:
-        InvalidParameterError: duplicate detector names.
-        TrajectoryError: the path is out of reach or singular somewhere in the episode (checked before the
-            simulation starts).
+        InvalidParameterError: duplicate detector names, an unknown engine, or ``compiled`` for a plan
+            it cannot run.
+        TrajectoryError: the path is out of reach or singular somewhere in the episode (checked every
+            10 ms before the simulation starts).
         SensorError: a sensor reading is not finite.
         DivergenceError: an adaptive detector diverged.
     """
-    names = [spec.name for spec in detectors]
-    if len(set(names)) != len(names):
-        raise InvalidParameterError(f"detector names must differ, got {names}")
+    if engine not in ENGINES:
+        raise InvalidParameterError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     wall_start = time.perf_counter()
-    sim = Simulator(config.arm)
-    dt = sim.dt_s
-    n_steps = round(config.duration_s / dt)
-    controller_model = AnalyticModel(config.controller_arm)
-    controller = ComputedTorqueController(controller_model, config.gains)
-    trajectory = JointTrajectory(controller_model, config.path, np.array(config.arm.q_home))
-    trajectory.check(config.duration_s)
-    sensors = Sensors(config.sensors, seed=config.seed)
-    decimation = config.detector_decimation
-    dets = [build_detector(spec, dt * decimation) for spec in detectors]
+    plan = _Plan(config, detectors)
+    if engine == "auto":
+        engine = "compiled" if fast_episode.supported(plan) else "reference"
+    if engine == "compiled":
+        if not fast_episode.supported(plan):
+            raise InvalidParameterError(
+                "the compiled engine needs one kinematic model (DH table and gravity) for the controller and "
+                "every detector; use engine='reference'"
+            )
+        raw = fast_episode.simulate(plan, progress)
+    else:
+        raw = _simulate_reference(plan, progress)
+    return _assemble(plan, raw, time.perf_counter() - wall_start)
 
+
+def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
+    """The plain numpy step loop (the reference the compiled one is tested against)."""
+    config, sim, dt = plan.config, plan.sim, plan.dt
+    n_steps, decimation = plan.n_steps, plan.decimation
+    controller = ComputedTorqueController(plan.controller_model, config.gains)
+    trajectory, sensors = plan.trajectory, plan.sensors
+    trajectory.check(config.duration_s)
+    dets = [build_detector(spec, dt * decimation) for spec in plan.specs]
     n = N_JOINTS
-    log = {name: np.zeros((n_steps, n)) for name in EpisodeResult.__dataclass_fields__ if name not in _NOT_LOGGED}
+    log = {name: np.zeros((n_steps, n)) for name in LOG_FIELDS}
     n_det = (n_steps + decimation - 1) // decimation
     det_r = [np.zeros((n_det, n)) for _ in dets]
     det_x = [np.zeros((n_det, d.model.base.size)) if d.parameters is not None else None for d in dets]
     det_gate = [np.zeros(n_det, dtype=bool) for _ in dets]
     det_q = np.zeros((n_det, n))
-    t = np.arange(n_steps) * dt
-
+    forces = plan.force_rows(0, n_steps)
     sim.reset(np.array(config.arm.q_home))
     report_every = max(1, n_steps // 100)
     for k in range(n_steps):
-        tk = t[k]
+        tk = k * dt
         sim.begin_step()
         q_s, qd_s = sensors.sense_state(sim.q_sensor, sim.qd_sensor, tk)
         q_d, qd_d, qdd_d = trajectory(tk)
         tau = controller(q_s, qd_s, q_d, qd_d, qdd_d)
-        force = force_at(config.pushes, k, dt)
-        log["tau_ext"][k] = sim.apply(tau, force)
+        log["tau_ext"][k] = sim.apply(tau, forces[k])
         log["ee"][k] = sim.ee_position_world()
         log["q"][k] = sim.data.qpos
         log["qd"][k] = sim.data.qvel
@@ -233,7 +295,7 @@ def run_episode(
         tau_s = sensors.sense_torque(sim.tau_sensor, tk)
         log["q_sensed"][k], log["qd_sensed"][k] = q_s, qd_s
         log["q_des"][k], log["qd_des"][k], log["qdd_des"][k] = q_d, qd_d, qdd_d
-        log["tau"][k], log["force"][k] = tau, force
+        log["tau"][k], log["force"][k] = tau, forces[k]
         log["ee_des"][k] = config.path(tk)[0]
         if k % decimation == 0:
             i = k // decimation
@@ -248,29 +310,33 @@ def run_episode(
             progress(k / n_steps)
     if progress is not None:
         progress(1.0)
+    return {"log": log, "residuals": det_r, "parameters": det_x, "adapting": det_gate, "q_sensed": det_q}
 
-    t_det = t[::decimation]
+
+def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
+    """Metrics and traces from the raw logs of either loop."""
+    config = plan.config
+    t = np.arange(plan.n_steps) * plan.dt
+    t_det = t[:: plan.decimation]
     traces = {}
-    for j, (spec, det) in enumerate(zip(detectors, dets, strict=True)):
-        metrics = evaluate(t_det, det_r[j], spec.thresholds, config.pushes, det_q, det.model, config.settle_s)
+    for j, (spec, model) in enumerate(zip(plan.specs, plan.detector_models, strict=True)):
+        residual = raw["residuals"][j]
+        metrics = evaluate(t_det, residual, spec.thresholds, config.pushes, raw["q_sensed"], model, config.settle_s)
         traces[spec.name] = DetectorTrace(
             spec=spec,
             t=t_det,
-            residual=det_r[j],
-            parameters=det_x[j],
-            adapting=det_gate[j],
-            q_sensed=det_q,
+            residual=residual,
+            parameters=raw["parameters"][j],
+            adapting=raw["adapting"][j],
+            q_sensed=raw["q_sensed"],
             metrics=metrics,
-            base_names=det.model.base.names,
+            base_names=model.base.names,
         )
     return EpisodeResult(
         config=config,
         t=t,
         detectors=traces,
-        wall_time_s=time.perf_counter() - wall_start,
-        mujoco_warnings=sim.warnings(),
-        **log,
+        wall_time_s=wall_time_s,
+        mujoco_warnings=plan.sim.warnings(),
+        **raw["log"],
     )
-
-
-_NOT_LOGGED = {"config", "t", "detectors", "wall_time_s", "mujoco_warnings"}

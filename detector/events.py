@@ -44,9 +44,15 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=True))
 
 
-def find_events(t: np.ndarray, residual: np.ndarray, thresholds: np.ndarray) -> list[CollisionEvent]:
-    """All collision events of a record (t: N [s], residual: N x 3 [N m], thresholds: 3 [N m])."""
-    over = np.abs(residual) > np.asarray(thresholds)
+def find_events(
+    t: np.ndarray, residual: np.ndarray, thresholds: np.ndarray, over: np.ndarray | None = None
+) -> list[CollisionEvent]:
+    """All collision events of a record (t: N [s], residual: N x 3 [N m], thresholds: 3 [N m]).
+
+    ``over``, if given, is ``|residual| > thresholds`` already computed.
+    """
+    if over is None:
+        over = np.abs(residual) > np.asarray(thresholds)
     events = []
     for i0, i1 in _runs(np.any(over, axis=1)):
         seg = residual[i0:i1]
@@ -70,4 +76,10 @@ def estimate_force(model: AnalyticModel, q: np.ndarray, residual: np.ndarray) ->
         q: sensed joint positions, N x 3 [rad].
         residual: residuals, N x 3 [N m].
     """
-    return np.array([np.linalg.pinv(model.ee_jacobian(qi).T) @ ri for qi, ri in zip(q, residual, strict=True)])
+    q = np.asarray(q, dtype=float).reshape(-1, 3)
+    residual = np.asarray(residual, dtype=float).reshape(-1, 3)
+    jac_t = np.swapaxes(model.ee_jacobians(q), 1, 2)
+    try:  # J is square: (J^T)^+ r is the solution wherever J is invertible
+        return np.linalg.solve(jac_t, residual[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        return np.einsum("nij,nj->ni", np.linalg.pinv(jac_t), residual)

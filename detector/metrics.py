@@ -100,7 +100,8 @@ def evaluate(
         settle_s: margin after each push still counted as its window [s].
     """
     thr = np.asarray(thresholds)
-    over = np.abs(residual) > thr
+    magnitude = np.abs(residual)
+    over = magnitude > thr
     alarm = np.any(over, axis=1)
     inside = push_windows(t, pushes, settle_s)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
@@ -138,11 +139,11 @@ def evaluate(
             )
         )
 
-    events = find_events(t, residual, thr)
+    events = find_events(t, residual, thr, over)
     onset_idx = np.searchsorted(t, [e.onset_s for e in events])
     false_onsets = [e.onset_s for e, i in zip(events, onset_idx, strict=True) if not inside[i]]
     outside = ~inside
-    envelope = np.max(np.abs(residual[outside]), axis=0) if np.any(outside) else np.zeros(3)
+    envelope = np.max(magnitude, axis=0, where=outside[:, None], initial=0.0)
     return DetectorMetrics(
         thresholds=tuple(float(v) for v in thr),  # type: ignore[arg-type]
         contact_free_max_abs_residual=tuple(float(v) for v in envelope),  # type: ignore[arg-type]

@@ -53,18 +53,40 @@ class SensorConfig:
 class Sensors:
     """Turns true readings into sensed ones; one instance per episode.
 
+    The noise of each step is one row of 9 standard normals (position, velocity, torque, 3 each) times the
+    configured standard deviations, drawn in blocks from one seeded generator, so that the reference and
+    the compiled step loops see the same noise, to the bit.
+
     Args:
         config: the imperfections.
         seed: seed of the noise generator (the same seed gives the same noise, to the bit).
     """
 
+    _BLOCK = 4096
+
     def __init__(self, config: SensorConfig | None = None, seed: int = 0) -> None:
         self.config = config if config is not None else SensorConfig()
         self._rng = np.random.default_rng(seed)
+        c = self.config
+        self._std = np.repeat([c.position_noise_std, c.velocity_noise_std, c.torque_noise_std], N_JOINTS)
+        self._block = np.zeros((0, 3 * N_JOINTS))
+        self._row = np.zeros(3 * N_JOINTS)
+        self._next = 0
         self._state_buffer: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=self.config.latency_steps + 1)
         self._torque_buffer: deque[np.ndarray] = deque(maxlen=self.config.latency_steps + 1)
         counts = self.config.encoder_counts_per_rev
         self._quantum = 2.0 * math.pi / counts if counts else 0.0
+
+    @property
+    def quantum_rad(self) -> float:
+        """Encoder resolution 2 pi / counts [rad], 0 when the position is not quantized."""
+        return self._quantum
+
+    def noise(self, n: int) -> np.ndarray:
+        """The next ``n`` rows of noise (n x 9: position, velocity, torque) [rad, rad/s, N m]."""
+        if not np.any(self._std):
+            return np.zeros((n, 3 * N_JOINTS))
+        return self._rng.standard_normal((n, 3 * N_JOINTS)) * self._std
 
     def _check(self, name: str, value: np.ndarray, time_s: float) -> None:
         if not np.all(np.isfinite(value)):
@@ -75,21 +97,18 @@ class Sensors:
         """Sensed (q, qd) from the true ones [rad, rad/s]; call once per physics step, in order."""
         self._check("position", q_true, time_s)
         self._check("velocity", qd_true, time_s)
+        if self._next == len(self._block):
+            self._block, self._next = self.noise(self._BLOCK), 0
+        self._row = self._block[self._next]
+        self._next += 1
         self._state_buffer.append((q_true.copy(), qd_true.copy()))
         q, qd = (v.copy() for v in self._state_buffer[0])  # oldest = latency_steps old once full
         if self._quantum:
             q = np.round(q / self._quantum) * self._quantum
-        if self.config.position_noise_std:
-            q += self._rng.normal(0.0, self.config.position_noise_std, N_JOINTS)
-        if self.config.velocity_noise_std:
-            qd += self._rng.normal(0.0, self.config.velocity_noise_std, N_JOINTS)
-        return q, qd
+        return q + self._row[:N_JOINTS], qd + self._row[N_JOINTS : 2 * N_JOINTS]
 
     def sense_torque(self, tau_true: np.ndarray, time_s: float) -> np.ndarray:
-        """Sensed applied torque [N m] from the ``actuatorfrc`` reading; once per step, in order."""
+        """Sensed applied torque [N m] from the ``actuatorfrc`` reading; after :meth:`sense_state`."""
         self._check("torque", tau_true, time_s)
         self._torque_buffer.append(tau_true.copy())
-        tau = self._torque_buffer[0].copy()
-        if self.config.torque_noise_std:
-            tau += self._rng.normal(0.0, self.config.torque_noise_std, N_JOINTS)
-        return tau
+        return self._torque_buffer[0] + self._row[2 * N_JOINTS :]

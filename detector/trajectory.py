@@ -24,7 +24,7 @@ import numpy as np
 from detector.dynamics import AnalyticModel
 from detector.exceptions import InvalidParameterError, TrajectoryError
 
-__all__ = ["CartesianPath", "EllipsePath", "HoldPath", "JointTrajectory", "ik_elbow"]
+__all__ = ["CartesianPath", "EllipsePath", "HoldPath", "JointTrajectory", "ik_elbow", "sample_path"]
 
 
 class CartesianPath(Protocol):
@@ -33,16 +33,15 @@ class CartesianPath(Protocol):
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]: ...
 
 
-def _smooth_time(t: float, ramp: float) -> tuple[float, float, float]:
+def _smooth_time(t: np.ndarray, ramp: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """s(t), s_dot, s_ddot with s_dot a quintic smoothstep 0 -> 1 over [0, ramp], then s_dot = 1."""
-    if ramp <= 0.0 or t >= ramp:
-        return t - ramp / 2.0, 1.0, 0.0
-    if t <= 0.0:
-        return 0.0, 0.0, 0.0
-    u = t / ramp
-    s = ramp * (2.5 * u**4 - 3.0 * u**5 + u**6)
-    s_dot = 10.0 * u**3 - 15.0 * u**4 + 6.0 * u**5
-    s_ddot = (30.0 * u**2 - 60.0 * u**3 + 30.0 * u**4) / ramp
+    if ramp <= 0.0:
+        return t.copy(), np.ones_like(t), np.zeros_like(t)
+    u = np.clip(t / ramp, 0.0, 1.0)
+    on_ramp = t < ramp
+    s = np.where(on_ramp, ramp * (2.5 * u**4 - 3.0 * u**5 + u**6), t - ramp / 2.0)
+    s_dot = np.where(on_ramp, 10.0 * u**3 - 15.0 * u**4 + 6.0 * u**5, 1.0)
+    s_ddot = np.where(on_ramp, (30.0 * u**2 - 60.0 * u**3 + 30.0 * u**4) / ramp, 0.0)
     return s, s_dot, s_ddot
 
 
@@ -73,16 +72,28 @@ class EllipsePath:
             if len(value) != 3 or not all(math.isfinite(v) for v in value):
                 raise InvalidParameterError(f"EllipsePath.{name} must be 3 finite numbers, got {value!r}")
 
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        s, s_dot, s_ddot = _smooth_time(t, self.ramp_s)
+    def sample(self, times: np.ndarray) -> np.ndarray:
+        """The path at many times at once: n x 9 rows ``[p, p_dot, p_ddot]`` [m, m/s, m/s^2]."""
+        t = np.asarray(times, dtype=float)
+        s, s_dot, s_ddot = _smooth_time(np.maximum(t, 0.0), self.ramp_s)
         w = 2.0 * math.pi / self.period_s
         th, th_dot, th_ddot = w * s, w * s_dot, w * s_ddot
         ax, ay, az = self.amplitude_m
-        s1, c1, s2, c2 = math.sin(th), math.cos(th), math.sin(2 * th), math.cos(2 * th)
-        p = np.array(self.center_m) + np.array([ax * c2 * s1, ay * s2, az * c2])
-        dp = np.array([ax * (c1 * c2 - 2.0 * s1 * s2), 2.0 * ay * c2, -2.0 * az * s2])  # d p / d theta
-        ddp = np.array([ax * (-5.0 * s1 * c2 - 4.0 * c1 * s2), -4.0 * ay * s2, -4.0 * az * c2])
-        return p, dp * th_dot, ddp * th_dot**2 + dp * th_ddot
+        s1, c1, s2, c2 = np.sin(th), np.cos(th), np.sin(2 * th), np.cos(2 * th)
+        out = np.empty((t.size, 9))
+        out[:, 0] = self.center_m[0] + ax * c2 * s1
+        out[:, 1] = self.center_m[1] + ay * s2
+        out[:, 2] = self.center_m[2] + az * c2
+        dp = (ax * (c1 * c2 - 2.0 * s1 * s2), 2.0 * ay * c2, -2.0 * az * s2)  # d p / d theta
+        ddp = (ax * (-5.0 * s1 * c2 - 4.0 * c1 * s2), -4.0 * ay * s2, -4.0 * az * c2)
+        for i in range(3):
+            out[:, 3 + i] = dp[i] * th_dot
+            out[:, 6 + i] = ddp[i] * th_dot**2 + dp[i] * th_ddot
+        return out
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        row = self.sample(np.array([t]))[0]
+        return row[0:3], row[3:6], row[6:9]
 
 
 @dataclass(frozen=True)
@@ -91,8 +102,21 @@ class HoldPath:
 
     point_m: tuple[float, float, float] = (0.0, 0.5, 0.9)
 
+    def sample(self, times: np.ndarray) -> np.ndarray:
+        out = np.zeros((np.asarray(times).size, 9))
+        out[:, :3] = self.point_m
+        return out
+
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.array(self.point_m, dtype=float), np.zeros(3), np.zeros(3)
+
+
+def sample_path(path: CartesianPath, times: np.ndarray) -> np.ndarray:
+    """``path`` at many times, n x 9 rows ``[p, p_dot, p_ddot]``: its own ``sample`` if it has one."""
+    sample = getattr(path, "sample", None)
+    if sample is not None:
+        return np.asarray(sample(times), dtype=float)
+    return np.array([np.concatenate([np.asarray(v, dtype=float) for v in path(float(t))]) for t in times])
 
 
 def ik_elbow(model: AnalyticModel, p: np.ndarray, shoulder: float, elbow: float) -> np.ndarray | None:

@@ -178,6 +178,8 @@ def test_ee_kinematics_match_mujoco(setup) -> None:
             [(model.ee_position(q + eps * e) - model.ee_position(q - eps * e)) / (2 * eps) for e in np.eye(3)]
         )
         np.testing.assert_allclose(jac, fd, atol=1e-8)
+        np.testing.assert_allclose(model.ee_jacobians(np.stack([q, -q]))[0], jac, atol=1e-14)
+        np.testing.assert_allclose(model.ee_jacobians(np.stack([q, -q]))[1], model.ee_jacobian(-q), atol=1e-14)
         jac_dot_fd = (model.ee_jacobian(q + eps * qd) - model.ee_jacobian(q - eps * qd)) / (2 * eps)
         np.testing.assert_allclose(model.ee_jacobian_dot(q, qd), jac_dot_fd, atol=1e-7)
 

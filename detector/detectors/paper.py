@@ -67,6 +67,7 @@ class PaperAdaptiveResidual(Detector):
         self._x = model.parameters()
         self._r_hat = np.zeros(model.n)
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._adapted = False
 
     @property
     def parameters(self) -> np.ndarray:
@@ -74,7 +75,7 @@ class PaperAdaptiveResidual(Detector):
 
     @property
     def adapting(self) -> bool:
-        return self._previous is not None
+        return self._adapted
 
     def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         if self._previous is not None:
@@ -86,6 +87,7 @@ class PaperAdaptiveResidual(Detector):
                 y.T @ self._r_hat / self.config.lambda1 + y.T @ r_dot / self.config.lambda2
             )
             self._r_hat = self._r_hat + self.dt_s * r_dot
+            self._adapted = True
             self._check()
         self._previous = (q.copy(), qd.copy(), tau.copy())
         self._advance()

@@ -1,0 +1,184 @@
+"""The benchmark behind ``collision-testbed bench``: our step loop measured against MuJoCo itself.
+
+Every figure is measured in the same process and run, and each is the median of several repetitions;
+the first, compiling run is reported apart. What is timed:
+
+(a) ``mujoco_only_s``: 40 000 ``mj_step`` calls from Python on the same model with a constant control;
+(b) ``episode_s``: the full paper episode (40 s at 1 kHz, all three detectors, in-memory logging, metrics),
+    through :func:`detector.run_episode` with the compiled engine;
+(c) ``ratio`` = (b) / (a);
+(d) ``detector_update_us`` and ``controller_us``: the median cost of one update, replaying the sensed
+    samples of that episode through each detector's compiled kernels alone (each including the kinematics
+    and regressors it needs), and through the controller (kinematics + eq. 4.1), plus the desired-motion
+    kernel (IK and inverse differential kinematics) as ``trajectory_us``;
+(e) ``rerun_write_s`` and ``figures_s``: writing the Rerun recording and the figures of that episode;
+(f) ``sweep_episodes_per_min``: episodes per minute of a small sweep on 1 and on all local workers.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+
+import mujoco
+import numba
+import numpy as np
+
+from detector import kernels
+from detector.arm import ArmParams
+from detector.detectors import AdaptiveConfig, PaperConfig
+from detector.dynamics import AnalyticModel
+from detector.episode import DetectorSpec, EpisodeResult
+from detector.simulator import load_model
+
+__all__ = ["mujoco_only", "replay_costs", "median_time", "PAPER_DETECTORS"]
+
+PAPER_DETECTORS = (DetectorSpec("momentum"), DetectorSpec("paper"), DetectorSpec("adaptive"))
+"""The three detectors at their defaults, as in the paper episode of the benchmark."""
+
+
+def median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[float]]:
+    """Median wall time of ``fn()`` over ``repeats`` calls [s], and all of them."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), times
+
+
+def mujoco_only(steps: int = 40_000) -> float:
+    """Wall time [s] of ``steps`` plain ``mj_step`` calls from Python, constant control, the paper's arm."""
+    model = load_model(ArmParams())
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    data.ctrl[:] = (0.5, -1.0, 0.25)
+    step = mujoco.mj_step
+    start = time.perf_counter()
+    for _ in range(steps):
+        step(model, data)
+    return time.perf_counter() - start
+
+
+TRAJECTORY, CONTROLLER, MOMENTUM, PAPER, ADAPTIVE = range(5)
+
+
+@numba.njit(cache=True)
+def _replay(kind, q, qd, tau, rows, q0, kin, pi, cols, x0, cfg, thr, dt):
+    """Feed every sample through one component; returns a checksum, so that nothing is optimized away.
+
+    ``rows``: the path samples (p, p_dot, p_ddot) for TRAJECTORY, else the desired (q, qd, qdd) of the
+    episode (the controller's commanded acceleration is its qdd part).
+    """
+    off_pos, off_rot, gvec, ee_off, dh_ik, branch = kin
+    n, c = q.shape[0], cols.shape[0]
+    rot, org = np.zeros((3, 3, 3)), np.zeros((3, 3))
+    chain, chain_prev = np.zeros((3, kernels.CHAIN_ROWS, 6)), np.zeros((3, kernels.CHAIN_ROWS, 6))
+    y_p, y_b, y_pp, y_bp, y_id = (
+        np.zeros((3, 33)),
+        np.zeros((3, 33)),
+        np.zeros((3, 33)),
+        np.zeros((3, 33)),
+        np.zeros((3, 33)),
+    )
+    jac, jac_dot, pe, work, gram = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3), np.zeros((6, 3)), np.zeros((3, 3))
+    out9, v = np.zeros(9), np.zeros((3, 3))
+    p0, integral, r_hat = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
+    x, xs0 = x0.copy().reshape(1, c), x0.copy().reshape(1, c)
+    phi, z, timers = np.zeros((1, 3, c)), np.zeros((1, 3)), np.array([[-np.inf, np.nan]])
+    q_prev = q0.copy()
+    total = 0.0
+    for i in range(n):
+        if kind == TRAJECTORY:
+            kernels.desired_kernel(
+                dh_ik, off_pos, off_rot, ee_off, branch, 1e-3, rows, i, q_prev, out9, rot, org, jac, jac_dot, pe, work
+            )
+            total += out9[0]
+            continue
+        kernels.chain_kernel(off_pos, off_rot, gvec, q[i], qd[i], rot, org, chain)
+        if kind == CONTROLLER:
+            kernels.rnea_kernel(chain, pi, 0, qd[i], rows[i, 6:9], v[0])
+        elif kind == MOMENTUM:
+            kernels.momentum_update(cfg, pi, 0, dt, chain, qd[i], tau[i], i == 0, p0, integral, v[0], v[1], v[2])
+        elif kind == PAPER:
+            if i > 0:
+                for j in range(3):
+                    v[1, j] = (qd[i, j] - qd[i - 1, j]) / dt
+                kernels.id_regressor_kernel(chain_prev, qd[i - 1], v[1], y_id)
+                kernels.paper_update(cfg, 0, dt, y_id, cols, tau[i - 1], x, r_hat, v[0])
+            chain_prev[:, :, :] = chain
+        else:
+            kernels.momentum_regressor_kernel(chain, y_p)
+            kernels.beta_regressor_kernel(chain, qd[i], y_b)
+            if i > 0:
+                kernels.adaptive_update(
+                    cfg, thr, 0, dt, (i + 1) * dt, y_p, y_pp, y_bp, tau[i - 1], cols, x, xs0, phi, z, timers, v[0], gram
+                )
+            y_pp[:, :] = y_p
+            y_bp[:, :] = y_b
+        total += v[0, 0]
+    return total
+
+
+def replay_costs(result: EpisodeResult, repeats: int = 5) -> dict[str, float]:
+    """Median cost [us per sample] of each component alone, replaying ``result``'s sensed samples.
+
+    Returns ``{"trajectory", "controller", "momentum", "paper", "adaptive"}``; each detector's figure
+    includes the kinematics and regressors it needs by itself (in an episode the detectors share them).
+    """
+    from detector.fast_episode import _kinematics
+    from detector.trajectory import sample_path
+
+    model = AnalyticModel(result.config.controller_arm)
+    off_pos, off_rot, gvec, ee_off, dh_ik = _kinematics(model)
+    kin = (off_pos, off_rot, gvec, ee_off, dh_ik, np.array([1.0, 1.0]))
+    q, qd, tau = result.q_sensed, result.qd_sensed, result.tau
+    path_rows = sample_path(result.config.path, result.t)
+    desired = np.column_stack([result.q_des, result.qd_des, result.qdd_des])
+    q0 = np.array(result.config.arm.q_home)
+    pi = model.standard_parameters()[None, :]
+    cols = np.array(model.base.columns, dtype=np.int64)
+    x0 = model.parameters()
+    dt = float(result.t[1] - result.t[0])
+    thr = np.array([[2.0, 2.0, 2.0]])
+    pap, ad = PaperConfig(), AdaptiveConfig()
+    configs = {
+        TRAJECTORY: np.zeros((1, 3)),
+        CONTROLLER: np.zeros((1, 3)),
+        MOMENTUM: np.array([[50.0, 50.0, 50.0]]),
+        PAPER: np.array([[*pap.k, pap.lambda1, pap.lambda2, pap.divergence_limit]]),
+        ADAPTIVE: np.array(
+            [
+                [
+                    *ad.k,
+                    ad.gamma,
+                    ad.lambda0,
+                    ad.gate_ratio,
+                    ad.holdoff_s,
+                    ad.rearm_after_s,
+                    ad.warmup_s,
+                    ad.leakage,
+                    ad.divergence_limit,
+                ]
+            ]
+        ),
+    }
+    names = {
+        TRAJECTORY: "trajectory",
+        CONTROLLER: "controller",
+        MOMENTUM: "momentum",
+        PAPER: "paper",
+        ADAPTIVE: "adaptive",
+    }
+    out = {}
+    for kind, name in names.items():
+        rows = path_rows if kind == TRAJECTORY else desired
+        cfg = configs[kind]
+
+        def once(kind: int = kind, rows: np.ndarray = rows, cfg: np.ndarray = cfg) -> float:
+            return _replay(kind, q, qd, tau, rows, q0, kin, pi, cols, x0, cfg, thr, dt)
+
+        once()  # compile or load, outside the timing
+        out[name] = median_time(once, repeats)[0] / len(q) * 1e6
+    return out

@@ -1,0 +1,130 @@
+"""The compiled step loop against the plain numpy reference, kernel by kernel and over a full episode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from detector import AnalyticModel, ArmParams, DivergenceError, InvalidParameterError, TrajectoryError, kernels
+from detector._numba_cache import REGISTERED, SOURCES, _PackageCacheLocator
+from detector.detectors import AdaptiveConfig, PaperConfig
+from detector.episode import DetectorSpec, EpisodeConfig, run_episode
+from detector.fast_episode import _kinematics
+from detector.reference import random_states
+from detector.sensors import SensorConfig
+from detector.trajectory import EllipsePath
+
+WRONG = ArmParams(mass_scale=(1.3,) * 3, com_scale=(1.3,) * 3, inertia_scale=(1.3,) * 3)
+
+
+def test_kernels_match_the_reference_model(arm: ArmParams) -> None:
+    model = AnalyticModel(arm)
+    off_pos, off_rot, gvec, ee_off, _ = _kinematics(model)
+    pi = model.standard_parameters()[None, :]
+    rot, org, chain = np.zeros((3, 3, 3)), np.zeros((3, 3)), np.zeros((3, kernels.CHAIN_ROWS, 6))
+    y, tau, p, beta = np.zeros((3, 33)), np.zeros(3), np.zeros(3), np.zeros(3)
+    pe, jac, jac_dot, work = np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((6, 3))
+    for q, qd, qdd in random_states(15, seed=21):
+        kernels.chain_kernel(off_pos, off_rot, gvec, q, qd, rot, org, chain)
+        kernels.momentum_regressor_kernel(chain, y)
+        np.testing.assert_allclose(y, model.standard_momentum_regressor(q, qd), atol=1e-12)
+        kernels.beta_regressor_kernel(chain, qd, y)
+        np.testing.assert_allclose(y, model.standard_beta_regressor(q, qd), atol=1e-12)
+        kernels.id_regressor_kernel(chain, qd, qdd, y)
+        np.testing.assert_allclose(y, model.standard_regressor(q, qd, qdd), atol=1e-12)
+        kernels.rnea_kernel(chain, pi, 0, qd, qdd, tau)
+        np.testing.assert_allclose(tau, model.inverse_dynamics(q, qd, qdd), atol=1e-12)
+        kernels.momentum_beta_kernel(chain, pi, 0, qd, p, beta)
+        np.testing.assert_allclose(p, model.momentum(q, qd), atol=1e-12)
+        np.testing.assert_allclose(beta, model.beta(q, qd), atol=1e-12)
+        kernels.ee_kernel(off_pos, off_rot, ee_off, q, qd, rot, org, pe, jac, jac_dot, work)
+        np.testing.assert_allclose(pe, model.ee_position(q), atol=1e-14)
+        np.testing.assert_allclose(jac, model.ee_jacobian(q), atol=1e-14)
+        np.testing.assert_allclose(jac_dot, model.ee_jacobian_dot(q, qd), atol=1e-13)
+
+
+@pytest.fixture(scope="module")
+def both_engines():
+    """The paper episode with every kind of detector, a wrong model, sensor noise and latency.
+
+    Not quantization: a round-off difference of 1e-16 can flip an encoder count, which the closed loop then
+    carries on (see test_quantized_sensing_agrees_to_one_count).
+    """
+    cfg = EpisodeConfig(sensors=SensorConfig(position_noise_std=2e-5, velocity_noise_std=2e-4, latency_steps=1), seed=5)
+    specs = [
+        DetectorSpec("momentum", arm=WRONG),
+        DetectorSpec("paper"),
+        DetectorSpec("adaptive", arm=WRONG),
+        DetectorSpec("adaptive", AdaptiveConfig(gate_ratio=1e9), arm=WRONG, name="ungated"),
+    ]
+    return run_episode(cfg, specs, engine="compiled"), run_episode(cfg, specs, engine="reference")
+
+
+def test_compiled_and_reference_agree_over_a_full_episode(both_engines) -> None:
+    fast, ref = both_engines
+    for name in ("q", "qd", "q_sensed", "qd_sensed", "q_des", "qd_des", "qdd_des", "tau", "tau_ext", "ee", "ee_des"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), atol=1e-12, rtol=0, err_msg=name)
+    np.testing.assert_array_equal(fast.force, ref.force)
+    for name, trace in ref.detectors.items():
+        other = fast.detectors[name]
+        np.testing.assert_allclose(other.residual, trace.residual, atol=1e-12, rtol=0, err_msg=name)
+        np.testing.assert_array_equal(other.adapting, trace.adapting, err_msg=name)
+        if trace.parameters is not None:
+            np.testing.assert_allclose(other.parameters, trace.parameters, atol=1e-12, rtol=0, err_msg=name)
+        assert other.metrics.false_alarms == trace.metrics.false_alarms
+        assert [p.delay_ms for p in other.metrics.pushes] == [p.delay_ms for p in trace.metrics.pushes]
+
+
+def test_quantized_sensing_agrees_to_one_count() -> None:
+    counts = 2**16
+    cfg = EpisodeConfig(duration_s=3.0, sensors=SensorConfig(encoder_counts_per_rev=counts))
+    fast = run_episode(cfg, [DetectorSpec("momentum")], engine="compiled")
+    ref = run_episode(cfg, [DetectorSpec("momentum")], engine="reference")
+    quantum = 2 * np.pi / counts
+    np.testing.assert_allclose(fast.q_sensed / quantum, np.round(fast.q_sensed / quantum), atol=1e-6)
+    assert np.abs(fast.q_sensed - ref.q_sensed).max() <= quantum * (1 + 1e-9)
+
+
+def test_compiled_is_deterministic_to_the_bit() -> None:
+    cfg = EpisodeConfig(duration_s=5.0, sensors=SensorConfig(velocity_noise_std=1e-3), seed=9)
+    specs = [DetectorSpec("momentum"), DetectorSpec("paper"), DetectorSpec("adaptive")]
+    a, b = run_episode(cfg, specs, engine="compiled"), run_episode(cfg, specs, engine="compiled")
+    np.testing.assert_array_equal(a.q, b.q)
+    for name in a.detectors:
+        np.testing.assert_array_equal(a.detectors[name].residual, b.detectors[name].residual)
+
+
+def test_compiled_errors_match_the_reference() -> None:
+    with pytest.raises(DivergenceError, match=r"paper's adaptive residual diverged at t = \d+\.\d{3} s"):
+        run_episode(EpisodeConfig(duration_s=1.0), [DetectorSpec("paper", PaperConfig(k=20.0))], engine="compiled")
+    far = EpisodeConfig(duration_s=10.0, path=EllipsePath(amplitude_m=(1.5, 0.2, 0.2)))
+    for engine in ("compiled", "reference"):
+        # At the edge of the workspace either check may fire first (round-off); time and point agree.
+        with pytest.raises(TrajectoryError, match=r"p\(3\.760 s\) = .* is (out of the arm's reach|singular)"):
+            run_episode(far, [DetectorSpec("momentum")], engine=engine)
+
+
+def test_engine_choice() -> None:
+    other_geometry = ArmParams(dh_a=(0.0, 0.55, 0.4))
+    cfg = EpisodeConfig(duration_s=0.2)
+    with pytest.raises(InvalidParameterError, match="one kinematic model"):
+        run_episode(cfg, [DetectorSpec("momentum", arm=other_geometry)], engine="compiled")
+    # auto falls back to the reference loop, which handles any detector model.
+    res = run_episode(cfg, [DetectorSpec("momentum", arm=other_geometry)])
+    assert np.all(np.isfinite(res.detectors["momentum"].residual))
+    with pytest.raises(InvalidParameterError, match="engine must be one of auto, compiled, reference"):
+        run_episode(cfg, [], engine="fast")
+
+
+def test_cache_is_invalidated_by_any_compiled_source(tmp_path, monkeypatch) -> None:
+    """numba stamps a function with its own file's hash; ours hashes all of SOURCES."""
+    assert REGISTERED
+    files = [tmp_path / "a.py", tmp_path / "b.py"]
+    for f in files:
+        f.write_text("x = 1\n")
+    monkeypatch.setattr("detector._numba_cache.SOURCES", tuple(files))
+    locator = _PackageCacheLocator.__new__(_PackageCacheLocator)
+    before = locator.get_source_stamp()
+    files[1].write_text("x = 2\n")
+    assert locator.get_source_stamp() != before
+    assert len(SOURCES) == 3
