@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/collision-testbed check
+	$(BIN)/collision-testbed run
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

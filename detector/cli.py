@@ -1,18 +1,280 @@
-"""The ``collision-testbed`` command line."""
+"""The ``collision-testbed`` command line: run, calibrate, scenarios, sweep, bench, check, params."""
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
+import time
+import tomllib
 from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
 from detector.arm import ArmParams
 from detector.dynamics import AnalyticModel
-from detector.exceptions import TestbedError
+from detector.episode import ENGINES
+from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
+from detector.pushes import Push
+from detector.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, load_scenario, with_model_error
+from detector.thresholds import calibrate_thresholds
 
-__all__ = ["main"]
+__all__ = ["main", "Progress"]
+
+
+class Progress:
+    """A one-line progress bar on a terminal; silent when stderr is not a terminal."""
+
+    def __init__(self, label: str, enabled: bool | None = None) -> None:
+        self.label = label
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.start = time.perf_counter()
+        self._last = -1.0
+
+    def __call__(self, fraction: float) -> None:
+        if not self.enabled or (fraction < 1.0 and fraction - self._last < 0.01):
+            return
+        self._last = fraction
+        width = 30
+        filled = round(width * fraction)
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / fraction * (1 - fraction) if fraction > 0 else float("nan")
+        sys.stderr.write(
+            f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {fraction:4.0%} "
+            f"{elapsed:5.1f} s, {eta:4.1f} s left "
+        )
+        if fraction >= 1.0:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _compile_notice(engine: str) -> None:
+    from detector import fast_episode
+
+    if engine != "reference" and not fast_episode.is_compiled():
+        print("compiling the step loop (first run after installation, about 10 s; later runs start at once)...",
+              file=sys.stderr)  # fmt: skip
+
+
+# ---------------------------------------------------------------- scenario selection and overrides
+def _scenario(args: argparse.Namespace) -> Scenario:
+    if args.config is not None:
+        if args.scenario is not None:
+            raise ConfigError("give a scenario name or --config FILE, not both")
+        return load_scenario(args.config)
+    name = args.scenario or DEFAULT_SCENARIO
+    scenarios = builtin_scenarios()
+    if name not in scenarios:
+        if Path(name).suffix == ".toml" or Path(name).is_file():
+            return load_scenario(name)
+        raise ConfigError(
+            f"unknown scenario {name!r}; `collision-testbed scenarios` lists them: {', '.join(scenarios)}"
+        )
+    return scenarios[name]
+
+
+def _parse_push(text: str) -> Push:
+    parts = text.split(",")
+    if len(parts) != 5:
+        raise ConfigError(f"--push needs ONSET,DURATION,FX,FY,FZ (5 numbers), got {text!r}")
+    try:
+        onset, duration, fx, fy, fz = (float(p) for p in parts)
+    except ValueError as exc:
+        raise ConfigError(f"--push needs 5 numbers, got {text!r}") from exc
+    try:
+        return Push(onset, duration, (fx, fy, fz))
+    except InvalidParameterError as exc:
+        raise ConfigError(f"--push {text}: {exc}") from exc
+
+
+def _per_detector(text: str, names: list[str], flag: str) -> tuple[dict[str, float], set[str]]:
+    """``--k 20`` (every detector) or ``--k paper=0.5,adaptive=20``: values, and the names given explicitly."""
+    out: dict[str, float] = {}
+    explicit: set[str] = set()
+    for item in text.split(","):
+        if "=" in item:
+            name, value = item.split("=", 1)
+            if name not in names:
+                raise ConfigError(f"{flag}: no detector {name!r} in this run (detectors: {', '.join(names)})")
+            targets = [name]
+            explicit.add(name)
+        else:
+            value, targets = item, names
+        try:
+            number = float(value)
+        except ValueError as exc:
+            raise ConfigError(f"{flag} needs a number or NAME=NUMBER, got {item!r}") from exc
+        if not math.isfinite(number):
+            raise ConfigError(f"{flag} must be finite, got {item!r}")
+        out.update(dict.fromkeys(targets, number))
+    return out, explicit
+
+
+def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, float, float]]:
+    path = Path(text)
+    if path.suffix == ".toml" or path.is_file():
+        try:
+            data = tomllib.loads(path.read_text())
+        except OSError as exc:
+            raise ConfigError(f"cannot read thresholds file {text!r}: {exc.strerror}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{text}: not valid TOML: {exc}") from exc
+        table = data.get("thresholds")
+        if not isinstance(table, dict) or set(data) - {"thresholds"}:
+            raise ConfigError(f"{text}: expected a single [thresholds] table (as `calibrate` writes)")
+        out = {}
+        for name, value in table.items():
+            if name not in names:
+                raise ConfigError(f"{text}: key 'thresholds.{name}': no such detector in this run")
+            if not isinstance(value, list) or len(value) != 3 or not all(isinstance(v, int | float) for v in value):
+                raise ConfigError(f"{text}: key 'thresholds.{name}': must be a list of 3 numbers, got {value!r}")
+            out[name] = tuple(float(v) for v in value)
+        return out
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError as exc:
+        raise ConfigError(f"--thresholds needs a file, one number or three, got {text!r}") from exc
+    if len(values) not in (1, 3):
+        raise ConfigError(f"--thresholds needs a file, one number or three, got {text!r}")
+    values3 = tuple(values * 3 if len(values) == 1 else values)
+    return dict.fromkeys(names, values3)
+
+
+def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
+    episode = scenario.episode
+    detectors = list(scenario.detectors)
+    if args.detectors is not None:
+        wanted = [d.strip() for d in args.detectors.split(",") if d.strip()]
+        available = [d.name for d in detectors]
+        unknown = [d for d in wanted if d not in available]
+        if unknown or not wanted:
+            raise ConfigError(
+                f"--detectors: unknown detector {unknown[0] if unknown else args.detectors!r}; "
+                f"this scenario has {', '.join(available)}"
+            )
+        detectors = [d for d in detectors if d.name in wanted]
+    names = [d.name for d in detectors]
+    try:
+        if args.no_push and args.push:
+            raise ConfigError("--push and --no-push exclude each other")
+        if args.no_push:
+            episode = replace(episode, pushes=())
+        elif args.push:
+            episode = replace(episode, pushes=tuple(_parse_push(p) for p in args.push))
+        if args.duration is not None:
+            episode = replace(episode, duration_s=args.duration)
+        if args.seed is not None:
+            episode = replace(episode, seed=args.seed)
+        sensors = episode.sensors
+        for flag, field_name in (
+            ("noise_position", "position_noise_std"),
+            ("noise_velocity", "velocity_noise_std"),
+            ("noise_torque", "torque_noise_std"),
+            ("encoder_counts", "encoder_counts_per_rev"),
+            ("latency_steps", "latency_steps"),
+        ):
+            value = getattr(args, flag)
+            if value is not None:
+                sensors = replace(sensors, **{field_name: value})
+        episode = replace(episode, sensors=sensors)
+        if args.model_error is not None:
+            detectors = [replace(d, arm=with_model_error(episode.arm, args.model_error)) for d in detectors]
+        flags = {"k": "k", "lambda1": "lambda1", "lambda2": "lambda2", "gamma": "gamma", "gate_ratio": "eta"}
+        gains = {
+            field_name: _per_detector(getattr(args, flag), names, f"--{flag}")
+            for field_name, flag in flags.items()
+            if getattr(args, flag)
+        }
+        thresholds = _read_thresholds(args.thresholds, names) if args.thresholds else {}
+        updated = []
+        for d in detectors:
+            config = d.config
+            for field_name, (per, explicit) in gains.items():
+                if d.name not in per:
+                    continue
+                if not hasattr(config, field_name):
+                    if d.name in explicit:
+                        raise ConfigError(f"detector {d.name!r} ({d.kind}) has no setting {field_name!r}")
+                    continue  # a gain given for every detector applies where it exists
+                config = replace(config, **{field_name: per[d.name]})
+            updated.append(replace(d, config=config, thresholds=thresholds.get(d.name, d.thresholds)))
+        detectors = updated
+    except InvalidParameterError as exc:
+        raise ConfigError(str(exc)) from exc
+    return replace(scenario, episode=episode, detectors=tuple(detectors))
+
+
+# ---------------------------------------------------------------- commands
+def _cmd_run(args: argparse.Namespace) -> int:
+    from detector.runner import run_scenario
+    from detector.summary import push_table
+
+    scenario = _apply_overrides(_scenario(args), args)
+    out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
+    _compile_notice(args.engine)
+    progress = Progress(f"{scenario.name}")
+    output = run_scenario(
+        scenario,
+        out_dir,
+        record=not args.no_recording,
+        figures=not args.no_figures,
+        spawn=args.spawn,
+        engine=args.engine,
+        progress=progress,
+    )
+    s = output.summary
+    print(f"{scenario.name}: {scenario.episode.duration_s:g} s simulated in {s['wall_time_s']:.2f} s ({s['engine']})")
+    print(push_table(s))
+    print(f"wrote {out_dir}/ (summary.json, timeseries.npz"
+          f"{', recording.rrd' if not (args.no_recording or args.spawn) else ''}"
+          f"{', figures/' if not args.no_figures else ''})")  # fmt: skip
+    return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from detector.episode import run_episode
+
+    scenario = _apply_overrides(_scenario(args), args)
+    episode = replace(scenario.episode, pushes=())
+    _compile_notice(args.engine)
+    result = run_episode(
+        episode, scenario.detectors, progress=Progress(f"calibrate {scenario.name}"), engine=args.engine
+    )
+    out = Path(args.out) if args.out else Path("runs") / scenario.name / "thresholds.toml"
+    lines = [
+        f"# collision-testbed calibrate: scenario {scenario.name!r} without pushes, {episode.duration_s:g} s;",
+        f"# T = 2 m_r + {args.margin:g} * 2 m_r (paper section 5), m_r the largest |r| of each joint.",
+        "[thresholds]",
+    ]
+    for name, trace in result.detectors.items():
+        m_r = np.max(np.abs(trace.residual), axis=0)
+        try:
+            thr = calibrate_thresholds(m_r, args.margin)
+        except InvalidParameterError as exc:
+            raise ConfigError(f"cannot calibrate detector {name!r}: {exc}") from exc
+        lines.append(f"{name} = [{', '.join(f'{v:.6g}' for v in thr)}]")
+        m_r_text, thr_text = (", ".join(f"{v:.4g}" for v in values) for values in (m_r, thr))
+        print(f"{name:<10} m_r = [{m_r_text}] N m  ->  T = [{thr_text}]")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+        tmp.write_text("\n".join(lines) + "\n")
+        os.replace(tmp, out)
+    except OSError as exc:
+        raise TestbedError(f"cannot write the thresholds file {str(out)!r}: {exc.strerror}") from exc
+    print(f"wrote {out} (use it with: collision-testbed run {scenario.name} --thresholds {out})")
+    return 0
+
+
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    scenarios = builtin_scenarios()
+    width = max(len(n) for n in scenarios)
+    for name, scenario in scenarios.items():
+        print(f"{name:<{width}}  {scenario.description}")
+    return 0
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -53,12 +315,76 @@ def _cmd_params(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- parser
+def _add_scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "scenario", nargs="?", help=f"a built-in scenario name or a .toml file (default: {DEFAULT_SCENARIO})"
+    )
+    p.add_argument("--config", metavar="FILE.toml", help="a scenario file instead of a built-in name")
+    p.add_argument("--detectors", metavar="NAMES", help="comma list of the scenario's detectors to run "
+                   "(momentum, paper, adaptive; default: all of the scenario's)")  # fmt: skip
+    p.add_argument("--push", action="append", metavar="ONSET,DURATION,FX,FY,FZ",
+                   help="a push at the end-effector: onset [s], duration [s], force [N] in world axes; "
+                   "repeatable; replaces the scenario's pushes")  # fmt: skip
+    p.add_argument("--no-push", action="store_true", help="no pushes at all")
+    p.add_argument("--duration", type=float, metavar="S", help="simulated time [s] (default: the scenario's, 40)")
+    p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise (default: the scenario's, 0)")
+    p.add_argument("--model-error", type=float, metavar="E",
+                   help="error of every detector's model as a fraction: 0.3 scales each link's mass, centre-of-"
+                   "mass offset and inertia by 1.3 (default: the scenario's, 0)")  # fmt: skip
+    p.add_argument("--k", metavar="K", help="residual gain k [1/s] for every detector, or NAME=K,... "
+                   "(defaults: paper 0.2, momentum and adaptive 50)")  # fmt: skip
+    p.add_argument("--lambda1", metavar="L", help="the paper's lambda1 (eq. 3.9; default 1.5), or NAME=L")
+    p.add_argument("--lambda2", metavar="L", help="the paper's lambda2 (eq. 3.9; default 1.1), or NAME=L")
+    p.add_argument("--gamma", metavar="G", help="adaptation rate of the adaptive residual [1/s] (default 30)")
+    p.add_argument("--eta", metavar="ETA", help="gate ratio of the adaptive residual: no adaptation while "
+                   "|r| > eta T (default 0.5)")  # fmt: skip
+    p.add_argument(
+        "--thresholds",
+        metavar="FILE|T|T1,T2,T3",
+        help="thresholds [N m]: a file from `calibrate`, or numbers for every detector (default 2)",
+    )
+    p.add_argument("--noise-position", type=float, metavar="STD", help="joint position noise std [rad] (default 0)")
+    p.add_argument("--noise-velocity", type=float, metavar="STD", help="joint velocity noise std [rad/s] (default 0)")
+    p.add_argument("--noise-torque", type=float, metavar="STD", help="torque reading noise std [N m] (default 0)")
+    p.add_argument("--encoder-counts", type=int, metavar="N", help="quantize positions to N counts/rev (default off)")
+    p.add_argument("--latency-steps", type=int, metavar="N", help="sensor latency in 1 ms steps (default 0)")
+    p.add_argument("--engine", choices=ENGINES, default="auto",
+                   help="step loop: compiled (numba), reference (numpy) or auto (default: auto)")  # fmt: skip
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="collision-testbed",
         description="MuJoCo testbed for model-based collision detection with an adaptive momentum residual.",
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    run = sub.add_parser("run", help="run one episode and write summary, recording and figures",
+                         description="Run one episode with all chosen detectors side by side. Writes summary.json, "
+                         "recording.rrd (open with `rerun recording.rrd`), timeseries.npz and figures/ into "
+                         "--out (default runs/SCENARIO/).")  # fmt: skip
+    _add_scenario_args(run)
+    run.add_argument("--out", metavar="DIR", help="output directory (default: runs/<scenario>/)")
+    run.add_argument("--no-recording", action="store_true", help="skip the Rerun recording")
+    run.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
+    run.add_argument("--spawn", action="store_true", help="stream to a Rerun viewer instead of recording.rrd")
+    run.set_defaults(func=_cmd_run)
+
+    cal = sub.add_parser(
+        "calibrate",
+        help="contact-free run and the paper's threshold formula",
+        description="Run the scenario without pushes and write T = 2 m_r + margin * 2 m_r "
+        "per detector and joint (paper section 5) to a TOML file for `run --thresholds FILE`.",
+    )
+    _add_scenario_args(cal)
+    cal.add_argument("--out", metavar="FILE", help="thresholds file (default: runs/<scenario>/thresholds.toml)")
+    cal.add_argument("--margin", type=float, default=0.1, help="safety margin as a fraction of 2 m_r (default 0.1)")
+    cal.set_defaults(func=_cmd_calibrate)
+
+    scen = sub.add_parser("scenarios", help="list the built-in scenarios")
+    scen.set_defaults(func=_cmd_scenarios)
+
     check = sub.add_parser("check", help="compare the analytic model's torques with MuJoCo and Pinocchio")
     check.add_argument("--states", type=int, default=100, help="number of random states (default 100)")
     check.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -77,6 +403,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TestbedError as exc:
         print(f"collision-testbed: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("collision-testbed: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

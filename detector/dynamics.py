@@ -144,23 +144,33 @@ class AnalyticModel:
         p_e = ch.origins[-1] + ch.rotations[-1] @ self._ee_pos
         return np.column_stack([cross(ch.rotations[j][:, 2], p_e - ch.origins[j]) for j in range(self.n)])
 
-    def ee_jacobians(self, q: np.ndarray) -> np.ndarray:
-        """:meth:`ee_jacobian` at many configurations at once: q is n x 3, the result n x 3 x 3."""
+    def body_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (n x 3 x 3 x 3) and origins (n x 3 x 3) of the three body frames, q: n x 3."""
         q = np.asarray(q, dtype=float).reshape(-1, self.n)
         n = len(q)
         rot = np.broadcast_to(np.eye(3), (n, 3, 3))
         pos = np.zeros((n, 3))
-        axes, origins = [], []
+        rotations, origins = [], []
         for i in range(self.n):
             pos = pos + rot @ self._offset_pos[i]
             c, s = np.cos(q[:, i]), np.sin(q[:, i])
             rz = np.zeros((n, 3, 3))
             rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
             rot = rot @ self._offset_rot[i] @ rz
-            axes.append(rot[:, :, 2])
+            rotations.append(rot)
             origins.append(pos)
-        p_e = pos + rot @ self._ee_pos
-        return np.stack([np.cross(axes[j], p_e - origins[j]) for j in range(self.n)], axis=2)
+        return np.stack(rotations, axis=1), np.stack(origins, axis=1)
+
+    def ee_positions(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`ee_position` at many configurations at once: q is n x 3, the result n x 3 [m]."""
+        rot, org = self.body_poses(q)
+        return org[:, -1] + rot[:, -1] @ self._ee_pos
+
+    def ee_jacobians(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`ee_jacobian` at many configurations at once: q is n x 3, the result n x 3 x 3."""
+        rot, org = self.body_poses(q)
+        p_e = org[:, -1] + rot[:, -1] @ self._ee_pos
+        return np.stack([np.cross(rot[:, j, :, 2], p_e - org[:, j]) for j in range(self.n)], axis=2)
 
     def ee_jacobian_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Time derivative of :meth:`ee_jacobian` along the motion, 3x3.

@@ -18,7 +18,7 @@ from detector.arm import N_JOINTS, ArmParams
 from detector.controller import ComputedTorqueController, ControllerGains
 from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector
 from detector.dynamics import AnalyticModel
-from detector.exceptions import InvalidParameterError
+from detector.exceptions import DivergenceError, InvalidParameterError
 from detector.fast_episode import LOG_FIELDS
 from detector.metrics import DetectorMetrics, evaluate
 from detector.pushes import PAPER_PUSHES, Push
@@ -49,6 +49,9 @@ class DetectorSpec:
         arm: the detector's nominal arm (its model may be wrong: that is the point of adaptation).
         thresholds: T_j [N m] (section 5: 2).
         name: the label in every output; the kind by default.
+        on_divergence: ``stop`` (the episode stops with :class:`DivergenceError`) or ``record`` (this
+            detector stops, its residual and X_hat are NaN from then on, and its trace and summary say when
+            and why; the others run on).
     """
 
     kind: str
@@ -56,6 +59,7 @@ class DetectorSpec:
     arm: ArmParams = field(default_factory=ArmParams)
     thresholds: tuple[float, float, float] = PAPER_THRESHOLDS
     name: str = ""
+    on_divergence: str = "stop"
 
     def __post_init__(self) -> None:
         if self.kind not in DETECTOR_KINDS:
@@ -68,6 +72,10 @@ class DetectorSpec:
                 f"detector {self.kind!r} takes a {config_cls.__name__}, got {type(self.config).__name__}"
             )
         object.__setattr__(self, "thresholds", validate_thresholds(f"DetectorSpec({self.kind})", self.thresholds))
+        if self.on_divergence not in ("stop", "record"):
+            raise InvalidParameterError(
+                f"DetectorSpec.on_divergence must be 'stop' or 'record', got {self.on_divergence!r}"
+            )
         if not self.name:
             object.__setattr__(self, "name", self.kind)
 
@@ -136,6 +144,8 @@ class DetectorTrace:
         q_sensed: M x 3, the sensed positions it saw [rad].
         metrics: detection, false alarms, envelope (:func:`detector.metrics.evaluate`).
         base_names: names of the base parameters (the columns of ``parameters``).
+        diverged_at_s: when the detector diverged (``on_divergence = "record"``), else None.
+        divergence: what diverged, else None.
     """
 
     spec: DetectorSpec
@@ -146,6 +156,8 @@ class DetectorTrace:
     q_sensed: np.ndarray
     metrics: DetectorMetrics
     base_names: tuple[str, ...]
+    diverged_at_s: float | None = None
+    divergence: str | None = None
 
 
 @dataclass
@@ -173,6 +185,7 @@ class EpisodeResult:
     detectors: dict[str, DetectorTrace]
     wall_time_s: float
     mujoco_warnings: dict[str, int]
+    engine: str = "reference"  # which step loop produced it
 
     @property
     def qdd(self) -> np.ndarray:
@@ -199,7 +212,9 @@ class _Plan:
         self.controller_model = AnalyticModel(config.controller_arm)
         self.trajectory = JointTrajectory(self.controller_model, config.path, np.array(config.arm.q_home))
         self.sensors = Sensors(config.sensors, seed=config.seed)
-        self.detector_models = [AnalyticModel(spec.arm) for spec in self.specs]
+        # Built (and so validated) once for both loops; the compiled one uses their models and settings.
+        self.detectors = [build_detector(spec, self.dt * self.decimation) for spec in self.specs]
+        self.detector_models = [d.model for d in self.detectors]
 
     @staticmethod
     def kinematic_key(arm: ArmParams) -> tuple:
@@ -260,7 +275,9 @@ def run_episode(
         raw = fast_episode.simulate(plan, progress)
     else:
         raw = _simulate_reference(plan, progress)
-    return _assemble(plan, raw, time.perf_counter() - wall_start)
+    result = _assemble(plan, raw, time.perf_counter() - wall_start)
+    result.engine = engine
+    return result
 
 
 def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
@@ -270,7 +287,7 @@ def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -
     controller = ComputedTorqueController(plan.controller_model, config.gains)
     trajectory, sensors = plan.trajectory, plan.sensors
     trajectory.check(config.duration_s)
-    dets = [build_detector(spec, dt * decimation) for spec in plan.specs]
+    dets = plan.detectors
     n = N_JOINTS
     log = {name: np.zeros((n_steps, n)) for name in LOG_FIELDS}
     n_det = (n_steps + decimation - 1) // decimation
@@ -279,6 +296,7 @@ def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -
     det_gate = [np.zeros(n_det, dtype=bool) for _ in dets]
     det_q = np.zeros((n_det, n))
     forces = plan.force_rows(0, n_steps)
+    diverged: list[tuple[float, str] | None] = [None] * len(dets)
     sim.reset(np.array(config.arm.q_home))
     report_every = max(1, n_steps // 100)
     for k in range(n_steps):
@@ -301,16 +319,34 @@ def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -
             i = k // decimation
             det_q[i] = q_s
             for j, det in enumerate(dets):
-                det_r[j][i] = det.update(q_s, qd_s, tau_s)
-                det_gate[j][i] = det.adapting
                 x = det_x[j]
+                if diverged[j] is None:
+                    try:
+                        det_r[j][i] = det.update(q_s, qd_s, tau_s)
+                    except DivergenceError as exc:
+                        if plan.specs[j].on_divergence == "stop":
+                            raise
+                        diverged[j] = (i * (dt * decimation), str(exc))
+                if diverged[j] is not None:
+                    det_r[j][i] = np.nan
+                    if x is not None:
+                        x[i] = np.nan
+                    continue
+                det_gate[j][i] = det.adapting
                 if x is not None:
                     x[i] = det.parameters
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     if progress is not None:
         progress(1.0)
-    return {"log": log, "residuals": det_r, "parameters": det_x, "adapting": det_gate, "q_sensed": det_q}
+    return {
+        "log": log,
+        "residuals": det_r,
+        "parameters": det_x,
+        "adapting": det_gate,
+        "q_sensed": det_q,
+        "diverged": diverged,
+    }
 
 
 def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
@@ -331,6 +367,8 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
             q_sensed=raw["q_sensed"],
             metrics=metrics,
             base_names=model.base.names,
+            diverged_at_s=raw["diverged"][j][0] if raw["diverged"][j] else None,
+            divergence=raw["diverged"][j][1] if raw["diverged"][j] else None,
         )
     return EpisodeResult(
         config=config,

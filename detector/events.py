@@ -55,7 +55,7 @@ def find_events(
         over = np.abs(residual) > np.asarray(thresholds)
     events = []
     for i0, i1 in _runs(np.any(over, axis=1)):
-        seg = residual[i0:i1]
+        seg = np.nan_to_num(residual[i0:i1], nan=0.0)
         peak_idx = np.argmax(np.abs(seg), axis=0)
         events.append(
             CollisionEvent(

@@ -92,8 +92,8 @@ def _run_chunk(
     scratch,  # work arrays, see the unpacking below
     prev,  # (qd, tau) of the previous detector sample
     mom,  # (k (nm,3), pi (nm,33), p0 (nm,3), integral (nm,3), output row (nm))
-    pap,  # (cfg (np,6), x (np,c), r_hat (np,3), output row (np))
-    ada,  # (cfg (na,11), thresholds (na,3), x, x0, phi (na,3,c), z (na,3), timers (na,2), output row (na))
+    pap,  # (cfg (np,6), x (np,c), r_hat (np,3), output row (np), divergence (np,3))
+    ada,  # (cfg (na,11), thresholds (na,3), x, x0, phi (na,3,c), z (na,3), timers (na,2), output row (na), div)
     cols,  # the base columns of the standard regressors
     log,  # (12, N, 3), LOG_FIELDS
     det_r,  # (n_det, M, 3)
@@ -131,8 +131,9 @@ def _run_chunk(
     ) = scratch
     qd_prev, tau_prev = prev
     mom_k, mom_pi, mom_p0, mom_int, mom_out = mom
-    pap_cfg, pap_x, pap_rhat, pap_out = pap
-    ada_cfg, ada_thr, ada_x, ada_x0, ada_phi, ada_z, ada_timers, ada_out = ada
+    # divergence rows: [record it (1) or stop (0), time it diverged (nan: not), the parameter]
+    pap_cfg, pap_x, pap_rhat, pap_out, pap_div = pap
+    ada_cfg, ada_thr, ada_x, ada_x0, ada_phi, ada_z, ada_timers, ada_out, ada_div = ada
     q_s, qd_s, tau_s, cmd, tau, r_tmp, tmp = v3[0], v3[1], v3[2], v3[3], v3[4], v3[5], v3[6]
     m_ptr, d_ptr = ptrs[0], ptrs[1]
     nbuf = lat + 1
@@ -248,11 +249,18 @@ def _run_chunk(
             kernels.id_regressor_kernel(chain_prev, qd_prev, cmd, y_id)
         for n in range(n_pap):
             o = pap_out[n]
+            if not math.isnan(pap_div[n, 1]):  # diverged earlier and recorded: silent from then on
+                _write_nan(det_r, det_x, o, n_ada + n, i, c)
+                continue
             if i > 0:
                 bad = kernels.paper_update(pap_cfg, n, dt_det, y_id, cols, tau_prev, pap_x, pap_rhat, r_tmp)
                 if bad >= 0:
-                    status[0], status[1], status[2], status[3] = PAPER_DIVERGED, k, n, bad
-                    return
+                    if pap_div[n, 0] == 0.0:
+                        status[0], status[1], status[2], status[3] = PAPER_DIVERGED, k, n, bad
+                        return
+                    pap_div[n, 1], pap_div[n, 2] = i * dt_det, bad
+                    _write_nan(det_r, det_x, o, n_ada + n, i, c)
+                    continue
                 for j in range(3):
                     det_r[o, i, j] = r_tmp[j]
                 det_gate[o, i] = 1
@@ -263,6 +271,9 @@ def _run_chunk(
             kernels.beta_regressor_kernel(chain, qd_s, y_b)
         for n in range(n_ada):
             o = ada_out[n]
+            if not math.isnan(ada_div[n, 1]):
+                _write_nan(det_r, det_x, o, n, i, c)
+                continue
             if i > 0:
                 res = kernels.adaptive_update(
                     ada_cfg,
@@ -284,8 +295,12 @@ def _run_chunk(
                     gram,
                 )
                 if res < 0:
-                    status[0], status[1], status[2], status[3] = ADAPTIVE_DIVERGED, k, n, -2 - res
-                    return
+                    if ada_div[n, 0] == 0.0:
+                        status[0], status[1], status[2], status[3] = ADAPTIVE_DIVERGED, k, n, -2 - res
+                        return
+                    ada_div[n, 1], ada_div[n, 2] = i * dt_det, -2 - res
+                    _write_nan(det_r, det_x, o, n, i, c)
+                    continue
                 for j in range(3):
                     det_r[o, i, j] = r_tmp[j]
                 det_gate[o, i] = res
@@ -306,6 +321,15 @@ def _run_chunk(
             qd_prev[j] = qd_s[j]
             tau_prev[j] = tau_s[j]
         counters[1] = i + 1
+
+
+@numba.njit(cache=True)
+def _write_nan(det_r, det_x, out_row, x_row, i, c):
+    """A diverged detector's sample: NaN residual and parameters (it is no longer running)."""
+    for j in range(3):
+        det_r[out_row, i, j] = np.nan
+    for b in range(c):
+        det_x[x_row, i, b] = np.nan
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -352,11 +376,14 @@ def _detector_arrays(plan) -> _Arrays:
         if isinstance(cfg, MomentumConfig):
             mom.append((out, np.array(cfg.k), model.standard_parameters()))
         elif isinstance(cfg, PaperConfig):
-            pap.append((out, np.array([*cfg.k, cfg.lambda1, cfg.lambda2, cfg.divergence_limit]), model.parameters()))
+            row = np.array([*cfg.k, cfg.lambda1, cfg.lambda2, cfg.divergence_limit])
+            pap.append((out, row, model.parameters(), spec.on_divergence == "record"))
         elif isinstance(cfg, AdaptiveConfig):
             row = [*cfg.k, cfg.gamma, cfg.lambda0, cfg.gate_ratio, cfg.holdoff_s, cfg.rearm_after_s, cfg.warmup_s]
             row += [cfg.leakage, cfg.divergence_limit]
-            ada.append((out, np.array(row), np.array(spec.thresholds), model.parameters()))
+            ada.append(
+                (out, np.array(row), np.array(spec.thresholds), model.parameters(), spec.on_divergence == "record")
+            )
     nm, npp, na = len(mom), len(pap), len(ada)
     mom_t = (
         np.array([m[1] for m in mom]).reshape(nm, 3),
@@ -370,6 +397,7 @@ def _detector_arrays(plan) -> _Arrays:
         np.array([p[2] for p in pap]).reshape(npp, c),
         np.zeros((npp, 3)),
         np.array([p[0] for p in pap], dtype=np.int64),
+        np.array([[float(p[3]), np.nan, -1.0] for p in pap]).reshape(npp, 3),
     )
     x0 = np.array([a[3] for a in ada]).reshape(na, c)
     ada_t = (
@@ -381,6 +409,7 @@ def _detector_arrays(plan) -> _Arrays:
         np.zeros((na, 3)),
         np.tile(np.array([-np.inf, np.nan]), (na, 1)),
         np.array([a[0] for a in ada], dtype=np.int64),
+        np.array([[float(a[4]), np.nan, -1.0] for a in ada]).reshape(na, 3),
     )
     return _Arrays(mom_t, pap_t, ada_t, cols)
 
@@ -531,16 +560,25 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
         if progress is not None:
             progress(k1 / n_steps)
     det_params = [None] * n_det
-    for n, out in enumerate(arrays.ada[7]):
-        det_params[out] = det_x[n]
-    for n, out in enumerate(arrays.pap[3]):
-        det_params[out] = det_x[n_ada + n]
+    diverged: list[tuple[float, str] | None] = [None] * n_det
+    groups = ((arrays.ada[7], arrays.ada[8], 0), (arrays.pap[3], arrays.pap[4], n_ada))  # outputs, divergence, row
+    for outs, div, offset in groups:
+        for n, out in enumerate(outs):
+            det_params[out] = det_x[offset + n]
+            if not np.isnan(div[n, 1]):
+                b, limit = int(div[n, 2]), plan.specs[out].config.divergence_limit
+                name = plan.detector_models[out].base.names[b]
+                diverged[out] = (
+                    float(div[n, 1]),
+                    f"X_hat[{b}] ({name}) left the divergence limit {limit:g} at t = {div[n, 1]:.3f} s",
+                )
     return {
         "log": {name: log[i] for i, name in enumerate(LOG_FIELDS)},
         "residuals": [det_r[i] for i in range(n_det)],
         "parameters": det_params,
         "adapting": [det_gate[i].astype(bool) for i in range(n_det)],
         "q_sensed": det_q,
+        "diverged": diverged,
     }
 
 

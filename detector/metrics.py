@@ -100,7 +100,8 @@ def evaluate(
         settle_s: margin after each push still counted as its window [s].
     """
     thr = np.asarray(thresholds)
-    magnitude = np.abs(residual)
+    # A detector that diverged (on_divergence = "record") has NaN residuals from then on: no alarms there.
+    magnitude = np.nan_to_num(np.abs(residual), nan=0.0)
     over = magnitude > thr
     alarm = np.any(over, axis=1)
     inside = push_windows(t, pushes, settle_s)
@@ -113,7 +114,7 @@ def evaluate(
         detected = idx.size > 0
         before = np.flatnonzero(t < push.onset_s - 1e-12)
         alarm_at_onset = bool(before.size and alarm[before[-1]])
-        seg = residual[window]
+        seg = np.nan_to_num(residual[window], nan=0.0)
         if seg.size:
             peak_idx = np.argmax(np.abs(seg), axis=0)
             peaks = tuple(float(seg[peak_idx[j], j]) for j in range(3))

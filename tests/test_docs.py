@@ -17,3 +17,12 @@ def test_readme_base_parameter_table_is_the_params_output(capsys) -> None:
     match = re.search(r"<!-- params-table:start -->\n(.*?)\n<!-- params-table:end -->", README.read_text(), re.S)
     assert match is not None, "README lost its params-table markers"
     assert match.group(1) == table
+
+
+def test_readme_reproduction_table_is_the_scripts_output() -> None:
+    import runpy
+
+    module = runpy.run_path(str(README.parent / "experiments" / "reproduction.py"), run_name="reproduction")
+    match = re.search(r"<!-- reproduction:start -->\n(.*?)\n<!-- reproduction:end -->", README.read_text(), re.S)
+    assert match is not None, "README lost its reproduction markers"
+    assert match.group(1) == module["report"]()

@@ -180,6 +180,7 @@ def test_ee_kinematics_match_mujoco(setup) -> None:
         np.testing.assert_allclose(jac, fd, atol=1e-8)
         np.testing.assert_allclose(model.ee_jacobians(np.stack([q, -q]))[0], jac, atol=1e-14)
         np.testing.assert_allclose(model.ee_jacobians(np.stack([q, -q]))[1], model.ee_jacobian(-q), atol=1e-14)
+        np.testing.assert_allclose(model.ee_positions(np.stack([q, -q]))[1], mj.ee_position(-q), atol=1e-14)
         jac_dot_fd = (model.ee_jacobian(q + eps * qd) - model.ee_jacobian(q - eps * qd)) / (2 * eps)
         np.testing.assert_allclose(model.ee_jacobian_dot(q, qd), jac_dot_fd, atol=1e-7)
 

@@ -170,5 +170,8 @@ def test_unstable_adaptation_rate_is_rejected() -> None:
     from detector import AnalyticModel
     from detector.detectors import AdaptiveResidual
 
-    with pytest.raises(InvalidParameterError, match=r"gamma = 2500 1/s is unstable at dt = 0\.001 s"):
+    with pytest.raises(InvalidParameterError, match=r"gamma = 2500 1/s is unstable at the detector's dt = 0\.001 s"):
         AdaptiveResidual(AnalyticModel(), 1e-3, AdaptiveConfig(gamma=2500.0))
+    unstable = r"MomentumConfig\.k = 50 1/s is unstable at the detector's dt = 0\.1 s"
+    with pytest.raises(InvalidParameterError, match=unstable):
+        run_episode(EpisodeConfig(duration_s=1.0, detector_decimation=100), [DetectorSpec("momentum")])

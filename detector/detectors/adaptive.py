@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detector._validate import non_negative, positive, vector
-from detector.detectors.detector import Detector, gain_vector
+from detector.detectors.detector import Detector, check_step, gain_vector
 from detector.dynamics import AnalyticModel
 from detector.exceptions import DivergenceError, InvalidParameterError
 
@@ -93,14 +93,12 @@ class AdaptiveResidual(Detector):
     ) -> None:
         super().__init__(model, dt_s)
         self.config = config if config is not None else AdaptiveConfig()
-        if self.config.gamma * dt_s >= 2.0:
-            raise InvalidParameterError(
-                f"AdaptiveConfig.gamma = {self.config.gamma:g} 1/s is unstable at dt = {dt_s:g} s (needs gamma*dt < 2)"
-            )
+        check_step("AdaptiveConfig", "gamma", np.array([self.config.gamma]), dt_s)
         self.thresholds = np.array(vector("AdaptiveResidual", "thresholds", thresholds, broadcast=True))
         if np.any(self.thresholds <= 0.0):
             raise InvalidParameterError(f"AdaptiveResidual.thresholds must be > 0, got {self.thresholds.tolist()}")
         self._k = np.array(self.config.k)
+        check_step("AdaptiveConfig", "k", self._k, dt_s)
         self._x0 = model.parameters()
         self._x = self._x0.copy()
         c = model.base.size

@@ -10,7 +10,7 @@ from detector._validate import positive, vector
 from detector.dynamics import AnalyticModel
 from detector.exceptions import InvalidParameterError
 
-__all__ = ["Detector", "gain_vector"]
+__all__ = ["Detector", "gain_vector", "check_step"]
 
 
 def gain_vector(owner: str, name: str, value: float | tuple[float, ...]) -> np.ndarray:
@@ -20,6 +20,15 @@ def gain_vector(owner: str, name: str, value: float | tuple[float, ...]) -> np.n
         if g <= 0.0:
             raise InvalidParameterError(f"{owner}.{name}[{i}] must be > 0, got {g!r}")
     return gains
+
+
+def check_step(owner: str, name: str, gains: np.ndarray, dt_s: float) -> None:
+    """A first-order filter ``x += k dt (u - x)`` is stable only while ``k dt < 2``: refuse the others."""
+    worst = float(np.max(gains))
+    if worst * dt_s >= 2.0:
+        raise InvalidParameterError(
+            f"{owner}.{name} = {worst:g} 1/s is unstable at the detector's dt = {dt_s:g} s (needs {name} * dt < 2)"
+        )
 
 
 class Detector(abc.ABC):

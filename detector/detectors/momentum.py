@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detector.detectors.detector import Detector, gain_vector
+from detector.detectors.detector import Detector, check_step, gain_vector
 from detector.dynamics import AnalyticModel
 
 __all__ = ["MomentumConfig", "MomentumObserver"]
@@ -42,6 +42,7 @@ class MomentumObserver(Detector):
         super().__init__(model, dt_s)
         self.config = config if config is not None else MomentumConfig()
         self._k = np.array(self.config.k)
+        check_step("MomentumConfig", "k", self._k, dt_s)
         self._p0: np.ndarray | None = None
         self._integral = np.zeros(model.n)
 

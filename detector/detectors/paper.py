@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detector._validate import positive
-from detector.detectors.detector import Detector, gain_vector
+from detector.detectors.detector import Detector, check_step, gain_vector
 from detector.dynamics import AnalyticModel
 from detector.exceptions import DivergenceError
 
@@ -64,6 +64,7 @@ class PaperAdaptiveResidual(Detector):
         super().__init__(model, dt_s)
         self.config = config if config is not None else PaperConfig()
         self._k = np.array(self.config.k)
+        check_step("PaperConfig", "k", self._k, dt_s)
         self._x = model.parameters()
         self._r_hat = np.zeros(model.n)
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None

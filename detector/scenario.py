@@ -1,0 +1,372 @@
+"""Scenarios: an episode and its detectors, from TOML files (read with the standard ``tomllib``).
+
+Every key is optional; what a file leaves out is the paper's (an empty file is ``paper-collision``). The
+built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The schema::
+
+    name = "my-run"                 # defaults to the file name
+    description = "one line"
+    duration_s = 40.0               # simulated time [s]
+    seed = 0                        # sensor noise seed
+    settle_s = 1.0                  # after each push, still its window in the metrics [s]
+    detector_decimation = 1         # detectors run every N physics steps
+    model_error = 0.0               # default error of every detector's model (0.3: masses, centres of
+                                    # mass and inertias of each link x 1.3)
+    thresholds = 2.0                # default thresholds of every detector [N m], one number or three
+
+    [arm]                           # the simulated arm: any ArmParams field (see detector/arm.py)
+    viscous_friction = [2.0, 2.0, 2.0]
+
+    [controller]
+    kp = 80.0                       # [1/s^2]
+    kd = 15.0                       # [1/s]
+    model_error = 0.0               # error of the controller's model, as above
+
+    [path]
+    type = "ellipse"                # or "hold" (point_m = [x, y, z])
+    period_s = 20.0
+    ramp_s = 1.0                    # 0: the paper's code, no smooth start
+
+    [[pushes]]                      # any number; none given: the paper's two; pushes = [] for none
+    onset_s = 4.0
+    duration_s = 1.0
+    force_N = [-25.0, 5.0, 0.0]
+
+    [sensors]                       # SensorConfig fields: position_noise_std [rad], velocity_noise_std
+    velocity_noise_std = 0.0        # [rad/s], torque_noise_std [N m], encoder_counts_per_rev, latency_steps
+
+    [detectors.adaptive]            # one table per detector, named as in every output; none: all three
+    kind = "adaptive"               # momentum, paper or adaptive (defaults to the table's name)
+    k = 50.0                        # and the fields of its config class (MomentumConfig, PaperConfig,
+    thresholds = [2.0, 2.0, 2.0]    # AdaptiveConfig), model_error, thresholds and
+    on_divergence = "stop"          # "stop" the episode, or "record" it and stop only this detector
+
+An unknown key, a wrong type or a value out of range raises :class:`ConfigError` naming the key and the
+file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from detector.arm import ArmParams
+from detector.controller import ControllerGains
+from detector.detectors import DETECTOR_KINDS
+from detector.episode import DetectorSpec, EpisodeConfig
+from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
+from detector.pushes import PAPER_PUSHES, Push
+from detector.sensors import SensorConfig
+from detector.thresholds import PAPER_THRESHOLDS
+from detector.trajectory import EllipsePath, HoldPath
+
+__all__ = [
+    "Scenario",
+    "SCENARIO_DIR",
+    "DEFAULT_SCENARIO",
+    "builtin_scenarios",
+    "load_scenario",
+    "parse_scenario",
+    "with_model_error",
+    "default_detectors",
+]
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "experiments" / "scenarios"
+"""Where the built-in scenario files live (in the repository, next to the package)."""
+
+DEFAULT_SCENARIO = "paper-collision"
+
+
+def with_model_error(arm: ArmParams, error: float) -> ArmParams:
+    """``arm`` with each link's mass, centre-of-mass offset and inertia scaled by (1 + error)."""
+    if not (math.isfinite(error) and error > -1.0):
+        raise InvalidParameterError(f"model_error must be a fraction > -1, got {error!r}")
+    scale = tuple(1.0 + error for _ in range(3))
+    return replace(arm, mass_scale=scale, com_scale=scale, inertia_scale=scale)
+
+
+def default_detectors(arm: ArmParams | None = None) -> tuple[DetectorSpec, ...]:
+    """``momentum``, ``paper`` and ``adaptive`` at their defaults: the paper's gains for ``paper``, this
+    project's recommended ones for the others, thresholds +-2 N m (section 5)."""
+    nominal = arm if arm is not None else ArmParams()
+    return tuple(DetectorSpec(kind, arm=nominal) for kind in DETECTOR_KINDS)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named episode with its detectors.
+
+    Attributes:
+        name: the name users see (``collision-testbed run NAME``).
+        description: one line.
+        episode: the simulated episode.
+        detectors: the detectors that watch it.
+        source: the file it came from, or ``<built-in>``.
+    """
+
+    name: str = DEFAULT_SCENARIO
+    description: str = "the paper's motion and pushes; paper detector at the paper's gains, the others at ours"
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    detectors: tuple[DetectorSpec, ...] = field(default_factory=default_detectors)
+    source: str = "<built-in>"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every parameter actually used, as plain JSON-able data (for summary.json)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "source": self.source,
+            "episode": _plain(self.episode),
+            "detectors": {d.name: {"kind": d.kind, **_plain(d)} for d in self.detectors},
+        }
+
+
+def _plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out = {f.name: _plain(getattr(obj, f.name)) for f in fields(obj)}
+        if isinstance(obj, EllipsePath | HoldPath):
+            out = {"type": "ellipse" if isinstance(obj, EllipsePath) else "hold", **out}
+        return out
+    if isinstance(obj, tuple | list):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+# ---------------------------------------------------------------- parsing
+class _Reader:
+    """Typed access to one TOML table, recording which keys were used."""
+
+    def __init__(self, table: Mapping[str, Any], where: str, source: str) -> None:
+        self.table, self.where, self.source = dict(table), where, source
+        self.used: set[str] = set()
+
+    def _key(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def error(self, key: str, message: str) -> ConfigError:
+        return ConfigError(f"{self.source}: key '{self._key(key)}': {message}")
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def raw(self, key: str) -> Any:
+        self.used.add(key)
+        return self.table[key]
+
+    def number(self, key: str, default: float | None = None) -> float | None:
+        if key not in self.table:
+            return default
+        value = self.raw(key)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(key, f"must be a number, got {value!r}")
+        return float(value)
+
+    def integer(self, key: str, default: int | None = None) -> int | None:
+        if key not in self.table:
+            return default
+        value = self.raw(key)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"must be a whole number, got {value!r}")
+        return value
+
+    def string(self, key: str, default: str | None = None) -> str | None:
+        if key not in self.table:
+            return default
+        value = self.raw(key)
+        if not isinstance(value, str):
+            raise self.error(key, f"must be a string, got {value!r}")
+        return value
+
+    def numbers(self, key: str, n: int = 3, allow_scalar: bool = False) -> tuple[float, ...] | None:
+        if key not in self.table:
+            return None
+        value = self.raw(key)
+        if allow_scalar and isinstance(value, int | float) and not isinstance(value, bool):
+            return (float(value),) * n
+        if not isinstance(value, list) or len(value) != n:
+            raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+
+    def table_(self, key: str) -> _Reader | None:
+        if key not in self.table:
+            return None
+        value = self.raw(key)
+        if not isinstance(value, dict):
+            raise self.error(key, f"must be a table, got {value!r}")
+        return _Reader(value, self._key(key), self.source)
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.table) - self.used)
+        if unknown:
+            raise self.error(unknown[0], "unknown key")
+
+
+def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[str, ...] = ()) -> Any:
+    """Build ``cls`` (a frozen dataclass) from the keys of ``reader`` matching its fields, over ``base``."""
+    kwargs = {}
+    for f in fields(cls):
+        if f.name in skip or not reader.has(f.name):
+            continue
+        default = getattr(base if base is not None else cls(), f.name)
+        if isinstance(default, tuple):
+            kwargs[f.name] = reader.numbers(f.name, len(default), allow_scalar=f.name in ("k", "thresholds"))
+        elif isinstance(default, bool):
+            kwargs[f.name] = reader.raw(f.name)
+        elif isinstance(default, int):
+            kwargs[f.name] = reader.integer(f.name)
+        else:
+            kwargs[f.name] = reader.number(f.name)
+    try:
+        return replace(base, **kwargs) if base is not None else cls(**kwargs)
+    except InvalidParameterError as exc:
+        raise ConfigError(f"{reader.source}: [{reader.where or 'top level'}] {exc}") from exc
+
+
+def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str | None = None) -> Scenario:
+    """A :class:`Scenario` from parsed TOML ``data``; ``source`` names the file in errors."""
+    top = _Reader(data, "", source)
+    name = top.string("name", name or DEFAULT_SCENARIO)
+    description = top.string("description", "")
+    default_error = top.number("model_error", 0.0)
+    default_thresholds = top.numbers("thresholds", 3, allow_scalar=True) or PAPER_THRESHOLDS
+
+    arm_reader = top.table_("arm")
+    arm = _dataclass_from(arm_reader, ArmParams) if arm_reader else ArmParams()
+    if arm_reader:
+        arm_reader.finish()
+
+    ctrl = top.table_("controller")
+    gains = ControllerGains()
+    controller_arm = arm
+    if ctrl:
+        gains = _dataclass_from(ctrl, ControllerGains)
+        error = ctrl.number("model_error", 0.0)
+        controller_arm = _guard(ctrl, "model_error", lambda: with_model_error(arm, error))
+        ctrl.finish()
+
+    path: EllipsePath | HoldPath = EllipsePath()
+    path_reader = top.table_("path")
+    if path_reader:
+        kind = path_reader.string("type", "ellipse")
+        if kind not in ("ellipse", "hold"):
+            raise path_reader.error("type", f"must be 'ellipse' or 'hold', got {kind!r}")
+        path = _dataclass_from(path_reader, EllipsePath if kind == "ellipse" else HoldPath)
+        path_reader.finish()
+
+    pushes = PAPER_PUSHES
+    if top.has("pushes"):
+        items = top.raw("pushes")
+        if not isinstance(items, list):
+            raise top.error("pushes", f"must be an array of tables, got {items!r}")
+        parsed = []
+        for i, item in enumerate(items):
+            if not isinstance(item, dict):
+                raise top.error(f"pushes[{i}]", f"must be a table, got {item!r}")
+            r = _Reader(item, f"pushes[{i}]", source)
+            onset, duration, force = r.number("onset_s"), r.number("duration_s"), r.numbers("force_N")
+            for key, value in (("onset_s", onset), ("duration_s", duration), ("force_N", force)):
+                if value is None:
+                    raise r.error(key, "is required")
+            parsed.append(_guard(r, "duration_s", lambda o=onset, d=duration, f=force: Push(o, d, f)))
+            r.finish()
+        pushes = tuple(parsed)
+
+    sensors_reader = top.table_("sensors")
+    sensors = _dataclass_from(sensors_reader, SensorConfig) if sensors_reader else SensorConfig()
+    if sensors_reader:
+        sensors_reader.finish()
+
+    episode_kwargs = {}
+    for key in ("duration_s", "settle_s"):
+        value = top.number(key)
+        if value is not None:
+            episode_kwargs[key] = value
+    for key in ("seed", "detector_decimation"):
+        value = top.integer(key)
+        if value is not None:
+            episode_kwargs[key] = value
+    episode = _guard(
+        top,
+        "duration_s",
+        lambda: EpisodeConfig(
+            arm=arm,
+            controller_arm=controller_arm,
+            gains=gains,
+            path=path,
+            pushes=pushes,
+            sensors=sensors,
+            **episode_kwargs,
+        ),
+    )
+
+    detectors_reader = top.table_("detectors")
+    specs = []
+    if detectors_reader is None:
+        nominal = _guard(top, "model_error", lambda: with_model_error(arm, default_error))
+        specs = [replace(s, thresholds=default_thresholds) for s in default_detectors(nominal)]
+    else:
+        for det_name in list(detectors_reader.table):
+            r = detectors_reader.table_(det_name)
+            assert r is not None
+            kind = r.string("kind", det_name)
+            if kind not in DETECTOR_KINDS:
+                raise r.error("kind", f"unknown detector {kind!r}; choose from {', '.join(DETECTOR_KINDS)}")
+            config = _dataclass_from(r, DETECTOR_KINDS[kind][1], skip=("kind",))
+            error = r.number("model_error", default_error)
+            thresholds = r.numbers("thresholds", 3, allow_scalar=True) or default_thresholds
+            on_divergence = r.string("on_divergence", "stop")
+            nominal = _guard(r, "model_error", lambda e=error: with_model_error(arm, e))
+            specs.append(
+                _guard(
+                    r,
+                    "thresholds",
+                    lambda k=kind, c=config, n=nominal, t=thresholds, d=det_name, o=on_divergence: DetectorSpec(
+                        k, c, arm=n, thresholds=t, name=d, on_divergence=o
+                    ),
+                )
+            )
+            r.finish()
+        detectors_reader.finish()
+    top.finish()
+    return Scenario(name=name, description=description, episode=episode, detectors=tuple(specs), source=source)
+
+
+def _guard(reader: _Reader, key: str, make: Any) -> Any:
+    try:
+        return make()
+    except InvalidParameterError as exc:
+        raise reader.error(key, str(exc)) from exc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from exc
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+    return parse_scenario(data, source=str(path), name=path.stem)
+
+
+def builtin_scenarios() -> dict[str, Scenario]:
+    """The built-in scenarios by name: the files of :data:`SCENARIO_DIR`, and ``paper-collision`` embedded."""
+    out = {DEFAULT_SCENARIO: Scenario()}
+    if SCENARIO_DIR.is_dir():
+        for path in sorted(SCENARIO_DIR.glob("*.toml")):
+            try:
+                scenario = load_scenario(path)
+            except TestbedError as exc:  # pragma: no cover - every shipped file is tested
+                raise ConfigError(f"built-in scenario {path.name} is broken: {exc}") from exc
+            out[scenario.name] = scenario
+    return out

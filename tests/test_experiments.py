@@ -1,0 +1,249 @@
+"""The command line and what a run leaves behind: summary, recording, time series, figures."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from detector.cli import main
+from detector.episode import run_episode
+from detector.recording import recording_entities
+from detector.scenario import SCENARIO_DIR, Scenario, builtin_scenarios, load_scenario
+from detector.summary import validate_summary
+
+SHORT = ["--duration", "5", "--push", "2,0.5,-25,5,0"]
+
+
+def _rows(path: Path) -> dict[str, int]:
+    """Rows per time-indexed entity of a recording, read back with Rerun's own reader."""
+    out = {}
+    for line in str(rr.chunk.RrdReader(path).store().summary()).splitlines():
+        entity, rest = line.split(" rows=", 1)
+        rows, static = rest.split(" ", 1)
+        if "static=False" in static:
+            out[entity] = out.get(entity, 0) + int(rows)
+    return out
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "short"
+    assert main(["run", *SHORT, "--out", str(out)]) == 0
+    return out
+
+
+def test_run_writes_every_file(short_run: Path) -> None:
+    assert sorted(p.name for p in short_run.iterdir()) == ["figures", "recording.rrd", "summary.json", "timeseries.npz"]
+    assert not list(short_run.parent.glob(".*tmp*")), "temporary files left behind"
+
+
+def test_summary_has_the_documented_shape(short_run: Path) -> None:
+    summary = json.loads((short_run / "summary.json").read_text())
+    assert validate_summary(summary) == []
+    assert set(summary["detectors"]) == {"momentum", "paper", "adaptive"}
+    assert summary["parameters"]["episode"]["duration_s"] == 5.0
+    assert summary["parameters"]["episode"]["pushes"] == [
+        {"onset_s": 2.0, "duration_s": 0.5, "force_world": [-25.0, 5.0, 0.0]}
+    ]
+    for key in ("mujoco", "pin", "rerun-sdk", "numpy", "numba"):
+        assert summary["software"][key]
+    adaptive = summary["detectors"]["adaptive"]
+    assert adaptive["pushes"][0]["detected"] and adaptive["pushes"][0]["delay_ms"] < 20
+    assert adaptive["parameters"]["final_error_max_abs"] < 0.05  # exact model: X_hat stays near X
+    assert summary["wall_time_s"] > 0
+
+
+def test_recording_loads_back_with_every_entity(short_run: Path) -> None:
+    rows = _rows(short_run / "recording.rrd")
+    data = np.load(short_run / "timeseries.npz")
+    n = len(data["t"])
+    assert n == 5000
+    # What the writer promises, and one row per sample: 1 kHz plots, 50 Hz scene.
+    for entity in ("/plots/q/actual", "/plots/qd", "/plots/tau_ext", "/plots/residual/adaptive", "/plots/x_hat/paper"):
+        assert rows[entity] == n, entity
+    for entity in ("/world/arm/link1", "/world/arm/link3", "/world/ee", "/world/push"):
+        assert rows[entity] == n // 20, entity
+    assert rows["/plots/threshold/momentum"] == 2
+    assert rows["/events/adaptive"] >= 1
+
+
+def test_recording_entities_match_the_writer(tmp_path: Path) -> None:
+    from detector.recording import write_recording
+
+    scenario = builtin_scenarios()["paper-collision"]
+    from dataclasses import replace
+
+    result = run_episode(replace(scenario.episode, duration_s=1.0), scenario.detectors)
+    path = write_recording(result, tmp_path / "r.rrd")
+    rows = _rows(path)
+    for entity, n in recording_entities(result).items():
+        assert rows[entity] == n, entity
+
+
+def test_figures_are_non_empty_images(short_run: Path) -> None:
+    import matplotlib.image as mpimg
+
+    names = sorted(p.name for p in (short_run / "figures").iterdir())
+    assert names == [
+        "fig01_desired_ee.png",
+        "fig02_external_force.png",
+        "fig08_positions.png",
+        "fig09_velocities_accelerations.png",
+        "fig10_parameters_adaptive.png",
+        "fig10_parameters_paper.png",
+        "fig11_residuals.png",
+    ]
+    for name in names:
+        image = mpimg.imread(short_run / "figures" / name)
+        assert image.shape[0] > 300 and image.shape[1] > 500
+        assert image[..., :3].std() > 0.05, f"{name} is blank"
+
+
+def test_contact_free_run_gets_the_contact_free_figure_numbers(tmp_path: Path) -> None:
+    assert main(["run", "paper-contact-free", "--duration", "2", "--no-recording", "--out", str(tmp_path / "cf")]) == 0
+    names = {p.name for p in (tmp_path / "cf" / "figures").iterdir()}
+    assert {"fig04_positions.png", "fig05_velocities_accelerations.png", "fig07_residuals.png"} <= names
+    assert "fig02_external_force.png" not in names
+    assert not (tmp_path / "cf" / "recording.rrd").exists()
+
+
+def test_run_prints_the_push_table(tmp_path: Path, capsys) -> None:
+    assert main(["run", *SHORT, "--no-recording", "--no-figures", "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "push  detector    detected  delay [ms]" in out
+    assert "1     adaptive    yes" in out
+
+
+def test_scenarios_are_listed_name_first(capsys) -> None:
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    names = [line.split()[0] for line in lines]
+    assert {"paper-collision", "paper-contact-free", "recommended", "paper-code"} <= set(names)
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIO_DIR.glob("*.toml")), ids=lambda p: p.stem)
+def test_every_builtin_scenario_loads_and_runs(path: Path) -> None:
+    from dataclasses import replace
+
+    scenario = load_scenario(path)
+    assert scenario.name == path.stem and scenario.description
+    result = run_episode(replace(scenario.episode, duration_s=1.0), scenario.detectors)
+    for trace in result.detectors.values():
+        assert np.all(np.isfinite(trace.residual))
+
+
+def test_paper_collision_file_is_the_embedded_default() -> None:
+    from_file = load_scenario(SCENARIO_DIR / "paper-collision.toml")
+    assert from_file.episode == Scenario().episode
+    assert from_file.detectors == Scenario().detectors
+
+
+def test_calibrate_then_run_with_its_thresholds(tmp_path: Path) -> None:
+    thr = tmp_path / "thr.toml"
+    assert main(["calibrate", "--duration", "3", "--detectors", "momentum,paper", "--out", str(thr)]) == 0
+    text = thr.read_text()
+    assert "[thresholds]" in text and "momentum = [" in text
+    out = tmp_path / "o"
+    args = ["run", "--duration", "3", "--detectors", "momentum,paper", "--thresholds", str(thr), "--out", str(out)]
+    assert main([*args, "--no-recording", "--no-figures"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    import tomllib
+
+    written = tomllib.loads(text)["thresholds"]
+    for name in ("momentum", "paper"):
+        np.testing.assert_allclose(summary["detectors"][name]["thresholds"], written[name], rtol=1e-5)
+
+
+def test_overrides_reach_the_episode(tmp_path: Path) -> None:
+    out = tmp_path / "o"
+    args = ["run", "--duration", "2", "--no-push", "--detectors", "adaptive,paper", "--k", "paper=0.5,adaptive=20"]
+    args += ["--model-error", "0.3", "--gamma", "10", "--seed", "4", "--noise-velocity", "0.001"]
+    assert main([*args, "--no-recording", "--no-figures", "--out", str(out)]) == 0
+    p = json.loads((out / "summary.json").read_text())["parameters"]
+    assert p["episode"]["pushes"] == [] and p["episode"]["seed"] == 4
+    assert p["episode"]["sensors"]["velocity_noise_std"] == 0.001
+    assert set(p["detectors"]) == {"adaptive", "paper"}
+    assert p["detectors"]["paper"]["config"]["k"] == [0.5, 0.5, 0.5]
+    assert p["detectors"]["adaptive"]["config"]["k"] == [20.0, 20.0, 20.0]
+    assert p["detectors"]["adaptive"]["config"]["gamma"] == 10.0
+    assert p["detectors"]["adaptive"]["arm"]["mass_scale"] == [1.3, 1.3, 1.3]
+
+
+def _fails(argv: list[str], capsys, *needles: str) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    for needle in needles:
+        assert needle in err, err
+
+
+def test_malformed_toml_is_a_clear_error(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration_s = = 3\n")
+    out = tmp_path / "out"
+    _fails(["run", "--config", str(bad), "--out", str(out)], capsys, "bad.toml", "not valid TOML")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "needles"),
+    [
+        ("durations_s = 3\n", ["key 'durations_s': unknown key"]),
+        ("duration_s = -1.0\n", ["duration_s", "must be > 0"]),
+        ("duration_s = 'long'\n", ["key 'duration_s': must be a number"]),
+        ("[arm]\nmasses = [15, 10]\n", ["key 'arm.masses': must be a list of 3 numbers"]),
+        ("[detectors.momentum]\nk = -5\n", ["MomentumConfig.k[0] must be > 0"]),
+        ("[detectors.kalman]\n", ["key 'detectors.kalman.kind': unknown detector 'kalman'"]),
+        ("[[pushes]]\nonset_s = 1\nduration_s = -2\nforce_N = [1, 0, 0]\n", ["Push.duration_s must be > 0"]),
+        ("[sensors]\nvelocity_noise_std = -0.1\n", ["SensorConfig.velocity_noise_std must be >= 0"]),
+        ("[path]\ntype = 'circle'\n", ["key 'path.type': must be 'ellipse' or 'hold'"]),
+    ],
+)
+def test_bad_scenario_files_name_key_and_file(tmp_path: Path, capsys, text: str, needles: list[str]) -> None:
+    path = tmp_path / "scenario.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    _fails(["run", "--config", str(path), "--out", str(out)], capsys, "scenario.toml", *needles)
+    assert not out.exists() and not list(tmp_path.glob(".out*"))
+
+
+def test_bad_command_line_values(tmp_path: Path, capsys) -> None:
+    out = str(tmp_path / "o")
+    _fails(["run", "--duration", "-3", "--out", out], capsys, "duration_s must be > 0")
+    _fails(["run", "--push", "1,2,3", "--out", out], capsys, "--push needs ONSET,DURATION,FX,FY,FZ")
+    _fails(["run", "--detectors", "kalman", "--out", out], capsys, "unknown detector 'kalman'")
+    _fails(["run", "--k", "paper=-1", "--out", out], capsys, "PaperConfig.k[0] must be > 0")
+    _fails(["run", "--lambda1", "momentum=3", "--out", out], capsys, "has no setting 'lambda1'")
+    _fails(["run", "no-such-scenario", "--out", out], capsys, "unknown scenario 'no-such-scenario'")
+    assert not Path(out).exists()
+
+
+def test_unwritable_output_directory_leaves_nothing(tmp_path: Path, capsys) -> None:
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    _fails(["run", "--duration", "1", "--out", str(blocker / "run")], capsys, "cannot write the output directory")
+    assert blocker.read_text() == "not a directory"
+
+
+def test_a_failing_run_keeps_the_previous_output(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "o"
+    assert main(["run", "--duration", "1", "--no-recording", "--no-figures", "--out", str(out)]) == 0
+    before = (out / "summary.json").read_text()
+    # k = 20 for the paper's law diverges: the run fails after it started writing.
+    _fails(["run", "--duration", "1", "--k", "paper=20", "--out", str(out)], capsys, "diverged")
+    assert (out / "summary.json").read_text() == before
+    assert not list(tmp_path.glob(".o.*"))
+
+
+@pytest.mark.parametrize("command", ["run", "calibrate", "scenarios", "check", "params"])
+def test_help_explains_options(command: str, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    if command in ("run", "calibrate"):
+        for needle in ("--duration", "[s]", "--push", "[N]", "--k", "default", "--model-error", "--thresholds"):
+            assert needle in text, needle
