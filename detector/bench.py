@@ -86,7 +86,7 @@ def _replay(kind, q, qd, tau, rows, q0, kin, pi, cols, x0, cfg, thr, dt):
     out9, v = np.zeros(9), np.zeros((3, 3))
     p0, integral, r_hat = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
     x, xs0 = x0.copy().reshape(1, c), x0.copy().reshape(1, c)
-    phi, z, timers = np.zeros((1, 3, c)), np.zeros((1, 3)), np.array([[-np.inf, np.nan]])
+    phi, z, noise, timers = np.zeros((1, 3, c)), np.zeros((1, 3)), np.zeros((1, 6)), np.array([[-np.inf, np.nan]])
     q_prev = q0.copy()
     total = 0.0
     for i in range(n):
@@ -113,7 +113,24 @@ def _replay(kind, q, qd, tau, rows, q0, kin, pi, cols, x0, cfg, thr, dt):
             kernels.beta_regressor_kernel(chain, qd[i], y_b)
             if i > 0:
                 kernels.adaptive_update(
-                    cfg, thr, 0, dt, (i + 1) * dt, y_p, y_pp, y_bp, tau[i - 1], cols, x, xs0, phi, z, timers, v[0], gram
+                    cfg,
+                    thr,
+                    0,
+                    dt,
+                    (i + 1) * dt,
+                    y_p,
+                    y_pp,
+                    y_bp,
+                    tau[i - 1],
+                    cols,
+                    x,
+                    xs0,
+                    phi,
+                    z,
+                    noise,
+                    timers,
+                    v[0],
+                    gram,
                 )
             y_pp[:, :] = y_p
             y_bp[:, :] = y_b
@@ -127,7 +144,7 @@ def replay_costs(result: EpisodeResult, repeats: int = 5) -> dict[str, float]:
     Returns ``{"trajectory", "controller", "momentum", "paper", "adaptive"}``; each detector's figure
     includes the kinematics and regressors it needs by itself (in an episode the detectors share them).
     """
-    from detector.fast_episode import _kinematics
+    from detector.fast_episode import _kinematics, adaptive_row, paper_row
     from detector.trajectory import sample_path
 
     model = AnalyticModel(result.config.controller_arm)
@@ -142,27 +159,12 @@ def replay_costs(result: EpisodeResult, repeats: int = 5) -> dict[str, float]:
     x0 = model.parameters()
     dt = float(result.t[1] - result.t[0])
     thr = np.array([[2.0, 2.0, 2.0]])
-    pap, ad = PaperConfig(), AdaptiveConfig()
     configs = {
         TRAJECTORY: np.zeros((1, 3)),
         CONTROLLER: np.zeros((1, 3)),
         MOMENTUM: np.array([[50.0, 50.0, 50.0]]),
-        PAPER: np.array([[*pap.k, pap.lambda1, pap.lambda2, pap.divergence_limit]]),
-        ADAPTIVE: np.array(
-            [
-                [
-                    *ad.k,
-                    ad.gamma,
-                    ad.lambda0,
-                    ad.gate_ratio,
-                    ad.holdoff_s,
-                    ad.rearm_after_s,
-                    ad.warmup_s,
-                    ad.leakage,
-                    ad.divergence_limit,
-                ]
-            ]
-        ),
+        PAPER: paper_row(PaperConfig())[None, :],
+        ADAPTIVE: adaptive_row(AdaptiveConfig())[None, :],
     }
     names = {
         TRAJECTORY: "trajectory",

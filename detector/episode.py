@@ -14,7 +14,8 @@ import numpy as np
 
 from detector import fast_episode
 from detector._validate import non_negative, positive, positive_int
-from detector.arm import N_JOINTS, ArmParams
+from detector.arm import N_JOINTS, ArmParams, link_inertias
+from detector.changes import ArmChanges
 from detector.controller import ComputedTorqueController, ControllerGains
 from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector
 from detector.dynamics import AnalyticModel
@@ -104,6 +105,11 @@ class EpisodeConfig:
         detector_decimation: detectors run every this many physics steps (1 = at 1 kHz).
         seed: seed of the sensor noise.
         settle_s: after each push, this long [s] still belongs to its window in the metrics.
+        changes: what happens to the simulated arm that no detector is told (payload, friction).
+        log_every: keep every N-th physics step in the logs, and every N-th detector sample of X_hat (for
+            long runs; residuals and alarms are always kept at the detector rate, so no alarm is lost).
+        event_merge_s: alarms less than this apart [s] count as one event (a residual hovering at its
+            threshold with sensor noise on top crosses it many times within milliseconds).
     """
 
     duration_s: float = 40.0
@@ -116,6 +122,9 @@ class EpisodeConfig:
     detector_decimation: int = 1
     seed: int = 0
     settle_s: float = 1.0
+    changes: ArmChanges = field(default_factory=ArmChanges)
+    log_every: int = 1
+    event_merge_s: float = 0.1
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "duration_s", positive("EpisodeConfig", "duration_s", self.duration_s))
@@ -123,6 +132,10 @@ class EpisodeConfig:
             self, "detector_decimation", positive_int("EpisodeConfig", "detector_decimation", self.detector_decimation)
         )
         object.__setattr__(self, "settle_s", non_negative("EpisodeConfig", "settle_s", self.settle_s))
+        object.__setattr__(self, "log_every", positive_int("EpisodeConfig", "log_every", self.log_every))
+        object.__setattr__(self, "event_merge_s", non_negative("EpisodeConfig", "event_merge_s", self.event_merge_s))
+        if not isinstance(self.changes, ArmChanges):
+            raise InvalidParameterError(f"EpisodeConfig.changes must be an ArmChanges, got {self.changes!r}")
         object.__setattr__(self, "pushes", tuple(self.pushes))
         for i, push in enumerate(self.pushes):
             if not isinstance(push, Push):
@@ -139,7 +152,8 @@ class DetectorTrace:
         spec: the detector.
         t: sample times, M [s].
         residual: M x 3 [N m], r -> tau_ext.
-        parameters: M x c adapted X_hat, or None for a fixed-parameter detector.
+        parameters: adapted X_hat at the times ``parameters_t`` (every ``log_every``-th sample), or None
+            for a fixed-parameter detector.
         adapting: M, whether the sample adapted the parameters.
         q_sensed: M x 3, the sensed positions it saw [rad].
         metrics: detection, false alarms, envelope (:func:`detector.metrics.evaluate`).
@@ -158,14 +172,15 @@ class DetectorTrace:
     base_names: tuple[str, ...]
     diverged_at_s: float | None = None
     divergence: str | None = None
+    parameters_t: np.ndarray | None = None
 
 
 @dataclass
 class EpisodeResult:
     """The time series of an episode at the physics rate, and each detector's trace.
 
-    All arrays have one row per physics step k, describing the state at ``t[k] = k dt`` and the torque
-    and force applied during the step that follows.
+    All arrays have one row per logged physics step k (every step unless ``log_every`` says otherwise),
+    describing the state at ``t[k]`` and the torque and force applied during the step that follows.
     """
 
     config: EpisodeConfig
@@ -215,6 +230,23 @@ class _Plan:
         # Built (and so validated) once for both loops; the compiled one uses their models and settings.
         self.detectors = [build_detector(spec, self.dt * self.decimation) for spec in self.specs]
         self.detector_models = [d.model for d in self.detectors]
+        changes = config.changes
+        self.payload_step = round(changes.payload_at_s / self.dt) if changes.has_payload else None
+        self.log_every = config.log_every
+        self.n_log = -(-self.n_steps // self.log_every)
+        self.n_det = -(-self.n_steps // self.decimation)
+        self.n_param_log = -(-self.n_det // self.log_every)
+
+    def reset(self) -> None:
+        """The simulated arm at rest at q0 with the episode's Coulomb friction."""
+        self.sim.reset(np.array(self.config.arm.q_home))
+        if any(self.config.changes.coulomb_friction):
+            self.sim.set_coulomb_friction(self.config.changes.coulomb_friction)
+
+    def attach_payload(self) -> None:
+        """Give the simulated link 3 the payload (at ``payload_step``)."""
+        arm = self.config.changes.arm_at(self.config.arm, self.config.changes.payload_at_s)
+        self.sim.set_link_inertia(N_JOINTS, link_inertias(arm)[N_JOINTS - 1])
 
     @staticmethod
     def kinematic_key(arm: ArmParams) -> tuple:
@@ -289,32 +321,40 @@ def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -
     trajectory.check(config.duration_s)
     dets = plan.detectors
     n = N_JOINTS
-    log = {name: np.zeros((n_steps, n)) for name in LOG_FIELDS}
-    n_det = (n_steps + decimation - 1) // decimation
+    every = plan.log_every
+    log = {name: np.zeros((plan.n_log, n)) for name in LOG_FIELDS}
+    n_det = plan.n_det
     det_r = [np.zeros((n_det, n)) for _ in dets]
-    det_x = [np.zeros((n_det, d.model.base.size)) if d.parameters is not None else None for d in dets]
+    det_x = [np.zeros((plan.n_param_log, d.model.base.size)) if d.parameters is not None else None for d in dets]
     det_gate = [np.zeros(n_det, dtype=bool) for _ in dets]
     det_q = np.zeros((n_det, n))
     forces = plan.force_rows(0, n_steps)
     diverged: list[tuple[float, str] | None] = [None] * len(dets)
-    sim.reset(np.array(config.arm.q_home))
+    changes, drift = config.changes, any(config.changes.viscous_friction_rate)
+    plan.reset()
     report_every = max(1, n_steps // 100)
     for k in range(n_steps):
         tk = k * dt
+        if k == plan.payload_step:
+            plan.attach_payload()
+        if drift:
+            sim.set_viscous_friction(changes.viscous_friction_at(config.arm, tk))
         sim.begin_step()
         q_s, qd_s = sensors.sense_state(sim.q_sensor, sim.qd_sensor, tk)
         q_d, qd_d, qdd_d = trajectory(tk)
         tau = controller(q_s, qd_s, q_d, qd_d, qdd_d)
-        log["tau_ext"][k] = sim.apply(tau, forces[k])
-        log["ee"][k] = sim.ee_position_world()
-        log["q"][k] = sim.data.qpos
-        log["qd"][k] = sim.data.qvel
+        tau_ext = sim.apply(tau, forces[k])
+        if k % every == 0:
+            row = k // every
+            log["tau_ext"][row], log["ee"][row] = tau_ext, sim.ee_position_world()
+            log["q"][row], log["qd"][row] = sim.data.qpos, sim.data.qvel
         sim.end_step()
         tau_s = sensors.sense_torque(sim.tau_sensor, tk)
-        log["q_sensed"][k], log["qd_sensed"][k] = q_s, qd_s
-        log["q_des"][k], log["qd_des"][k], log["qdd_des"][k] = q_d, qd_d, qdd_d
-        log["tau"][k], log["force"][k] = tau, forces[k]
-        log["ee_des"][k] = config.path(tk)[0]
+        if k % every == 0:
+            log["q_sensed"][row], log["qd_sensed"][row] = q_s, qd_s
+            log["q_des"][row], log["qd_des"][row], log["qdd_des"][row] = q_d, qd_d, qdd_d
+            log["tau"][row], log["force"][row] = tau, forces[k]
+            log["ee_des"][row] = config.path(tk)[0]
         if k % decimation == 0:
             i = k // decimation
             det_q[i] = q_s
@@ -329,12 +369,12 @@ def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -
                         diverged[j] = (i * (dt * decimation), str(exc))
                 if diverged[j] is not None:
                     det_r[j][i] = np.nan
-                    if x is not None:
-                        x[i] = np.nan
+                    if x is not None and i % every == 0:
+                        x[i // every] = np.nan
                     continue
                 det_gate[j][i] = det.adapting
-                if x is not None:
-                    x[i] = det.parameters
+                if x is not None and i % every == 0:
+                    x[i // every] = det.parameters
         if progress is not None and k % report_every == 0:
             progress(k / n_steps)
     if progress is not None:
@@ -352,12 +392,21 @@ def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -
 def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
     """Metrics and traces from the raw logs of either loop."""
     config = plan.config
-    t = np.arange(plan.n_steps) * plan.dt
-    t_det = t[:: plan.decimation]
+    t = np.arange(plan.n_log) * plan.dt * plan.log_every
+    t_det = np.arange(plan.n_det) * plan.dt * plan.decimation
     traces = {}
     for j, (spec, model) in enumerate(zip(plan.specs, plan.detector_models, strict=True)):
         residual = raw["residuals"][j]
-        metrics = evaluate(t_det, residual, spec.thresholds, config.pushes, raw["q_sensed"], model, config.settle_s)
+        metrics = evaluate(
+            t_det,
+            residual,
+            spec.thresholds,
+            config.pushes,
+            raw["q_sensed"],
+            model,
+            config.settle_s,
+            config.event_merge_s,
+        )
         traces[spec.name] = DetectorTrace(
             spec=spec,
             t=t_det,
@@ -369,6 +418,7 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
             base_names=model.base.names,
             diverged_at_s=raw["diverged"][j][0] if raw["diverged"][j] else None,
             divergence=raw["diverged"][j][1] if raw["diverged"][j] else None,
+            parameters_t=t_det[:: plan.log_every] if raw["parameters"][j] is not None else None,
         )
     return EpisodeResult(
         config=config,

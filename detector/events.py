@@ -45,16 +45,28 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def find_events(
-    t: np.ndarray, residual: np.ndarray, thresholds: np.ndarray, over: np.ndarray | None = None
+    t: np.ndarray,
+    residual: np.ndarray,
+    thresholds: np.ndarray,
+    over: np.ndarray | None = None,
+    merge_gap_s: float = 0.0,
 ) -> list[CollisionEvent]:
     """All collision events of a record (t: N [s], residual: N x 3 [N m], thresholds: 3 [N m]).
 
-    ``over``, if given, is ``|residual| > thresholds`` already computed.
+    Runs of samples over threshold separated by less than ``merge_gap_s`` are one event: a residual that
+    hovers at its threshold with noise on top crosses it many times within milliseconds, and a user counts
+    that as one incident. ``over``, if given, is ``|residual| > thresholds`` already computed.
     """
     if over is None:
         over = np.abs(residual) > np.asarray(thresholds)
-    events = []
+    runs: list[tuple[int, int]] = []
     for i0, i1 in _runs(np.any(over, axis=1)):
+        if runs and t[i0] - t[runs[-1][1] - 1] <= merge_gap_s:
+            runs[-1] = (runs[-1][0], i1)
+        else:
+            runs.append((i0, i1))
+    events = []
+    for i0, i1 in runs:
         seg = np.nan_to_num(residual[i0:i1], nan=0.0)
         peak_idx = np.argmax(np.abs(seg), axis=0)
         events.append(

@@ -17,6 +17,7 @@ first run after installation compiles for about a minute, later runs load in a f
 from __future__ import annotations
 
 import glob
+import itertools
 import math
 import os
 from collections.abc import Callable
@@ -82,9 +83,10 @@ def _run_chunk(
     k1,
     ptrs,  # [model address, data address]
     mj,  # (sensordata, ctrl, xfrc_applied, site_xpos, xipos, qpos, qvel): views of MuJoCo's memory
-    ids,  # [ee site, link-3 body, decimation, latency, n_momentum, n_paper, n_adaptive]
+    ids,  # [ee site, link-3 body, decimation, latency, n_momentum, n_paper, n_adaptive, log_every]
     kin,  # (off_pos, off_rot, gvec, ee_off, dh_ik, branch, [dt, dt_det, min_sv, quantum, kp, kd])
     ctrl_pi,  # (1, 33) the controller's standard parameters
+    drift,  # (dof_damping view, f_v at t = 0, its rate of increase, [on]): the arm's friction drift
     path,  # rows [p, p_dot, p_ddot] of this chunk
     force,  # rows [F] of this chunk
     noise,  # rows [q, qd, tau noise] of this chunk
@@ -93,7 +95,7 @@ def _run_chunk(
     prev,  # (qd, tau) of the previous detector sample
     mom,  # (k (nm,3), pi (nm,33), p0 (nm,3), integral (nm,3), output row (nm))
     pap,  # (cfg (np,6), x (np,c), r_hat (np,3), output row (np), divergence (np,3))
-    ada,  # (cfg (na,11), thresholds (na,3), x, x0, phi (na,3,c), z (na,3), timers (na,2), output row (na), div)
+    ada,  # (cfg (na,14), thresholds (na,3), x, x0, phi (na,3,c), z (na,3), noise (na,6), timers (na,2), out, div)
     cols,  # the base columns of the standard regressors
     log,  # (12, N, 3), LOG_FIELDS
     det_r,  # (n_det, M, 3)
@@ -105,9 +107,10 @@ def _run_chunk(
     """Physics steps [k0, k1) with controller and detectors, as the reference loop in detector.episode."""
     sensordata, ctrl, xfrc, site_xpos, xipos, qpos, qvel = mj
     off_pos, off_rot, gvec, ee_off, dh_ik, branch, sc = kin
-    dt_det, min_sv, quantum, kp, kd = sc[1], sc[2], sc[3], sc[4], sc[5]
+    dt, dt_det, min_sv, quantum, kp, kd = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
     ee_id, body, dec, lat = ids[0], ids[1], ids[2], ids[3]
-    n_mom, n_pap, n_ada = ids[4], ids[5], ids[6]
+    n_mom, n_pap, n_ada, every = ids[4], ids[5], ids[6], ids[7]
+    damping, fv0, fv_rate, drift_on = drift
     state_buf, torque_buf, q_prev_des, counters = buffers
     (
         rot,
@@ -133,14 +136,20 @@ def _run_chunk(
     mom_k, mom_pi, mom_p0, mom_int, mom_out = mom
     # divergence rows: [record it (1) or stop (0), time it diverged (nan: not), the parameter]
     pap_cfg, pap_x, pap_rhat, pap_out, pap_div = pap
-    ada_cfg, ada_thr, ada_x, ada_x0, ada_phi, ada_z, ada_timers, ada_out, ada_div = ada
+    ada_cfg, ada_thr, ada_x, ada_x0, ada_phi, ada_z, ada_noise, ada_timers, ada_out, ada_div = ada
     q_s, qd_s, tau_s, cmd, tau, r_tmp, tmp = v3[0], v3[1], v3[2], v3[3], v3[4], v3[5], v3[6]
     m_ptr, d_ptr = ptrs[0], ptrs[1]
     nbuf = lat + 1
     c = cols.shape[0]
     for k in range(k0, k1):
         row = k - k0
+        if drift_on[0]:
+            t = k * dt
+            for j in range(3):
+                damping[j] = fv0[j] + fv_rate[j] * t
         _mj_step1(m_ptr, d_ptr)
+        logged = k % every == 0
+        li = k // every
         # ---- sensors (Sensors.sense_state): latency, quantization, noise
         for j in range(6):
             if not math.isfinite(sensordata[j]):
@@ -198,18 +207,21 @@ def _run_chunk(
             xfrc[body, 3] = ry * fz - rz * fy
             xfrc[body, 4] = rz * fx - rx * fz
             xfrc[body, 5] = rx * fy - ry * fx
-            _mj_jac_site(m_ptr, d_ptr, jacp.ctypes.data, jacr.ctypes.data, ee_id)
-            for j in range(3):
-                log[L_TAUEXT, k, j] = jacp[0, j] * fx + jacp[1, j] * fy + jacp[2, j] * fz
+            if logged:
+                _mj_jac_site(m_ptr, d_ptr, jacp.ctypes.data, jacr.ctypes.data, ee_id)
+                for j in range(3):
+                    log[L_TAUEXT, li, j] = jacp[0, j] * fx + jacp[1, j] * fy + jacp[2, j] * fz
         else:
             for j in range(6):
                 xfrc[body, j] = 0.0
+            if logged:
+                for j in range(3):
+                    log[L_TAUEXT, li, j] = 0.0
+        if logged:
             for j in range(3):
-                log[L_TAUEXT, k, j] = 0.0
-        for j in range(3):
-            log[L_EE, k, j] = site_xpos[ee_id, j]
-            log[L_Q, k, j] = qpos[j]
-            log[L_QD, k, j] = qvel[j]
+                log[L_EE, li, j] = site_xpos[ee_id, j]
+                log[L_Q, li, j] = qpos[j]
+                log[L_QD, li, j] = qvel[j]
         _mj_step2(m_ptr, d_ptr)
         # ---- sensed torque (Sensors.sense_torque)
         for j in range(3):
@@ -221,20 +233,22 @@ def _run_chunk(
         for j in range(3):
             tau_s[j] = torque_buf[old, j] + noise[row, 6 + j]
         counters[0] = c_in + 1
-        for j in range(3):
-            log[L_QS, k, j] = q_s[j]
-            log[L_QDS, k, j] = qd_s[j]
-            log[L_QDES, k, j] = des[j]
-            log[L_QDDES, k, j] = des[3 + j]
-            log[L_QDDDES, k, j] = des[6 + j]
-            log[L_TAU, k, j] = tau[j]
-            log[L_FORCE, k, j] = force[row, j]
-            log[L_EEDES, k, j] = path[row, j]
+        if logged:
+            for j in range(3):
+                log[L_QS, li, j] = q_s[j]
+                log[L_QDS, li, j] = qd_s[j]
+                log[L_QDES, li, j] = des[j]
+                log[L_QDDES, li, j] = des[3 + j]
+                log[L_QDDDES, li, j] = des[6 + j]
+                log[L_TAU, li, j] = tau[j]
+                log[L_FORCE, li, j] = force[row, j]
+                log[L_EEDES, li, j] = path[row, j]
         if k % dec != 0:
             continue
         # ---- detectors, on the sample (q_s, qd_s, tau_s) and the chain of (q_s, qd_s)
         i = counters[1]
         ts = (i + 1) * dt_det  # each detector's clock after taking the sample (Detector._advance)
+        xi = i // every if i % every == 0 else -1  # row of the X_hat log, -1: not logged
         for j in range(3):
             det_q[i, j] = q_s[j]
         for n in range(n_mom):
@@ -250,7 +264,7 @@ def _run_chunk(
         for n in range(n_pap):
             o = pap_out[n]
             if not math.isnan(pap_div[n, 1]):  # diverged earlier and recorded: silent from then on
-                _write_nan(det_r, det_x, o, n_ada + n, i, c)
+                _write_nan(det_r, det_x, o, n_ada + n, i, xi, c)
                 continue
             if i > 0:
                 bad = kernels.paper_update(pap_cfg, n, dt_det, y_id, cols, tau_prev, pap_x, pap_rhat, r_tmp)
@@ -259,20 +273,21 @@ def _run_chunk(
                         status[0], status[1], status[2], status[3] = PAPER_DIVERGED, k, n, bad
                         return
                     pap_div[n, 1], pap_div[n, 2] = i * dt_det, bad
-                    _write_nan(det_r, det_x, o, n_ada + n, i, c)
+                    _write_nan(det_r, det_x, o, n_ada + n, i, xi, c)
                     continue
                 for j in range(3):
                     det_r[o, i, j] = r_tmp[j]
                 det_gate[o, i] = 1
-            for b in range(c):
-                det_x[n_ada + n, i, b] = pap_x[n, b]
+            if xi >= 0:
+                for b in range(c):
+                    det_x[n_ada + n, xi, b] = pap_x[n, b]
         if n_ada > 0:
             kernels.momentum_regressor_kernel(chain, y_p)
             kernels.beta_regressor_kernel(chain, qd_s, y_b)
         for n in range(n_ada):
             o = ada_out[n]
             if not math.isnan(ada_div[n, 1]):
-                _write_nan(det_r, det_x, o, n, i, c)
+                _write_nan(det_r, det_x, o, n, i, xi, c)
                 continue
             if i > 0:
                 res = kernels.adaptive_update(
@@ -290,6 +305,7 @@ def _run_chunk(
                     ada_x0,
                     ada_phi,
                     ada_z,
+                    ada_noise,
                     ada_timers,
                     r_tmp,
                     gram,
@@ -299,13 +315,14 @@ def _run_chunk(
                         status[0], status[1], status[2], status[3] = ADAPTIVE_DIVERGED, k, n, -2 - res
                         return
                     ada_div[n, 1], ada_div[n, 2] = i * dt_det, -2 - res
-                    _write_nan(det_r, det_x, o, n, i, c)
+                    _write_nan(det_r, det_x, o, n, i, xi, c)
                     continue
                 for j in range(3):
                     det_r[o, i, j] = r_tmp[j]
                 det_gate[o, i] = res
-            for b in range(c):
-                det_x[n, i, b] = ada_x[n, b]
+            if xi >= 0:
+                for b in range(c):
+                    det_x[n, xi, b] = ada_x[n, b]
         # This sample becomes the previous one: the paper's differenced acceleration, the adaptive filter.
         if n_ada > 0:
             for j in range(3):
@@ -324,12 +341,13 @@ def _run_chunk(
 
 
 @numba.njit(cache=True)
-def _write_nan(det_r, det_x, out_row, x_row, i, c):
+def _write_nan(det_r, det_x, out_row, x_row, i, xi, c):
     """A diverged detector's sample: NaN residual and parameters (it is no longer running)."""
     for j in range(3):
         det_r[out_row, i, j] = np.nan
-    for b in range(c):
-        det_x[x_row, i, b] = np.nan
+    if xi >= 0:
+        for b in range(c):
+            det_x[x_row, xi, b] = np.nan
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -367,6 +385,17 @@ class _Arrays:
     cols: np.ndarray
 
 
+def paper_row(cfg: PaperConfig) -> np.ndarray:
+    """The kernel's settings row of a paper detector: [k1, k2, k3, lambda1, lambda2, divergence limit]."""
+    return np.array([*cfg.k, cfg.lambda1, cfg.lambda2, cfg.divergence_limit])
+
+
+def adaptive_row(cfg: AdaptiveConfig) -> np.ndarray:
+    """The kernel's settings row of an adaptive detector (the layout of kernels.adaptive_update)."""
+    row = [*cfg.k, cfg.gamma, cfg.lambda0, cfg.gate_ratio, cfg.holdoff_s, cfg.rearm_after_s, cfg.warmup_s]
+    return np.array([*row, cfg.leakage, cfg.divergence_limit, cfg.dead_zone, cfg.noise_sigmas, cfg.noise_window_s])
+
+
 def _detector_arrays(plan) -> _Arrays:
     c = plan.detector_models[0].base.size if plan.detector_models else 1
     cols = np.array(plan.detector_models[0].base.columns if plan.detector_models else [0], dtype=np.int64)
@@ -376,14 +405,10 @@ def _detector_arrays(plan) -> _Arrays:
         if isinstance(cfg, MomentumConfig):
             mom.append((out, np.array(cfg.k), model.standard_parameters()))
         elif isinstance(cfg, PaperConfig):
-            row = np.array([*cfg.k, cfg.lambda1, cfg.lambda2, cfg.divergence_limit])
-            pap.append((out, row, model.parameters(), spec.on_divergence == "record"))
+            pap.append((out, paper_row(cfg), model.parameters(), spec.on_divergence == "record"))
         elif isinstance(cfg, AdaptiveConfig):
-            row = [*cfg.k, cfg.gamma, cfg.lambda0, cfg.gate_ratio, cfg.holdoff_s, cfg.rearm_after_s, cfg.warmup_s]
-            row += [cfg.leakage, cfg.divergence_limit]
-            ada.append(
-                (out, np.array(row), np.array(spec.thresholds), model.parameters(), spec.on_divergence == "record")
-            )
+            record = spec.on_divergence == "record"
+            ada.append((out, adaptive_row(cfg), np.array(spec.thresholds), model.parameters(), record))
     nm, npp, na = len(mom), len(pap), len(ada)
     mom_t = (
         np.array([m[1] for m in mom]).reshape(nm, 3),
@@ -401,12 +426,13 @@ def _detector_arrays(plan) -> _Arrays:
     )
     x0 = np.array([a[3] for a in ada]).reshape(na, c)
     ada_t = (
-        np.array([a[1] for a in ada]).reshape(na, 11),
+        np.array([a[1] for a in ada]).reshape(na, 14),
         np.array([a[2] for a in ada]).reshape(na, 3),
         x0.copy(),
         x0.copy(),
         np.zeros((na, 3, c)),
         np.zeros((na, 3)),
+        np.zeros((na, 6)),
         np.tile(np.array([-np.inf, np.nan]), (na, 1)),
         np.array([a[0] for a in ada], dtype=np.int64),
         np.array([[float(a[4]), np.nan, -1.0] for a in ada]).reshape(na, 3),
@@ -465,11 +491,11 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
     arrays = _detector_arrays(plan)
     n_det = len(plan.specs)
     n_ada, n_pap = len(arrays.ada[0]), len(arrays.pap[0])
-    m_det = (n_steps + dec - 1) // dec
+    m_det = plan.n_det
     c = arrays.cols.size
-    log = np.zeros((len(LOG_FIELDS), n_steps, 3))
+    log = np.zeros((len(LOG_FIELDS), plan.n_log, 3))
     det_r = np.zeros((n_det, m_det, 3))
-    det_x = np.zeros((n_ada + n_pap, m_det, c))
+    det_x = np.zeros((n_ada + n_pap, plan.n_param_log, c))
     det_gate = np.zeros((n_det, m_det), dtype=np.uint8)
     det_q = np.zeros((m_det, 3))
     lat = plan.config.sensors.latency_steps
@@ -518,14 +544,25 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
     mj = (data.sensordata, data.ctrl, data.xfrc_applied, data.site_xpos, data.xipos, data.qpos, data.qvel)
     ee_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee")
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"link{N_JOINTS}")
-    ids = np.array([ee_id, body, dec, lat, len(arrays.mom[0]), n_pap, n_ada], dtype=np.int64)
+    ids = np.array([ee_id, body, dec, lat, len(arrays.mom[0]), n_pap, n_ada, plan.log_every], dtype=np.int64)
+    changes = plan.config.changes
+    drift = (
+        model.dof_damping,
+        np.array(plan.config.arm.viscous_friction),
+        np.array(changes.viscous_friction_rate),
+        np.array([any(changes.viscous_friction_rate)]),
+    )
     ptrs = np.array([model._address, data._address], dtype=np.uint64)
     ctrl_pi = plan.controller_model.standard_parameters()[None, :]
     status = np.zeros(4, dtype=np.int64)
     prev = (np.zeros(3), np.zeros(3))
-    sim.reset(q0)
-    for k0 in range(0, n_steps, CHUNK_STEPS):
-        k1 = min(k0 + CHUNK_STEPS, n_steps)
+    plan.reset()
+    # Chunks of CHUNK_STEPS, split where the payload is attached (between chunks, by Python).
+    splits = [plan.payload_step] if plan.payload_step is not None and plan.payload_step < n_steps else []
+    bounds = sorted({*range(0, n_steps, CHUNK_STEPS), n_steps, *splits})
+    for k0, k1 in itertools.pairwise(bounds):
+        if k0 == plan.payload_step:
+            plan.attach_payload()
         times = np.arange(k0, k1) * dt
         path = sample_path(traj.path, times)
         force = plan.force_rows(k0, k1)
@@ -538,6 +575,7 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
             ids,
             kin,
             ctrl_pi,
+            drift,
             path,
             force,
             noise,
@@ -561,7 +599,7 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
             progress(k1 / n_steps)
     det_params = [None] * n_det
     diverged: list[tuple[float, str] | None] = [None] * n_det
-    groups = ((arrays.ada[7], arrays.ada[8], 0), (arrays.pap[3], arrays.pap[4], n_ada))  # outputs, divergence, row
+    groups = ((arrays.ada[8], arrays.ada[9], 0), (arrays.pap[3], arrays.pap[4], n_ada))  # outputs, divergence, row
     for outs, div, offset in groups:
         for n, out in enumerate(outs):
             det_params[out] = det_x[offset + n]

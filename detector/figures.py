@@ -28,7 +28,7 @@ import matplotlib.pyplot as plt
 from detector.episode import EpisodeResult
 from detector.trajectory import sample_path
 
-__all__ = ["write_figures"]
+__all__ = ["write_figures", "residuals_figure"]
 
 _JOINT_COLORS = ("tab:blue", "tab:orange", "tab:green")
 _AXES = ("x", "y", "z")
@@ -148,8 +148,18 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
 
     # Figures 7/11: residuals with thresholds, push windows shaded, the true torque for reference.
     n = num(7, 11)
+    written.append(residuals_figure(result, out_dir / f"fig{n:02d}_residuals.png", f"paper Fig. {n}{suffix}"))
+    return written
+
+
+def residuals_figure(result: EpisodeResult, path: str | Path, caption: str, marks: tuple[float, ...] = ()) -> Path:
+    """Each detector's residuals (solid) with thresholds (dashed), the true tau_ext (dotted), push windows
+    shaded, collision events and the times in ``marks`` (changes of the arm) as vertical lines."""
+    s = slice(None, None, _EVERY)
+    t = result.t[s]
+    collision = bool(result.config.pushes)
     names = list(result.detectors)
-    fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.8 * max(1, len(names))), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.6 * max(1, len(names))), sharex=True, squeeze=False)
     for ax, name in zip(axes[:, 0], names, strict=True):
         trace = result.detectors[name]
         ds = slice(None, None, max(1, len(trace.t) // 4000))
@@ -163,12 +173,13 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
         _shade_pushes(ax, result)
         for event in trace.metrics.events:
             ax.axvline(event.onset_s, color="k", lw=0.6, alpha=0.5)
+        for mark in marks:
+            ax.axvline(mark, color="tab:purple", lw=1.5, ls="-.", label="change" if mark == marks[0] else None)
+        if trace.diverged_at_s is not None:
+            ax.axvline(trace.diverged_at_s, color="tab:red", lw=1.5, label="diverged")
         ax.set_ylabel(f"{name}\nr [N m]")
-        ax.legend(fontsize=8, ncol=4, loc="upper right")
+        ax.legend(fontsize=8, ncol=5, loc="upper right")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_title(
-        f"Residuals (solid), thresholds (dashed), true tau_ext (dotted) (paper Fig. {n}){suffix}", fontsize=10
-    )
+    axes[0, 0].set_title(f"Residuals (solid), thresholds (dashed), true tau_ext (dotted) ({caption})", fontsize=10)
     axes[-1, 0].set_xlabel("time [s]")
-    written.append(_save(fig, out_dir / f"fig{n:02d}_residuals.png"))
-    return written
+    return _save(fig, Path(path))

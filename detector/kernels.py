@@ -513,13 +513,14 @@ def paper_update(cfg, n, dt, y_std, cols, tau_prev, x, r_hat, r_out):
 
 @jit
 def adaptive_update(
-    cfg, thresholds, n, dt, t, y_p, y_p_prev, y_b_prev, tau_prev, cols, x, x0, phi, z, timers, r_out, gram
+    cfg, thresholds, n, dt, t, y_p, y_p_prev, y_b_prev, tau_prev, cols, x, x0, phi, z, noise, timers, r_out, gram
 ):
     """Adaptive instance n (detector.detectors.adaptive), one sample after its first.
 
-    ``cfg[n] = [k1, k2, k3, gamma, lambda0, eta, holdoff, rearm, warmup, leakage, divergence limit]``;
-    ``timers[n] = [last_suspect, suspect_since (nan = none)]``; ``gram``: scratch (3, 3). Returns 1 if it
-    adapted, 0 if not, and -2 - b if parameter b left the divergence limit.
+    ``cfg[n] = [k1, k2, k3, gamma, lambda0, eta, holdoff, rearm, warmup, leakage, divergence limit,
+    dead zone, noise sigmas, noise window]`` (fast_episode.adaptive_row); ``noise[n] = [previous r (3),
+    noise variance (3)]``; ``timers[n] = [last_suspect, suspect_since (nan = none)]``; ``gram``: scratch
+    (3, 3). Returns 1 if it adapted, 0 if not, and -2 - b if parameter b left the divergence limit.
     """
     c = cols.shape[0]
     for j in range(N):
@@ -532,6 +533,7 @@ def adaptive_update(
             phi[n, j, b] = v
         z[n, j] += kj * dt * (tau_prev[j] - z[n, j])
     suspect = False
+    lively = False  # some residual is outside the dead zone
     for j in range(N):
         acc = -z[n, j]
         for b in range(c):
@@ -539,6 +541,11 @@ def adaptive_update(
         r_out[j] = acc
         if abs(acc) > cfg[n, 5] * thresholds[n, j]:
             suspect = True
+        step = acc - noise[n, j]
+        noise[n, 3 + j] += dt / cfg[n, 13] * (0.5 * step * step - noise[n, 3 + j])
+        noise[n, j] = acc
+        if abs(acc) > max(cfg[n, 11] * thresholds[n, j], cfg[n, 12] * math.sqrt(noise[n, 3 + j])):
+            lively = True
     # The gate, as AdaptiveResidual._gate.
     if t <= cfg[n, 8]:
         adapt = True
@@ -552,7 +559,7 @@ def adaptive_update(
             adapt = True
         else:
             adapt = (not math.isnan(timers[n, 1])) and t - timers[n, 1] >= cfg[n, 7]
-    if not adapt:
+    if not (adapt and lively):
         return 0
     for a in range(N):
         for b2 in range(a, N):  # symmetric: the upper triangle, mirrored

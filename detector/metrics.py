@@ -10,7 +10,7 @@ from detector.dynamics import AnalyticModel
 from detector.events import CollisionEvent, estimate_force, find_events
 from detector.pushes import Push
 
-__all__ = ["PushMetrics", "FalseAlarms", "DetectorMetrics", "evaluate", "push_windows"]
+__all__ = ["PushMetrics", "FalseAlarms", "DetectorMetrics", "evaluate", "push_windows", "recovery_time"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,7 @@ def evaluate(
     q_sensed: np.ndarray,
     model: AnalyticModel,
     settle_s: float,
+    merge_gap_s: float = 0.0,
 ) -> DetectorMetrics:
     """Score a residual record against the pushes that really happened.
 
@@ -98,6 +99,7 @@ def evaluate(
         q_sensed: N x 3 sensed positions at the samples [rad] (for identification).
         model: the detector's model (its kinematics for F_hat).
         settle_s: margin after each push still counted as its window [s].
+        merge_gap_s: alarms this close [s] are one event (:func:`detector.events.find_events`).
     """
     thr = np.asarray(thresholds)
     # A detector that diverged (on_divergence = "record") has NaN residuals from then on: no alarms there.
@@ -140,7 +142,7 @@ def evaluate(
             )
         )
 
-    events = find_events(t, residual, thr, over)
+    events = find_events(t, residual, thr, over, merge_gap_s)
     onset_idx = np.searchsorted(t, [e.onset_s for e in events])
     false_onsets = [e.onset_s for e, i in zip(events, onset_idx, strict=True) if not inside[i]]
     outside = ~inside
@@ -156,3 +158,32 @@ def evaluate(
         pushes=tuple(push_metrics),
         events=tuple(events),
     )
+
+
+def recovery_time(
+    t: np.ndarray,
+    residual: np.ndarray,
+    thresholds: tuple[float, float, float],
+    start_s: float,
+    end_s: float,
+    ratio: float = 0.5,
+) -> float | None:
+    """How long after ``start_s`` (a change of the arm) the residual stays under ``ratio * T`` for good.
+
+    Looks at [start_s, end_s) (up to the next push, say): the time from ``start_s`` to the sample after the
+    last one with some ``|r_j| > ratio T_j``; 0 if there is none, None if the residual is still above at
+    ``end_s`` (or the detector stopped: NaN).
+    """
+    window = (t >= start_s - 1e-12) & (t < end_s - 1e-12)
+    if not np.any(window):
+        return None
+    seg = residual[window]
+    if np.any(np.isnan(seg)):
+        return None
+    high = np.flatnonzero(np.any(np.abs(seg) > ratio * np.asarray(thresholds), axis=1))
+    if high.size == 0:
+        return 0.0
+    tw = t[window]
+    if high[-1] == len(tw) - 1:
+        return None
+    return float(tw[high[-1] + 1] - start_s)

@@ -8,9 +8,12 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     duration_s = 40.0               # simulated time [s]
     seed = 0                        # sensor noise seed
     settle_s = 1.0                  # after each push, still its window in the metrics [s]
+    event_merge_s = 0.1             # alarms less than this apart are one event [s]
     detector_decimation = 1         # detectors run every N physics steps
     model_error = 0.0               # default error of every detector's model (0.3: masses, centres of
-                                    # mass and inertias of each link x 1.3)
+                                    # mass and inertias of each link x 1.3); or a table: per-link
+                                    # {mass = [..], com = [..], inertia = [..]} or {random = 0.3, seed = 1}
+    log_every = 1                   # keep every N-th physics step in the logs (long runs)
     thresholds = 2.0                # default thresholds of every detector [N m], one number or three
 
     [arm]                           # the simulated arm: any ArmParams field (see detector/arm.py)
@@ -30,6 +33,12 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     onset_s = 4.0
     duration_s = 1.0
     force_N = [-25.0, 5.0, 0.0]
+
+    [changes]                       # what happens to the simulated arm, unknown to every model:
+    payload_mass_kg = 2.0           # a payload attached at the end-effector [kg] ...
+    payload_at_s = 15.0             # ... at this time [s]
+    viscous_friction_rate = 0.05    # f_v rising by this much per second [N m s/rad per s]
+    coulomb_friction = 0.3          # Coulomb friction [N m] (MuJoCo frictionloss)
 
     [sensors]                       # SensorConfig fields: position_noise_std [rad], velocity_noise_std
     velocity_noise_std = 0.0        # [rad/s], torque_noise_std [N m], encoder_counts_per_rev, latency_steps
@@ -54,7 +63,10 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from detector.arm import ArmParams
+from detector.changes import ArmChanges
 from detector.controller import ControllerGains
 from detector.detectors import DETECTOR_KINDS
 from detector.episode import DetectorSpec, EpisodeConfig
@@ -81,9 +93,37 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "experiments" / "scenari
 DEFAULT_SCENARIO = "paper-collision"
 
 
-def with_model_error(arm: ArmParams, error: float) -> ArmParams:
-    """``arm`` with each link's mass, centre-of-mass offset and inertia scaled by (1 + error)."""
-    if not (math.isfinite(error) and error > -1.0):
+def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmParams:
+    """A nominal model that is wrong: ``arm`` with its links' masses, centres of mass and inertias scaled.
+
+    Args:
+        arm: the true arm.
+        error: a fraction (0.3: every link's mass, centre-of-mass offset and inertia x 1.3), or a table
+            ``{"mass": [e1, e2, e3], "com": [...], "inertia": [...]}`` of per-link fractions (missing ones 0),
+            or ``{"random": P, "seed": S}``: each of the nine factors drawn uniformly in [1 - P, 1 + P].
+    """
+    if isinstance(error, Mapping):
+        keys = set(error)
+        if keys <= {"random", "seed"} and "random" in keys:
+            spread = float(error["random"])
+            if not (math.isfinite(spread) and 0.0 <= spread < 1.0):
+                raise InvalidParameterError(f"model_error.random must be in [0, 1), got {spread!r}")
+            rng = np.random.default_rng(int(error.get("seed", 0)))
+            scales = 1.0 + rng.uniform(-spread, spread, (3, 3))
+            return replace(arm, mass_scale=tuple(scales[0]), com_scale=tuple(scales[1]), inertia_scale=tuple(scales[2]))
+        unknown = keys - {"mass", "com", "inertia"}
+        if unknown:
+            raise InvalidParameterError(
+                f"model_error: unknown key {sorted(unknown)[0]!r} (mass, com, inertia, random, seed)"
+            )
+        scales = {}
+        for key, field_name in (("mass", "mass_scale"), ("com", "com_scale"), ("inertia", "inertia_scale")):
+            values = error.get(key, (0.0, 0.0, 0.0))
+            if not isinstance(values, list | tuple) or len(values) != 3:
+                raise InvalidParameterError(f"model_error.{key} must be 3 fractions, got {values!r}")
+            scales[field_name] = tuple(1.0 + float(v) for v in values)
+        return replace(arm, **scales)
+    if isinstance(error, bool) or not isinstance(error, int | float) or not (math.isfinite(error) and error > -1.0):
         raise InvalidParameterError(f"model_error must be a fraction > -1, got {error!r}")
     scale = tuple(1.0 + error for _ in range(3))
     return replace(arm, mass_scale=scale, com_scale=scale, inertia_scale=scale)
@@ -208,6 +248,9 @@ class _Reader:
             raise self.error(unknown[0], "unknown key")
 
 
+_BROADCAST = ("k", "thresholds", "viscous_friction_rate", "coulomb_friction")  # one number: the same per joint
+
+
 def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[str, ...] = ()) -> Any:
     """Build ``cls`` (a frozen dataclass) from the keys of ``reader`` matching its fields, over ``base``."""
     kwargs = {}
@@ -216,7 +259,7 @@ def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[st
             continue
         default = getattr(base if base is not None else cls(), f.name)
         if isinstance(default, tuple):
-            kwargs[f.name] = reader.numbers(f.name, len(default), allow_scalar=f.name in ("k", "thresholds"))
+            kwargs[f.name] = reader.numbers(f.name, len(default), allow_scalar=f.name in _BROADCAST)
         elif isinstance(default, bool):
             kwargs[f.name] = reader.raw(f.name)
         elif isinstance(default, int):
@@ -234,7 +277,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
     top = _Reader(data, "", source)
     name = top.string("name", name or DEFAULT_SCENARIO)
     description = top.string("description", "")
-    default_error = top.number("model_error", 0.0)
+    default_error = _model_error(top)
     default_thresholds = top.numbers("thresholds", 3, allow_scalar=True) or PAPER_THRESHOLDS
 
     arm_reader = top.table_("arm")
@@ -247,7 +290,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
     controller_arm = arm
     if ctrl:
         gains = _dataclass_from(ctrl, ControllerGains)
-        error = ctrl.number("model_error", 0.0)
+        error = _model_error(ctrl)
         controller_arm = _guard(ctrl, "model_error", lambda: with_model_error(arm, error))
         ctrl.finish()
 
@@ -278,17 +321,23 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
             r.finish()
         pushes = tuple(parsed)
 
+    changes_reader = top.table_("changes")
+    changes = ArmChanges()
+    if changes_reader:
+        changes = _dataclass_from(changes_reader, ArmChanges)
+        changes_reader.finish()
+
     sensors_reader = top.table_("sensors")
     sensors = _dataclass_from(sensors_reader, SensorConfig) if sensors_reader else SensorConfig()
     if sensors_reader:
         sensors_reader.finish()
 
     episode_kwargs = {}
-    for key in ("duration_s", "settle_s"):
+    for key in ("duration_s", "settle_s", "event_merge_s"):
         value = top.number(key)
         if value is not None:
             episode_kwargs[key] = value
-    for key in ("seed", "detector_decimation"):
+    for key in ("seed", "detector_decimation", "log_every"):
         value = top.integer(key)
         if value is not None:
             episode_kwargs[key] = value
@@ -302,6 +351,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
             path=path,
             pushes=pushes,
             sensors=sensors,
+            changes=changes,
             **episode_kwargs,
         ),
     )
@@ -319,7 +369,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
             if kind not in DETECTOR_KINDS:
                 raise r.error("kind", f"unknown detector {kind!r}; choose from {', '.join(DETECTOR_KINDS)}")
             config = _dataclass_from(r, DETECTOR_KINDS[kind][1], skip=("kind",))
-            error = r.number("model_error", default_error)
+            error = _model_error(r, default_error)
             thresholds = r.numbers("thresholds", 3, allow_scalar=True) or default_thresholds
             on_divergence = r.string("on_divergence", "stop")
             nominal = _guard(r, "model_error", lambda e=error: with_model_error(arm, e))
@@ -336,6 +386,19 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
         detectors_reader.finish()
     top.finish()
     return Scenario(name=name, description=description, episode=episode, detectors=tuple(specs), source=source)
+
+
+def _model_error(reader: _Reader, default: float | dict = 0.0) -> float | dict:
+    """``model_error``: a fraction, or a table (per-link fractions, or random with a seed)."""
+    if not reader.has("model_error"):
+        return default
+    value = reader.raw("model_error")
+    if isinstance(value, dict):
+        _guard(reader, "model_error", lambda: with_model_error(ArmParams(), value))
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise reader.error("model_error", f"must be a fraction or a table, got {value!r}")
+    return float(value)
 
 
 def _guard(reader: _Reader, key: str, make: Any) -> Any:

@@ -17,7 +17,7 @@ from detector._validate import non_negative, non_negative_int
 from detector.arm import N_JOINTS
 from detector.exceptions import SensorError
 
-__all__ = ["SensorConfig", "Sensors"]
+__all__ = ["SensorConfig", "Sensors", "DEFAULT_NOISE"]
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,13 @@ class SensorConfig:
     @property
     def ideal(self) -> bool:
         return self == SensorConfig()
+
+
+DEFAULT_NOISE = SensorConfig(
+    position_noise_std=1e-5, velocity_noise_std=2e-3, torque_noise_std=0.02, encoder_counts_per_rev=2**18
+)
+"""This project's "default sensor noise" for the unknown-dynamics scenarios and the long run: an 18-bit
+encoder (24 urad a count) with 10 urad of noise, 2 mrad/s on the velocity, 0.02 N m on the torque reading."""
 
 
 class Sensors:

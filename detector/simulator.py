@@ -10,7 +10,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from detector.arm import N_JOINTS, ArmParams
+from detector.arm import N_JOINTS, ArmParams, LinkInertia
 from detector.exceptions import ModelFileError
 from detector.mjcf import to_mjcf
 from detector.spatial import cross
@@ -157,6 +157,39 @@ class Simulator:
     def ee_position_world(self) -> np.ndarray:
         """End-effector position [m] at the start of the current step (after :meth:`begin_step`)."""
         return self.data.site_xpos[self._ee].copy()
+
+    def set_link_inertia(self, link: int, inertia: LinkInertia) -> None:
+        """Give body ``link{link}`` new inertial parameters (a payload), keeping the simulation's state.
+
+        Writes ``body_mass``, ``body_ipos`` and the principal moments and axes (``body_inertia``,
+        ``body_iquat``) of the inertia about the centre of mass, then calls ``mj_setConst`` so that MuJoCo's
+        derived constants follow; ``mj_setConst`` also resets ``qpos`` to ``qpos0``, so the state is saved
+        and restored around it.
+        """
+        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"link{link}")
+        moments, axes = np.linalg.eigh(np.asarray(inertia.inertia_com))
+        if np.linalg.det(axes) < 0.0:
+            axes[:, 0] = -axes[:, 0]  # a rotation, not a reflection
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, axes.flatten())
+        self.model.body_mass[body] = inertia.mass
+        self.model.body_ipos[body] = inertia.com
+        self.model.body_inertia[body] = moments
+        self.model.body_iquat[body] = quat
+        saved = {name: getattr(self.data, name).copy() for name in ("qpos", "qvel", "act", "qacc_warmstart")}
+        time_s = self.data.time
+        mujoco.mj_setConst(self.model, self.data)
+        for name, value in saved.items():
+            getattr(self.data, name)[:] = value
+        self.data.time = time_s
+
+    def set_viscous_friction(self, values: tuple[float, float, float]) -> None:
+        """Joint damping ``f_v`` [N m s/rad] from now on (``dof_damping``)."""
+        self.model.dof_damping[:] = values
+
+    def set_coulomb_friction(self, values: tuple[float, float, float]) -> None:
+        """Coulomb friction [N m] of each joint (``dof_frictionloss``), which no detector's model has."""
+        self.model.dof_frictionloss[:] = values
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when none)."""

@@ -67,7 +67,9 @@ def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[st
     free = ~push_windows(result.t, result.config.pushes, result.config.settle_s)
     joint_err = np.abs(result.q - result.q_des)[free]
     ee_err = np.linalg.norm(result.ee - result.ee_des, axis=1)[free]
-    true_x = AnalyticModel(result.config.arm)
+    # The simulated arm as it is at the end (payload attached, friction drifted; Coulomb friction has no X).
+    end = float(result.t[-1]) if len(result.t) else 0.0
+    true_x = AnalyticModel(result.config.changes.arm_at(result.config.arm, end))
     detectors = {}
     for name, trace in result.detectors.items():
         entry = {"kind": trace.spec.kind, **trace.metrics.to_dict()}

@@ -26,3 +26,14 @@ def test_readme_reproduction_table_is_the_scripts_output() -> None:
     match = re.search(r"<!-- reproduction:start -->\n(.*?)\n<!-- reproduction:end -->", README.read_text(), re.S)
     assert match is not None, "README lost its reproduction markers"
     assert match.group(1) == module["report"]()
+
+
+def test_readme_unknown_dynamics_tables_are_the_scripts_output() -> None:
+    import runpy
+
+    module = runpy.run_path(str(README.parent / "experiments" / "unknown_dynamics.py"), run_name="unknown_dynamics")
+    match = re.search(
+        r"<!-- unknown-dynamics:start -->\n(.*?)\n<!-- unknown-dynamics:end -->", README.read_text(), re.S
+    )
+    assert match is not None, "README lost its unknown-dynamics markers"
+    assert match.group(1) == module["report"]()

@@ -25,7 +25,9 @@ class AdaptiveConfig:
         gamma: adaptation rate gamma [1/s]; the step is stable while ``dt * gamma < 2``. 0 freezes X_hat,
             and the detector is then exactly the momentum observer.
         lambda0: regularization lambda_0 [(N m)^2] of the residual-space normalization.
-        gate_ratio: eta; adaptation stops while any ``|r_j| > eta * T_j``.
+        gate_ratio: eta; adaptation stops while any ``|r_j| > eta * T_j``. 0.8 rather than 0.5: with the
+            noise-aware dead zone below it, a narrower band leaves too little room to adapt when several
+            changes add up (experiments/unknown_dynamics.py, the ablation table).
         holdoff_s: and stays off this long after the last such sample [s].
         rearm_after_s: a suspicion held this long [s] is taken for a change of the arm (a payload), not a
             contact, and adaptation resumes: a contact held that long is learned as load.
@@ -34,25 +36,39 @@ class AdaptiveConfig:
             alarm, and a contact present at start-up is learned.
         leakage: rate [1/s] at which X_hat relaxes towards the nominal parameters while adapting, so that
             directions the motion does not excite do not drift over long runs.
+        dead_zone: no adaptation while every ``|r_j|`` is inside its dead zone,
+            ``max(dead_zone * T_j, noise_sigmas * sigma_j)``, with sigma_j the residual's noise measured on
+            line (below). The regressor and the residual carry the same velocity noise, so their product has
+            a mean and a noisy adaptation learns a bias: without the dead zone the sensor-noise scenario's
+            contact-free envelope rose from 1.3 to 3.9 N m, with 244 false alarms in 40 s. A fixed zone wide
+            enough for that noise (0.25 T) stops the refinement a payload or friction drift needs, so the zone
+            follows the measured noise and this floor is 0 by default.
+        noise_sigmas: width of the dead zone in residual noise standard deviations.
+        noise_window_s: time constant [s] of the running estimate ``sigma_j^2 = mean((r_k - r_k-1)^2) / 2``;
+            the observer passes the momentum's sensor noise into r unfiltered, so r's noise is nearly white
+            and its first differences measure it while the motion's own change per step is negligible.
         divergence_limit: |X_hat| entries beyond this count as diverged [parameter units].
     """
 
     k: float | tuple[float, float, float] = 50.0
     gamma: float = 30.0
     lambda0: float = 1.0
-    gate_ratio: float = 0.5
+    gate_ratio: float = 0.8
     holdoff_s: float = 0.5
     rearm_after_s: float = 3.0
     warmup_s: float = 1.0
     leakage: float = 1e-3
+    dead_zone: float = 0.0
+    noise_sigmas: float = 3.0
+    noise_window_s: float = 1.0
     divergence_limit: float = 1e4
 
     def __post_init__(self) -> None:
         owner = "AdaptiveConfig"
         object.__setattr__(self, "k", tuple(gain_vector(owner, "k", self.k)))
-        for name in ("lambda0", "gate_ratio", "rearm_after_s", "divergence_limit"):
+        for name in ("lambda0", "gate_ratio", "rearm_after_s", "noise_window_s", "divergence_limit"):
             object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
-        for name in ("gamma", "holdoff_s", "warmup_s", "leakage"):
+        for name in ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas"):
             object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
 
 
@@ -73,7 +89,8 @@ class AdaptiveResidual(Detector):
 
     .. math:: \\hat X \\leftarrow \\hat X - \\Delta t\\,\\gamma\\,\\Phi^T(\\Phi\\Phi^T + \\lambda_0 I)^{-1} r,
 
-    is taken only while no collision is suspected (the gate in :class:`AdaptiveConfig`).
+    is taken only while no collision is suspected (the gate in :class:`AdaptiveConfig`) and some residual
+    is outside its noise-aware dead zone (so that sensor noise does not drive it).
 
     Args:
         model: nominal model; its ``parameters()`` are the initial X_hat and the target of the leakage.
@@ -104,6 +121,8 @@ class AdaptiveResidual(Detector):
         c = model.base.size
         self._phi = np.zeros((model.n, c))
         self._z = np.zeros(model.n)
+        self._r_last = np.zeros(model.n)
+        self._noise_var = np.zeros(model.n)
         self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._last_suspect_s = -np.inf
         self._suspect_since_s: float | None = None
@@ -133,7 +152,11 @@ class AdaptiveResidual(Detector):
         r = self._phi @ self._x - self._z
         self._previous = (y_p, y_beta, tau.copy())
         self._advance()
-        self._adapting = self._gate(r)
+        cfg = self.config
+        self._noise_var += self.dt_s / cfg.noise_window_s * (0.5 * (r - self._r_last) ** 2 - self._noise_var)
+        self._r_last = r
+        zone = np.maximum(cfg.dead_zone * self.thresholds, cfg.noise_sigmas * np.sqrt(self._noise_var))
+        self._adapting = self._gate(r) and bool(np.any(np.abs(r) > zone))
         if self._adapting:
             gram = self._phi @ self._phi.T + self.config.lambda0 * np.eye(self.model.n)
             step = self._phi.T @ np.linalg.solve(gram, r)

@@ -1,0 +1,183 @@
+"""Unknown dynamics: when adaptation earns its keep and when it hurts, in numbers.
+
+Run from the repository root:  ``.venv/bin/python experiments/unknown_dynamics.py [--figures DIR]``
+
+Runs the built-in scenarios of model error (fixed +30 % and random +-30 %), payload change, friction
+drift and sensor noise, each with and without the paper's pushes, and all of them at once, with four
+detectors: the fixed momentum observer, the paper's law at its gains (``paper``) and at the gains
+``experiments/paper_gains.py`` recommends (``paper-tuned``), and this project's acceleration-free
+adaptive residual (``adaptive``). It prints the README's table, the noise comparison at equal bandwidth
+and how much of X the paper's path can identify, and writes one residual figure per scenario into
+``--figures`` (default ``runs/unknown-dynamics``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from detector.detectors import AdaptiveConfig, MomentumConfig, PaperConfig
+from detector.dynamics import AnalyticModel
+from detector.episode import DetectorSpec, EpisodeResult, run_episode
+from detector.figures import residuals_figure
+from detector.metrics import recovery_time
+from detector.scenario import builtin_scenarios
+from detector.trajectory import EllipsePath, JointTrajectory
+
+SCENARIOS = [
+    f"{base}{variant}"
+    for base in ("model-error", "model-error-random", "payload", "friction-drift", "sensor-noise")
+    for variant in ("", "-contact-free")
+] + ["all-at-once"]
+
+
+def _change_time(result: EpisodeResult) -> float | None:
+    """When the arm changed: the payload, or the start for a wrong model; None for a drift or noise."""
+    changes = result.config.changes
+    if changes.has_payload:
+        return changes.payload_at_s
+    if any(d.spec.arm != result.config.arm for d in result.detectors.values()):
+        return 0.0
+    return None
+
+
+def _row(name: str, det: str, result: EpisodeResult) -> str:
+    trace = result.detectors[det]
+    m = trace.metrics
+    fa = f"{m.false_alarms.count} ({m.false_alarms.total_time_s:.2f} s)"
+    delays = (
+        ", ".join(
+            "-" if p.delay_ms is None else f"{p.delay_ms:.0f}" + ("*" if p.alarm_at_onset else "") for p in m.pushes
+        )
+        or "no push"
+    )
+    t_change = _change_time(result)
+    recovery = "-"
+    if t_change is not None:
+        nexts = [p.onset_s for p in result.config.pushes if p.onset_s > t_change]
+        end = min(nexts) if nexts else result.config.duration_s
+        rec = recovery_time(trace.t, trace.residual, trace.spec.thresholds, t_change, end)
+        recovery = "never" if rec is None else f"{rec:.2f} s"
+    envelope = ", ".join(f"{v:.2f}" for v in m.contact_free_max_abs_residual)
+    x_err = "-"
+    if trace.parameters is not None and trace.diverged_at_s is None:
+        truth = AnalyticModel(result.config.changes.arm_at(result.config.arm, result.config.duration_s))
+        err = np.abs(trace.parameters[-1] - truth.parameters())
+        k = int(np.argmax(err))
+        x_err = f"{err[k]:.2f} ({trace.base_names[k]})"
+    if trace.diverged_at_s is not None:
+        fa, delays, recovery, envelope = f"diverged at {trace.diverged_at_s:.1f} s", "-", "-", "-"
+    return f"| {name} | {det} | {fa} | {delays} | {recovery} | {envelope} | {x_err} |"
+
+
+def scenario_table(figures: Path | None) -> str:
+    lines = [
+        "| scenario | detector | false alarms (time in alarm) | push delays [ms] | back under T/2 after the change"
+        " | contact-free max abs r [N m] | max abs (X̂ − X) at the end |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    scenarios = builtin_scenarios()
+    for name in SCENARIOS:
+        scenario = scenarios[name]
+        result = run_episode(scenario.episode, scenario.detectors)
+        for det in result.detectors:
+            lines.append(_row(name, det, result))
+        if figures is not None:
+            figures.mkdir(parents=True, exist_ok=True)
+            change = _change_time(result)
+            marks = (change,) if change else ()
+            residuals_figure(result, figures / f"{name}.png", name, marks)
+    return "\n".join(lines)
+
+
+def noise_comparison() -> str:
+    """Equal bandwidth K = 20: the paper's residual (differenced acceleration, adaptation off) vs ours."""
+    scenario = builtin_scenarios()["sensor-noise-contact-free"]
+    frozen = PaperConfig(k=20.0, lambda1=1e12, lambda2=1e12)
+    specs = [
+        DetectorSpec("paper", frozen, name="eq. 3.8, q̈ by differences, X̂ frozen"),
+        DetectorSpec("paper", PaperConfig(k=20.0, lambda1=150.0, lambda2=110.0), name="eq. 3.8 + 3.9 (paper-tuned)"),
+        DetectorSpec("momentum", MomentumConfig(k=20.0), name="momentum"),
+        DetectorSpec("adaptive", AdaptiveConfig(k=20.0), name="adaptive"),
+    ]
+    result = run_episode(scenario.episode, specs)
+    rows = [
+        "| residual at K = 20 /s, sensor noise, no contact | max abs r [N m] | RMS r [N m] | false alarms |",
+        "|---|---|---|---|",
+    ]
+    rms = {}
+    for name, trace in result.detectors.items():
+        rms[name] = float(np.sqrt(np.mean(trace.residual**2)))
+        peak = ", ".join(f"{v:.2f}" for v in trace.metrics.contact_free_max_abs_residual)
+        rows.append(f"| {name} | {peak} | {rms[name]:.3f} | {trace.metrics.false_alarms.count} |")
+    names = list(rms)
+    rows.append(
+        f"\nAt equal bandwidth differencing the velocity costs nothing by itself (RMS {rms[names[0]]:.3f} against "
+        f"the momentum observer's {rms[names[2]]:.3f}: the Euler-integrated M(q) q̈ telescopes into a momentum "
+        f"difference); the paper's adaptation on the noisy Y does: its RMS is {rms[names[1]] / rms[names[3]]:.1f} "
+        f"times the acceleration-free adaptive residual's."
+    )
+    return "\n".join(rows)
+
+
+def ablation() -> str:
+    """The adaptive residual's dead zone and gate ratio over the scenarios: why the defaults are what they are."""
+    variants = {
+        "no dead zone, η 0.5": AdaptiveConfig(noise_sigmas=0.0, gate_ratio=0.5),
+        "no dead zone, η 0.8": AdaptiveConfig(noise_sigmas=0.0, gate_ratio=0.8),
+        "noise-aware dead zone, η 0.5": AdaptiveConfig(gate_ratio=0.5),
+        "noise-aware dead zone, η 0.8 (default)": AdaptiveConfig(),
+    }
+    totals = {name: [0, 0.0, 0] for name in variants}
+    scenarios = builtin_scenarios()
+    for name in SCENARIOS:
+        scenario = scenarios[name]
+        arm = next(d.arm for d in scenario.detectors if d.kind == "adaptive")
+        specs = [DetectorSpec("adaptive", cfg, arm=arm, name=v) for v, cfg in variants.items()]
+        result = run_episode(scenario.episode, specs)
+        for v, trace in result.detectors.items():
+            m = trace.metrics
+            totals[v][0] += m.false_alarms.count
+            totals[v][1] += m.false_alarms.total_time_s
+            totals[v][2] += sum(not p.detected or p.alarm_at_onset for p in m.pushes)
+    rows = [
+        f"| adaptive residual over the {len(SCENARIOS)} scenarios above | false alarms | time in alarm [s] "
+        "| pushes missed or masked |",
+        "|---|---|---|---|",
+    ]
+    rows += [f"| {v} | {fa} | {tt:.1f} | {miss} |" for v, (fa, tt, miss) in totals.items()]
+    return "\n".join(rows)
+
+
+def excitation() -> str:
+    """How many base-parameter directions the paper's path excites: singular values of the stacked Y."""
+    model = AnalyticModel()
+    traj = JointTrajectory(model, EllipsePath(), np.array(model.params.q_home))
+    rows = [model.regressor(*traj(k * 0.01)) for k in range(2001)]
+    sv = np.linalg.svd(np.vstack(rows), compute_uv=False)
+    rel = sv / sv[0]
+    strong = int(np.sum(rel > 1e-2))
+    return (
+        f"Excitation: stacking Y along the paper's path every 10 ms, {strong} of the {model.base.size} base-parameter "
+        f"directions are above 1 % of the strongest and the weakest is at {rel[-1]:.1e} (singular values relative "
+        f"to the largest: {', '.join(f'{v:.1e}' for v in rel)}): errors along the weak ones are learned slowly, "
+        "and show when a push moves the arm off the path."
+    )
+
+
+def report(figures: Path | None = None) -> str:
+    """Every table of this experiment, as the README quotes it (figures into ``figures`` if given)."""
+    return "\n\n".join([scenario_table(figures), noise_comparison(), ablation(), excitation()])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--figures", type=Path, default=Path("runs/unknown-dynamics"), help="figure directory")
+    args = parser.parse_args()
+    print(report(args.figures))
+
+
+if __name__ == "__main__":
+    main()
