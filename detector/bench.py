@@ -12,7 +12,11 @@ the first, compiling run is reported apart. What is timed:
     and regressors it needs), and through the controller (kinematics + eq. 4.1), plus the desired-motion
     kernel (IK and inverse differential kinematics) as ``trajectory_us``;
 (e) ``rerun_write_s`` and ``figures_s``: writing the Rerun recording and the figures of that episode;
-(f) ``sweep_episodes_per_min``: episodes per minute of a small sweep on 1 and on all local workers.
+(f) ``sweep_episodes_per_min``: steady-state episodes per minute of a sweep on 1 and on all local
+    workers (keyed by worker count).
+
+The first episode of the run (which loads the compiled step loop from numba's cache, or compiles it on
+the first run after installation) is timed apart as ``first_episode_s``.
 """
 
 from __future__ import annotations
@@ -29,10 +33,10 @@ from detector import kernels
 from detector.arm import ArmParams
 from detector.detectors import AdaptiveConfig, PaperConfig
 from detector.dynamics import AnalyticModel
-from detector.episode import DetectorSpec, EpisodeResult
+from detector.episode import DetectorSpec, EpisodeConfig, EpisodeResult, run_episode
 from detector.simulator import load_model
 
-__all__ = ["mujoco_only", "replay_costs", "median_time", "PAPER_DETECTORS"]
+__all__ = ["mujoco_only", "replay_costs", "median_time", "PAPER_DETECTORS", "machine", "sweep_throughput", "run_bench"]
 
 PAPER_DETECTORS = (DetectorSpec("momentum"), DetectorSpec("paper"), DetectorSpec("adaptive"))
 """The three detectors at their defaults, as in the paper episode of the benchmark."""
@@ -184,3 +188,99 @@ def replay_costs(result: EpisodeResult, repeats: int = 5) -> dict[str, float]:
         once()  # compile or load, outside the timing
         out[name] = median_time(once, repeats)[0] / len(q) * 1e6
     return out
+
+
+def machine() -> dict[str, str | int]:
+    """What the figures were measured on."""
+    import platform
+
+    model = platform.processor() or "unknown"
+    try:
+        for line in open("/proc/cpuinfo"):  # noqa: SIM115 - read a few lines of a virtual file
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+
+    return {
+        "cpu": model,
+        "cores": os.cpu_count() or 1,
+        "python": platform.python_version(),
+        "system": platform.system(),
+    }
+
+
+def sweep_throughput(workers: int, episodes_per_worker: int = 12) -> float:
+    """Steady-state episodes per minute of a sweep of paper episodes on ``workers`` local processes.
+
+    Timed from the first finished episode to the last, so that starting the worker processes (and loading
+    the compiled loop in each) is not counted: that is paid once per sweep, not per episode.
+    """
+    import tempfile
+
+    from detector.sweep import SweepConfig, run_sweep
+
+    n = workers * episodes_per_worker
+    config = SweepConfig(
+        magnitudes=(25.0,),
+        onsets=tuple(float(v) for v in np.linspace(2.0, 36.0, n)),
+        durations=(1.0,),
+        directions=SweepConfig().directions[:1],
+    )
+    stamps: list[float] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        run_sweep(config, tmp, workers=workers, on_point=lambda _: stamps.append(time.perf_counter()))
+    span = stamps[-1] - stamps[0]
+    return (len(stamps) - 1) / span * 60.0 if span > 0 else float("nan")
+
+
+def run_bench(repeats: int = 5, workers: tuple[int, ...] | None = None, out: Callable | None = None) -> dict:
+    """Every figure of the benchmark, measured in this process (see the module docstring)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    from detector import fast_episode
+    from detector.figures import write_figures
+    from detector.recording import write_recording
+
+    say = out if out is not None else (lambda *a: None)
+    compiled_before = fast_episode.is_compiled()
+    config = EpisodeConfig()
+    start = time.perf_counter()
+    result = run_episode(config, PAPER_DETECTORS, engine="compiled")
+    first = time.perf_counter() - start
+    say(f"first episode (loading{'' if compiled_before else ' and compiling'} the step loop): {first:.2f} s")
+    mujoco_s, _ = median_time(mujoco_only, repeats)
+    say(f"(a) MuJoCo only, 40000 mj_step from Python: {mujoco_s:.3f} s")
+    episode_s, _ = median_time(lambda: run_episode(config, PAPER_DETECTORS, engine="compiled"), repeats)
+    say(f"(b) full paper episode, three detectors: {episode_s:.3f} s")
+    say(f"(c) ratio: {episode_s / mujoco_s:.2f}")
+    costs = replay_costs(result, repeats)
+    say("(d) per update, each alone: " + ", ".join(f"{k} {v:.2f} us" for k, v in costs.items()))
+    with tempfile.TemporaryDirectory() as tmp:
+        rerun_s, _ = median_time(lambda: write_recording(result, Path(tmp) / "r.rrd", "bench"), repeats)
+        figures_s, _ = median_time(lambda: write_figures(result, Path(tmp) / "figures"), max(1, repeats // 2))
+    say(f"(e) Rerun recording of the 40 s run: {rerun_s:.3f} s; figures: {figures_s:.2f} s")
+    counts = workers if workers is not None else tuple(sorted({1, os.cpu_count() or 1}))
+    throughput = {}
+    for n in counts:
+        throughput[str(n)] = sweep_throughput(n)
+        say(f"(f) sweep on {n} worker(s): {throughput[str(n)]:.0f} episodes per minute")
+    return {
+        "machine": machine(),
+        "repeats": repeats,
+        "compiled_before": compiled_before,
+        "first_episode_s": first,
+        "mujoco_only_s": mujoco_s,
+        "episode_s": episode_s,
+        "ratio": episode_s / mujoco_s,
+        "detector_update_us": {k: costs[k] for k in ("momentum", "paper", "adaptive")},
+        "controller_us": costs["controller"],
+        "trajectory_us": costs["trajectory"],
+        "rerun_write_s": rerun_s,
+        "figures_s": figures_s,
+        "sweep_episodes_per_min": throughput,
+    }

@@ -55,8 +55,10 @@ def _compile_notice(engine: str) -> None:
     from detector import fast_episode
 
     if engine != "reference" and not fast_episode.is_compiled():
-        print("compiling the step loop (first run after installation, about 10 s; later runs start at once)...",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "compiling the step loop (first run after installation, about 10 s; later runs start at once)...",
+            file=sys.stderr,
+        )
 
 
 # ---------------------------------------------------------------- scenario selection and overrides
@@ -228,9 +230,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     s = output.summary
     print(f"{scenario.name}: {scenario.episode.duration_s:g} s simulated in {s['wall_time_s']:.2f} s ({s['engine']})")
     print(push_table(s))
-    print(f"wrote {out_dir}/ (summary.json, timeseries.npz"
-          f"{', recording.rrd' if not (args.no_recording or args.spawn) else ''}"
-          f"{', figures/' if not args.no_figures else ''})")  # fmt: skip
+    print(
+        f"wrote {out_dir}/ (summary.json, timeseries.npz"
+        f"{', recording.rrd' if not (args.no_recording or args.spawn) else ''}"
+        f"{', figures/' if not args.no_figures else ''})"
+    )
     return 0
 
 
@@ -266,6 +270,98 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise TestbedError(f"cannot write the thresholds file {str(out)!r}: {exc.strerror}") from exc
     print(f"wrote {out} (use it with: collision-testbed run {scenario.name} --thresholds {out})")
+    return 0
+
+
+class SweepProgress:
+    """Episodes done, rate and time left, on a terminal; silent otherwise."""
+
+    def __init__(self, enabled: bool | None = None) -> None:
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+
+    def __call__(self, done: int, total: int, elapsed: float) -> None:
+        if not self.enabled or total == 0:
+            return
+        rate = done / elapsed if elapsed > 0 else 0.0
+        left = (total - done) / rate if rate > 0 else float("nan")
+        width = 30
+        filled = round(width * done / total)
+        sys.stderr.write(
+            f"\rsweep [{'#' * filled}{'.' * (width - filled)}] {done}/{total} episodes, {rate * 60:.0f}/min, "
+            f"{left:.0f} s left "
+        )
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    import json
+
+    from detector import sweep as sw
+    from detector.sweep_report import summarize_sweep, sweep_table, write_sweep_figures
+
+    overrides = {
+        "scenario": args.scenario,
+        "magnitudes": args.magnitudes,
+        "onsets": args.onsets,
+        "durations": args.durations,
+        "directions": args.directions,
+        "duration_s": args.duration,
+        "detectors": args.detectors,
+        "k": args.k,
+        "gamma": args.gamma,
+        "thresholds": args.thresholds,
+        "model_error": args.model_error,
+        "sample": args.sample,
+        "seed": args.seed,
+    }
+    config = sw.load_sweep_config(args.config, overrides)
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{config.scenario}"
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    n_points = len(sw.sweep_points(config))
+    print(f"sweep of {n_points} points on {config.scenario} into {out}/", file=sys.stderr)
+    _compile_notice("auto")
+    facts = sw.run_sweep(
+        config,
+        out,
+        workers=workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        record=args.record,
+        progress=SweepProgress(),
+    )
+    table = sw.load_results(out)
+    import pyarrow.parquet as pq
+
+    tmp = out / f".results.parquet.tmp-{os.getpid()}"
+    pq.write_table(table, tmp)
+    os.replace(tmp, out / "results.parquet")
+    summary = summarize_sweep(table, facts)
+    summary["config"] = {k: v for k, v in config.__dict__.items()}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    write_sweep_figures(table, summary, out / "figures")
+    print(sweep_table(summary))
+    print(f"wrote {out}/ (points/, results.parquet, summary.json, figures/)")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    import json
+
+    from detector.bench import run_bench
+
+    _compile_notice("compiled")
+    workers = tuple(int(w) for w in args.workers.split(",")) if args.workers else None
+    say = None if args.json else print
+    figures = run_bench(repeats=args.repeats, workers=workers, out=say)
+    if args.json:
+        print(json.dumps(figures, indent=2))
+    else:
+        print(
+            f"machine: {figures['machine']['cpu']}, {figures['machine']['cores']} cores, Python "
+            f"{figures['machine']['python']}; medians of {args.repeats} repetitions"
+        )
     return 0
 
 
@@ -321,24 +417,42 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
         "scenario", nargs="?", help=f"a built-in scenario name or a .toml file (default: {DEFAULT_SCENARIO})"
     )
     p.add_argument("--config", metavar="FILE.toml", help="a scenario file instead of a built-in name")
-    p.add_argument("--detectors", metavar="NAMES", help="comma list of the scenario's detectors to run "
-                   "(momentum, paper, adaptive; default: all of the scenario's)")  # fmt: skip
-    p.add_argument("--push", action="append", metavar="ONSET,DURATION,FX,FY,FZ",
-                   help="a push at the end-effector: onset [s], duration [s], force [N] in world axes; "
-                   "repeatable; replaces the scenario's pushes")  # fmt: skip
+    p.add_argument(
+        "--detectors",
+        metavar="NAMES",
+        help="comma list of the scenario's detectors to run "
+        "(momentum, paper, adaptive; default: all of the scenario's)",
+    )
+    p.add_argument(
+        "--push",
+        action="append",
+        metavar="ONSET,DURATION,FX,FY,FZ",
+        help="a push at the end-effector: onset [s], duration [s], force [N] in world axes; "
+        "repeatable; replaces the scenario's pushes",
+    )
     p.add_argument("--no-push", action="store_true", help="no pushes at all")
     p.add_argument("--duration", type=float, metavar="S", help="simulated time [s] (default: the scenario's, 40)")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise (default: the scenario's, 0)")
-    p.add_argument("--model-error", type=float, metavar="E",
-                   help="error of every detector's model as a fraction: 0.3 scales each link's mass, centre-of-"
-                   "mass offset and inertia by 1.3 (default: the scenario's, 0)")  # fmt: skip
-    p.add_argument("--k", metavar="K", help="residual gain k [1/s] for every detector, or NAME=K,... "
-                   "(defaults: paper 0.2, momentum and adaptive 50)")  # fmt: skip
+    p.add_argument(
+        "--model-error",
+        type=float,
+        metavar="E",
+        help="error of every detector's model as a fraction: 0.3 scales each link's mass, centre-of-"
+        "mass offset and inertia by 1.3 (default: the scenario's, 0)",
+    )
+    p.add_argument(
+        "--k",
+        metavar="K",
+        help="residual gain k [1/s] for every detector, or NAME=K,... (defaults: paper 0.2, momentum and adaptive 50)",
+    )
     p.add_argument("--lambda1", metavar="L", help="the paper's lambda1 (eq. 3.9; default 1.5), or NAME=L")
     p.add_argument("--lambda2", metavar="L", help="the paper's lambda2 (eq. 3.9; default 1.1), or NAME=L")
     p.add_argument("--gamma", metavar="G", help="adaptation rate of the adaptive residual [1/s] (default 30)")
-    p.add_argument("--eta", metavar="ETA", help="gate ratio of the adaptive residual: no adaptation while "
-                   "|r| > eta T (default 0.5)")  # fmt: skip
+    p.add_argument(
+        "--eta",
+        metavar="ETA",
+        help="gate ratio of the adaptive residual: no adaptation while |r| > eta T (default 0.5)",
+    )
     p.add_argument(
         "--thresholds",
         metavar="FILE|T|T1,T2,T3",
@@ -349,8 +463,12 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--noise-torque", type=float, metavar="STD", help="torque reading noise std [N m] (default 0)")
     p.add_argument("--encoder-counts", type=int, metavar="N", help="quantize positions to N counts/rev (default off)")
     p.add_argument("--latency-steps", type=int, metavar="N", help="sensor latency in 1 ms steps (default 0)")
-    p.add_argument("--engine", choices=ENGINES, default="auto",
-                   help="step loop: compiled (numba), reference (numpy) or auto (default: auto)")  # fmt: skip
+    p.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="auto",
+        help="step loop: compiled (numba), reference (numpy) or auto (default: auto)",
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -360,10 +478,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    run = sub.add_parser("run", help="run one episode and write summary, recording and figures",
-                         description="Run one episode with all chosen detectors side by side. Writes summary.json, "
-                         "recording.rrd (open with `rerun recording.rrd`), timeseries.npz and figures/ into "
-                         "--out (default runs/SCENARIO/).")  # fmt: skip
+    run = sub.add_parser(
+        "run",
+        help="run one episode and write summary, recording and figures",
+        description="Run one episode with all chosen detectors side by side. Writes summary.json, "
+        "recording.rrd (open with `rerun recording.rrd`), timeseries.npz and figures/ into "
+        "--out (default runs/SCENARIO/).",
+    )
     _add_scenario_args(run)
     run.add_argument("--out", metavar="DIR", help="output directory (default: runs/<scenario>/)")
     run.add_argument("--no-recording", action="store_true", help="skip the Rerun recording")
@@ -384,6 +505,54 @@ def _parser() -> argparse.ArgumentParser:
 
     scen = sub.add_parser("scenarios", help="list the built-in scenarios")
     scen.set_defaults(func=_cmd_scenarios)
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="many episodes over push magnitude, onset, duration, direction (local cores or Dask)",
+        description="Run a grid of episodes, one push each, all chosen detectors side by side. Ranges are "
+        "START:STOP:COUNT (inclusive) or comma lists. Without options: the paper's two pushes (their directions "
+        "and durations) scaled from 5 to 50 N and moved from 2 to 36 s. Writes points/ (one Parquet file per "
+        "finished point), results.parquet, summary.json and figures/ into --out.",
+    )
+    sweep.add_argument("--config", metavar="SWEEP.toml", help="a sweep file: a [sweep] table with these keys")
+    sweep.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweep-<scenario>/)")
+    sweep.add_argument("--scenario", metavar="NAME", help="base scenario (default: paper-collision)")
+    sweep.add_argument("--magnitudes", metavar="RANGE", help="push magnitudes [N] (default 5:50:10)")
+    sweep.add_argument("--onsets", metavar="RANGE", help="push onsets [s] (default 2:36:10)")
+    sweep.add_argument("--durations", metavar="RANGE", help="push durations [s] (default 0.35,1)")
+    sweep.add_argument(
+        "--directions",
+        metavar="SET|X,Y,Z;...",
+        help="push directions: paper (its two pushes, default), axes (+-x, +-y, +-z) or vectors",
+    )
+    sweep.add_argument("--duration", type=float, metavar="S", help="episode length [s] (default 40)")
+    sweep.add_argument("--detectors", metavar="NAMES", help="comma list of the scenario's detectors (default all)")
+    sweep.add_argument("--k", metavar="RANGE", help="residual gains [1/s] to cross with (default: the scenario's)")
+    sweep.add_argument("--gamma", metavar="RANGE", help="adaptation rates [1/s] to cross with (adaptive detectors)")
+    sweep.add_argument("--thresholds", metavar="RANGE", help="thresholds [N m] to cross with (every joint)")
+    sweep.add_argument("--model-error", metavar="RANGE", help="detectors' model errors (fractions) to cross with")
+    sweep.add_argument("--sample", type=int, metavar="N", help="a seeded random sample of N grid points (default all)")
+    sweep.add_argument(
+        "--seed", type=int, metavar="N", help="sweep seed: the sample and each point's noise (default 0)"
+    )
+    sweep.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
+    sweep.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler (tcp://host:8786) instead")
+    sweep.add_argument("--resume", action="store_true", help="continue a sweep in --out, running only missing points")
+    sweep.add_argument("--record", action="store_true", help="also write each episode's run directory (large)")
+    sweep.set_defaults(func=_cmd_sweep)
+
+    bench = sub.add_parser(
+        "bench",
+        help="time the step loop against MuJoCo itself, each detector's update, the recording and sweeps",
+        description="Prints, measured in this process: (a) 40000 mj_step from Python, (b) the full paper episode "
+        "with all detectors, (c) their ratio, (d) the median cost of each detector's update and of the controller, "
+        "(e) writing the Rerun recording and the figures, (f) sweep throughput on 1 and on all cores. Medians of "
+        "--repeats repetitions; the first (loading or compiling) episode apart.",
+    )
+    bench.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    bench.add_argument("--repeats", type=int, default=5, help="repetitions of each timing (default 5)")
+    bench.add_argument("--workers", metavar="N,M", help="worker counts for the sweep throughput (default 1 and all)")
+    bench.set_defaults(func=_cmd_bench)
 
     check = sub.add_parser("check", help="compare the analytic model's torques with MuJoCo and Pinocchio")
     check.add_argument("--states", type=int, default=100, help="number of random states (default 100)")

@@ -67,7 +67,7 @@ def find_events(
             runs.append((i0, i1))
     events = []
     for i0, i1 in runs:
-        seg = np.nan_to_num(residual[i0:i1], nan=0.0)
+        seg = residual[i0:i1]
         peak_idx = np.argmax(np.abs(seg), axis=0)
         events.append(
             CollisionEvent(

@@ -251,10 +251,18 @@ def _run_chunk(
         xi = i // every if i % every == 0 else -1  # row of the X_hat log, -1: not logged
         for j in range(3):
             det_q[i, j] = q_s[j]
+        if n_ada > 0:  # the adaptive detectors' regressors; the momentum observers use them too
+            kernels.momentum_regressor_kernel(chain, y_p)
+            kernels.beta_regressor_kernel(chain, qd_s, y_b)
         for n in range(n_mom):
-            kernels.momentum_update(
-                mom_k, mom_pi, n, dt_det, chain, qd_s, tau_s, i == 0, mom_p0, mom_int, r_tmp, cmd, tmp
-            )
+            if n_ada > 0:
+                kernels.momentum_update_from_regressors(
+                    mom_k, mom_pi, n, dt_det, y_p, y_b, tau_s, i == 0, mom_p0, mom_int, r_tmp
+                )
+            else:
+                kernels.momentum_update(
+                    mom_k, mom_pi, n, dt_det, chain, qd_s, tau_s, i == 0, mom_p0, mom_int, r_tmp, cmd, tmp
+                )
             for j in range(3):
                 det_r[mom_out[n], i, j] = r_tmp[j]
         if n_pap > 0 and i > 0:
@@ -281,9 +289,6 @@ def _run_chunk(
             if xi >= 0:
                 for b in range(c):
                     det_x[n_ada + n, xi, b] = pap_x[n, b]
-        if n_ada > 0:
-            kernels.momentum_regressor_kernel(chain, y_p)
-            kernels.beta_regressor_kernel(chain, qd_s, y_b)
         for n in range(n_ada):
             o = ada_out[n]
             if not math.isnan(ada_div[n, 1]):
@@ -364,9 +369,16 @@ def _check_path(dh_ik, off_pos, off_rot, ee_off, branch, min_sv, rows, q0, out, 
 
 
 def is_compiled() -> bool:
-    """Whether the step loop is already compiled in the on-disk cache (the first run compiles it)."""
-    cache_dir = numba.config.CACHE_DIR or os.path.join(os.path.dirname(__file__), "__pycache__")
-    return bool(glob.glob(os.path.join(cache_dir, "fast_episode._run_chunk*.nbi")))
+    """Whether numba's on-disk cache holds a step loop compiled from the current sources.
+
+    Asks numba's own cache index (which is empty when the sources' stamp no longer matches); where a numba
+    release lacks that private interface, falls back to looking for the index file.
+    """
+    try:
+        return bool(_run_chunk._cache._cache_file._load_index())
+    except (AttributeError, OSError):
+        cache_dir = numba.config.CACHE_DIR or os.path.join(os.path.dirname(__file__), "__pycache__")
+        return bool(glob.glob(os.path.join(cache_dir, "fast_episode._run_chunk*.nbi")))
 
 
 def supported(plan) -> bool:

@@ -44,6 +44,7 @@ __all__ = [
     "ee_kernel",
     "desired_kernel",
     "momentum_update",
+    "momentum_update_from_regressors",
     "paper_update",
     "adaptive_update",
 ]
@@ -471,6 +472,23 @@ def momentum_update(k_gain, pi, n, dt, chain, qd, tau, first, p0, integral, r_ou
         r = k_gain[n, j] * (p[j] - p0[n, j] - integral[n, j])
         r_out[j] = r
         integral[n, j] += dt * (tau[j] - beta[j] + r)
+
+
+@jit
+def momentum_update_from_regressors(k_gain, pi, n, dt, y_p, y_b, tau, first, p0, integral, r_out):
+    """:func:`momentum_update` with ``p = Y_p pi`` and ``beta = Y_beta pi`` from regressors already at hand
+    (the adaptive detectors' of the same sample), which costs a few dot products instead of a chain pass."""
+    for j in range(N):
+        p = 0.0
+        beta = 0.0
+        for col in range(y_p.shape[1]):
+            p += y_p[j, col] * pi[n, col]
+            beta += y_b[j, col] * pi[n, col]
+        if first:
+            p0[n, j] = p
+        r = k_gain[n, j] * (p - p0[n, j] - integral[n, j])
+        r_out[j] = r
+        integral[n, j] += dt * (tau[j] - beta + r)
 
 
 @jit

@@ -71,11 +71,16 @@ class DetectorMetrics:
         return out
 
 
+def _span(t: np.ndarray, start_s: float, end_s: float) -> slice:
+    """The samples of the sorted times ``t`` in [start_s, end_s), as a slice."""
+    return slice(int(np.searchsorted(t, start_s - 1e-12)), int(np.searchsorted(t, end_s - 1e-12)))
+
+
 def push_windows(t: np.ndarray, pushes: tuple[Push, ...], settle_s: float) -> np.ndarray:
     """Per sample, whether it lies in some push window [onset, end + settle_s)."""
     inside = np.zeros(len(t), dtype=bool)
     for push in pushes:
-        inside |= (t >= push.onset_s - 1e-12) & (t < push.end_s + settle_s - 1e-12)
+        inside[_span(t, push.onset_s, push.end_s + settle_s)] = True
     return inside
 
 
@@ -92,7 +97,7 @@ def evaluate(
     """Score a residual record against the pushes that really happened.
 
     Args:
-        t: detector sample times, N [s].
+        t: detector sample times, N [s] (sorted).
         residual: N x 3 [N m], in the reported convention (r -> tau_ext).
         thresholds: T_j [N m].
         pushes: the ground-truth pushes.
@@ -102,8 +107,11 @@ def evaluate(
         merge_gap_s: alarms this close [s] are one event (:func:`detector.events.find_events`).
     """
     thr = np.asarray(thresholds)
-    # A detector that diverged (on_divergence = "record") has NaN residuals from then on: no alarms there.
-    magnitude = np.nan_to_num(np.abs(residual), nan=0.0)
+    magnitude = np.abs(residual)
+    # A detector that diverged (on_divergence = "record") has NaN residuals from then to the end.
+    if len(residual) and np.isnan(residual[-1]).any():
+        magnitude = np.nan_to_num(magnitude, nan=0.0)
+        residual = np.nan_to_num(residual, nan=0.0)
     over = magnitude > thr
     alarm = np.any(over, axis=1)
     inside = push_windows(t, pushes, settle_s)
@@ -111,19 +119,19 @@ def evaluate(
 
     push_metrics = []
     for push in pushes:
-        window = (t >= push.onset_s - 1e-12) & (t < push.end_s + settle_s - 1e-12)
-        idx = np.flatnonzero(window & alarm)
+        window = _span(t, push.onset_s, push.end_s + settle_s)
+        idx = np.flatnonzero(alarm[window])
         detected = idx.size > 0
-        before = np.flatnonzero(t < push.onset_s - 1e-12)
-        alarm_at_onset = bool(before.size and alarm[before[-1]])
-        seg = np.nan_to_num(residual[window], nan=0.0)
+        before = window.start - 1
+        alarm_at_onset = bool(before >= 0 and alarm[before])
+        seg = residual[window]
         if seg.size:
-            peak_idx = np.argmax(np.abs(seg), axis=0)
+            peak_idx = np.argmax(magnitude[window], axis=0)
             peaks = tuple(float(seg[peak_idx[j], j]) for j in range(3))
         else:
             peaks = (0.0, 0.0, 0.0)
-        late = (t >= push.onset_s + push.duration_s / 2 - 1e-12) & (t < push.end_s - 1e-12)
-        if np.any(late):
+        late = _span(t, push.onset_s + push.duration_s / 2, push.end_s)
+        if late.stop > late.start:
             f_hat = estimate_force(model, q_sensed[late], residual[late])
             err = float(np.sqrt(np.mean(np.sum((f_hat - np.asarray(push.force_world)) ** 2, axis=1))))
         else:
@@ -134,7 +142,7 @@ def evaluate(
                 duration_s=push.duration_s,
                 force_N=push.force_world,
                 detected=bool(detected),
-                delay_ms=float((t[idx[0]] - push.onset_s) * 1e3) if detected else None,
+                delay_ms=float((t[window.start + idx[0]] - push.onset_s) * 1e3) if detected else None,
                 joints=tuple(int(j) + 1 for j in np.flatnonzero(np.any(over[window], axis=0))),
                 peak_residual=peaks,  # type: ignore[arg-type]
                 force_estimate_error_N=err,

@@ -128,3 +128,18 @@ def test_cache_is_invalidated_by_any_compiled_source(tmp_path, monkeypatch) -> N
     files[1].write_text("x = 2\n")
     assert locator.get_source_stamp() != before
     assert len(SOURCES) == 3
+
+
+def test_bench_prints_every_figure_as_json(capsys) -> None:
+    """The benchmark's figures exist and are sane (no timing is asserted: the machine is shared)."""
+    import json
+
+    from detector.cli import main
+
+    assert main(["bench", "--json", "--repeats", "1", "--workers", "1"]) == 0
+    figures = json.loads(capsys.readouterr().out)
+    for key in ("mujoco_only_s", "episode_s", "ratio", "controller_us", "rerun_write_s", "first_episode_s"):
+        assert figures[key] > 0, key
+    assert set(figures["detector_update_us"]) == {"momentum", "paper", "adaptive"}
+    assert set(figures["sweep_episodes_per_min"]) == {"1"} and figures["sweep_episodes_per_min"]["1"] > 0
+    assert figures["ratio"] == figures["episode_s"] / figures["mujoco_only_s"]

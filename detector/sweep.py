@@ -1,0 +1,549 @@
+"""Parameter sweeps: many episodes over push magnitude, onset, duration and direction.
+
+A sweep is a grid (or a seeded random sample of it) over
+
+- the push: magnitude [N], onset [s], duration [s] and direction (unit vectors or named sets);
+- optionally the detectors' settings (residual gain k, adaptation rate gamma, thresholds) and the
+  detectors' model error;
+
+and every point runs one episode of a base scenario with that single push and all its chosen detectors
+side by side. Points run in parallel on local processes (one episode per task, nothing shared) or on a
+Dask distributed cluster (``scheduler="tcp://..."``): this module does no scheduling of its own.
+
+Results: one Parquet file per finished point under ``OUT/points/`` (written to a temporary name and
+renamed, so an interrupted sweep loses nothing and never leaves a half-written point); ``resume`` skips
+the points already there. At the end ``OUT/results.parquet`` holds one row per point and detector,
+sorted, with the point's parameters, the push metrics, false alarms, wall time and seed; a failed point
+is a row with its error (the sweep goes on).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import time
+import zlib
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from detector.exceptions import ConfigError, TestbedError
+from detector.pushes import PAPER_PUSHES, Push
+from detector.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, with_model_error
+
+__all__ = [
+    "DIRECTION_SETS",
+    "load_sweep_config",
+    "SweepConfig",
+    "SweepPoint",
+    "parse_range",
+    "parse_directions",
+    "sweep_points",
+    "run_point",
+    "run_sweep",
+    "load_results",
+]
+
+
+def _unit(v: Sequence[float]) -> tuple[float, float, float]:
+    a = np.asarray(v, dtype=float)
+    return tuple(float(x) for x in a / np.linalg.norm(a))  # type: ignore[return-value]
+
+
+DIRECTION_SETS: dict[str, tuple[tuple[str, tuple[float, float, float]], ...]] = {
+    "paper": (("push1", _unit(PAPER_PUSHES[0].force_world)), ("push2", _unit(PAPER_PUSHES[1].force_world))),
+    "axes": tuple(
+        (f"{sign}{axis}", tuple(float(s if i == k else 0.0) for i in range(3)))  # type: ignore[misc]
+        for k, axis in enumerate("xyz")
+        for sign, s in (("+", 1.0), ("-", -1.0))
+    ),
+}
+"""Named direction sets: ``paper`` (the directions of the paper's two pushes) and ``axes`` (±x, ±y, ±z)."""
+
+
+def parse_range(text: str, name: str, minimum: float = 0.0) -> tuple[float, ...]:
+    """``start:stop:count`` (inclusive, evenly spaced) or a comma list, each value >= ``minimum``."""
+    text = text.strip()
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            if len(parts) != 3:
+                raise ValueError
+            start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+            if count < 1:
+                raise ConfigError(f"{name}: {text!r} is an empty range (count {count} < 1)")
+            if stop < start:
+                raise ConfigError(f"{name}: {text!r} is inverted (stop {stop:g} < start {start:g})")
+            values = tuple(float(v) for v in np.linspace(start, stop, count))
+        else:
+            values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError as exc:
+        raise ConfigError(f"{name}: {text!r} is neither start:stop:count nor a comma list of numbers") from exc
+    if not values:
+        raise ConfigError(f"{name}: no values in {text!r}")
+    for v in values:
+        if not math.isfinite(v) or v < minimum:
+            raise ConfigError(f"{name}: value {v:g} in {text!r} must be finite and >= {minimum:g}")
+    return values
+
+
+def parse_directions(text: str) -> tuple[tuple[str, tuple[float, float, float]], ...]:
+    """A named set (``paper``, ``axes``) or vectors ``x,y,z;x,y,z`` (normalized; a zero vector is an error)."""
+    text = text.strip()
+    if text in DIRECTION_SETS:
+        return DIRECTION_SETS[text]
+    out = []
+    for i, item in enumerate(text.split(";")):
+        try:
+            v = [float(x) for x in item.split(",")]
+        except ValueError as exc:
+            raise ConfigError(f"directions: {item!r} is not x,y,z (or a set: {', '.join(DIRECTION_SETS)})") from exc
+        if len(v) != 3 or not all(math.isfinite(x) for x in v):
+            raise ConfigError(f"directions: {item!r} is not 3 finite numbers x,y,z")
+        if np.linalg.norm(v) == 0.0:
+            raise ConfigError(f"directions: {item!r} is a zero vector")
+        out.append((f"d{i + 1}", _unit(v)))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """What to sweep; the defaults are the built-in sweep.
+
+    The default covers the paper's two pushes (its two directions and durations) scaled from 5 to 50 N
+    and moved across the whole motion (onsets 2 to 36 s) on the ``paper-collision`` scenario.
+
+    Attributes:
+        scenario: the base scenario (its pushes are replaced by each point's).
+        magnitudes: push magnitudes [N], >= 0 (0: a point without force, for the false-alarm baseline).
+        onsets: push onsets [s].
+        durations: push durations [s].
+        directions: (name, unit vector) pairs, world axes.
+        duration_s: episode length [s].
+        detectors: the scenario's detectors to run (by name); empty for all.
+        k: residual gains [1/s] to cross with (every detector's k); empty: the scenario's.
+        gamma: adaptation rates [1/s] of the adaptive detectors to cross with; empty: the scenario's.
+        thresholds: thresholds [N m] to cross with (the same on every joint and detector); empty: the scenario's.
+        model_error: detectors' model errors (fractions) to cross with; empty: the scenario's.
+        sample: run a seeded random sample of this many grid points instead of the whole grid (0: all).
+        seed: the sweep's seed (of the sample, and the base of every point's sensor-noise seed).
+    """
+
+    scenario: str = DEFAULT_SCENARIO
+    magnitudes: tuple[float, ...] = tuple(float(v) for v in np.linspace(5.0, 50.0, 10))
+    onsets: tuple[float, ...] = tuple(float(v) for v in np.linspace(2.0, 36.0, 10))
+    durations: tuple[float, ...] = (0.35, 1.0)
+    directions: tuple[tuple[str, tuple[float, float, float]], ...] = DIRECTION_SETS["paper"]
+    duration_s: float = 40.0
+    detectors: tuple[str, ...] = ()
+    k: tuple[float, ...] = ()
+    gamma: tuple[float, ...] = ()
+    thresholds: tuple[float, ...] = ()
+    model_error: tuple[float, ...] = ()
+    sample: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("magnitudes", "onsets", "durations"):
+            if not getattr(self, name):
+                raise ConfigError(f"sweep: {name} is empty")
+        if not self.directions:
+            raise ConfigError("sweep: directions is empty")
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise ConfigError(f"sweep: duration_s must be > 0, got {self.duration_s!r}")
+        if any(d <= 0 for d in self.durations):
+            raise ConfigError(f"sweep: durations must be > 0, got {self.durations}")
+        late = [(o, d) for o in self.onsets for d in self.durations if o + d > self.duration_s]
+        if late:
+            raise ConfigError(
+                f"sweep: a push at {late[0][0]:g} s for {late[0][1]:g} s ends after the episode ({self.duration_s:g} s)"
+            )
+        if self.sample < 0:
+            raise ConfigError(f"sweep: sample must be >= 0, got {self.sample}")
+
+    def resolve_scenario(self) -> Scenario:
+        scenarios = builtin_scenarios()
+        if self.scenario not in scenarios:
+            raise ConfigError(f"sweep: unknown scenario {self.scenario!r}; choose from {', '.join(scenarios)}")
+        scenario = scenarios[self.scenario]
+        if self.detectors:
+            names = [d.name for d in scenario.detectors]
+            unknown = [d for d in self.detectors if d not in names]
+            if unknown:
+                raise ConfigError(
+                    f"sweep: unknown detector {unknown[0]!r}; scenario {self.scenario} has {', '.join(names)}"
+                )
+            scenario = replace(scenario, detectors=tuple(d for d in scenario.detectors if d.name in self.detectors))
+        return scenario
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """One episode of a sweep. ``index`` is its place in the full grid; ``seed`` follows from its values."""
+
+    index: int
+    magnitude_n: float
+    onset_s: float
+    duration_s: float
+    direction_name: str
+    direction: tuple[float, float, float]
+    k: float | None
+    gamma: float | None
+    thresholds: float | None
+    model_error: float | None
+    seed: int
+
+    @property
+    def force_n(self) -> tuple[float, float, float]:
+        return tuple(self.magnitude_n * c for c in self.direction)  # type: ignore[return-value]
+
+
+def sweep_points(config: SweepConfig) -> list[SweepPoint]:
+    """The points of the sweep, in grid order (the sample, if any, sorted by grid index)."""
+    axes = (
+        config.directions,
+        config.durations,
+        config.magnitudes,
+        config.onsets,
+        config.k or (None,),
+        config.gamma or (None,),
+        config.thresholds or (None,),
+        config.model_error or (None,),
+    )
+    grid = list(itertools.product(*axes))
+    chosen = range(len(grid))
+    if config.sample and config.sample < len(grid):
+        chosen = sorted(np.random.default_rng(config.seed).choice(len(grid), config.sample, replace=False).tolist())
+    points = []
+    for i in chosen:
+        (name, vec), dur, mag, onset, k, gamma, thr, err = grid[i]
+        key = f"{config.seed}|{name}|{vec}|{dur!r}|{mag!r}|{onset!r}|{k!r}|{gamma!r}|{thr!r}|{err!r}"
+        points.append(
+            SweepPoint(i, mag, onset, dur, name, vec, k, gamma, thr, err, zlib.crc32(key.encode()) & 0x7FFFFFFF)
+        )
+    return points
+
+
+def _point_scenario(scenario: Scenario, config: SweepConfig, point: SweepPoint) -> Scenario:
+    episode = replace(
+        scenario.episode,
+        duration_s=config.duration_s,
+        pushes=(Push(point.onset_s, point.duration_s, point.force_n),),
+        seed=point.seed,
+    )
+    detectors = []
+    for d in scenario.detectors:
+        cfg = d.config
+        if point.k is not None:
+            cfg = replace(cfg, k=point.k)
+        if point.gamma is not None and hasattr(cfg, "gamma"):
+            cfg = replace(cfg, gamma=point.gamma)
+        arm = with_model_error(episode.arm, point.model_error) if point.model_error is not None else d.arm
+        thresholds = (point.thresholds,) * 3 if point.thresholds is not None else d.thresholds
+        detectors.append(replace(d, config=cfg, arm=arm, thresholds=thresholds))
+    return replace(scenario, episode=episode, detectors=tuple(detectors))
+
+
+_COMMON = ("index", "magnitude_n", "onset_s", "duration_s", "direction_name", "k", "gamma", "thresholds", "model_error")
+
+
+def run_point(scenario: Scenario, config: SweepConfig, point: SweepPoint, record_dir: str | None = None) -> list[dict]:
+    """Run one point; one row per detector (or one row with the error if the episode failed)."""
+    from detector.episode import run_episode
+
+    base = {name: getattr(point, name) for name in _COMMON}
+    base.update(direction_x=point.direction[0], direction_y=point.direction[1], direction_z=point.direction[2])
+    base["seed"] = point.seed
+    start = time.perf_counter()
+    try:
+        point_scenario = _point_scenario(scenario, config, point)
+        if record_dir is not None:
+            from detector.runner import run_scenario
+
+            result = run_scenario(point_scenario, Path(record_dir) / f"point-{point.index:06d}", figures=False).result
+        else:
+            result = run_episode(point_scenario.episode, point_scenario.detectors)
+    except (TestbedError, ArithmeticError, ValueError) as exc:
+        return [
+            {
+                **base,
+                "detector": None,
+                "error": f"{type(exc).__name__}: {exc}",
+                "wall_time_s": time.perf_counter() - start,
+            }
+        ]
+    wall = time.perf_counter() - start
+    rows = []
+    for name, trace in result.detectors.items():
+        m = trace.metrics
+        push = m.pushes[0]
+        rows.append(
+            {
+                **base,
+                "detector": name,
+                "error": None,
+                "wall_time_s": wall,
+                "detected": push.detected,
+                "delay_ms": push.delay_ms,
+                "alarm_at_onset": push.alarm_at_onset,
+                "joints": ",".join(map(str, push.joints)),
+                "peak_residual_1": push.peak_residual[0],
+                "peak_residual_2": push.peak_residual[1],
+                "peak_residual_3": push.peak_residual[2],
+                "force_estimate_error_n": push.force_estimate_error_N,
+                "false_alarms": m.false_alarms.count,
+                "false_alarm_time_s": m.false_alarms.total_time_s,
+                "diverged_at_s": trace.diverged_at_s,
+            }
+        )
+    return rows
+
+
+def _write_point(points_dir: Path, index: int, rows: list[dict]) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pylist(rows, schema=_schema())
+    tmp = points_dir / f".point-{index:06d}.parquet.tmp-{os.getpid()}"
+    pq.write_table(table, tmp)
+    os.replace(tmp, points_dir / f"point-{index:06d}.parquet")
+
+
+def _schema():
+    import pyarrow as pa
+
+    f64, i64, s, b = pa.float64(), pa.int64(), pa.string(), pa.bool_()
+    fields = [
+        ("index", i64),
+        ("magnitude_n", f64),
+        ("onset_s", f64),
+        ("duration_s", f64),
+        ("direction_name", s),
+        ("k", f64),
+        ("gamma", f64),
+        ("thresholds", f64),
+        ("model_error", f64),
+        ("direction_x", f64),
+        ("direction_y", f64),
+        ("direction_z", f64),
+        ("seed", i64),
+        ("detector", s),
+        ("error", s),
+        ("wall_time_s", f64),
+        ("detected", b),
+        ("delay_ms", f64),
+        ("alarm_at_onset", b),
+        ("joints", s),
+        ("peak_residual_1", f64),
+        ("peak_residual_2", f64),
+        ("peak_residual_3", f64),
+        ("force_estimate_error_n", f64),
+        ("false_alarms", i64),
+        ("false_alarm_time_s", f64),
+        ("diverged_at_s", f64),
+    ]
+    return pa.schema(fields)
+
+
+def done_points(out_dir: Path) -> set[int]:
+    """Indices of the points already written (for ``resume``)."""
+    points_dir = out_dir / "points"
+    if not points_dir.is_dir():
+        return set()
+    return {int(p.stem.split("-")[1]) for p in points_dir.glob("point-*.parquet")}
+
+
+def load_results(out_dir: str | Path):
+    """All finished points' rows, sorted by point index and detector."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    files = sorted((Path(out_dir) / "points").glob("point-*.parquet"))
+    if not files:
+        return pa.Table.from_pylist([], schema=_schema())
+    table = pa.concat_tables([pq.read_table(f, schema=_schema()) for f in files])
+    return table.sort_by([("index", "ascending"), ("detector", "ascending")])
+
+
+def _connect(scheduler: str, timeout_s: float):  # returns a dask.distributed Client
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise ConfigError("--scheduler needs dask.distributed: pip install 'collision-testbed[dask]'") from exc
+    try:
+        return Client(scheduler, timeout=f"{timeout_s}s")
+    except (OSError, TimeoutError) as exc:
+        raise ConfigError(f"cannot reach the Dask scheduler at {scheduler!r}: {exc}") from exc
+
+
+def run_sweep(
+    config: SweepConfig,
+    out_dir: str | Path,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    resume: bool = False,
+    record: bool = False,
+    progress: Callable[[int, int, float], None] | None = None,
+    on_point: Callable[[int], None] | None = None,
+    scheduler_timeout_s: float = 10.0,
+) -> dict[str, Any]:
+    """Run the sweep into ``out_dir``; returns run facts (points run, skipped, failed, wall time).
+
+    Args:
+        config: the grid.
+        out_dir: where ``points/`` and ``results.parquet`` go; with ``resume`` the points already there
+            are skipped, without it an existing sweep there is an error.
+        workers: local processes (1: in this process).
+        scheduler: address of a Dask distributed scheduler; the tasks go there instead.
+        record: also write each point's run directory (summary, recording, timeseries) under ``runs/``.
+        progress: called with (done, total, elapsed seconds) after each point.
+        on_point: called with each finished point's index (after its rows are on disk).
+        scheduler_timeout_s: how long to try to reach the scheduler before giving up [s].
+    """
+    out_dir = Path(out_dir)
+    if not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"--workers must be a whole number >= 1, got {workers!r}")
+    scenario = config.resolve_scenario()
+    points = sweep_points(config)
+    points_dir = out_dir / "points"
+    existing = done_points(out_dir)
+    if existing and not resume:
+        raise ConfigError(f"{out_dir} already holds {len(existing)} points of a sweep: use --resume, or another --out")
+    todo = [p for p in points if p.index not in existing]
+    try:
+        points_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise TestbedError(f"cannot write the output directory {str(out_dir)!r}: {exc.strerror}") from exc
+    record_dir = str(out_dir / "runs") if record else None
+    client = _connect(scheduler, scheduler_timeout_s) if scheduler else None
+    start = time.perf_counter()
+    failed = 0
+
+    def finish(point: SweepPoint, rows: list[dict], done: int) -> None:
+        nonlocal failed
+        failed += any(r["error"] for r in rows)
+        _write_point(points_dir, point.index, rows)
+        if on_point is not None:
+            on_point(point.index)
+        if progress is not None:
+            progress(done, len(todo), time.perf_counter() - start)
+
+    try:
+        if client is not None:
+            from distributed import as_completed
+
+            futures = {client.submit(run_point, scenario, config, p, record_dir, pure=False): p for p in todo}
+            for done, future in enumerate(as_completed(futures), 1):
+                finish(futures[future], future.result(), done)
+        elif workers == 1:
+            for done, point in enumerate(todo, 1):
+                finish(point, run_point(scenario, config, point, record_dir), done)
+        else:
+            import multiprocessing
+
+            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+                pending = {pool.submit(run_point, scenario, config, p, record_dir): p for p in todo}
+                done = 0
+                try:
+                    while pending:
+                        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                        for future in finished:
+                            done += 1
+                            finish(pending.pop(future), future.result(), done)
+                except BaseException:
+                    for future in pending:
+                        future.cancel()
+                    raise
+    finally:
+        if client is not None:
+            client.close()
+    wall = time.perf_counter() - start
+    return {
+        "points": len(points),
+        "run": len(todo),
+        "skipped": len(points) - len(todo),
+        "failed": failed,
+        "wall_time_s": wall,
+        "episodes_per_min": len(todo) / wall * 60.0 if wall > 0 and todo else None,
+        "workers": workers if client is None else f"dask {scheduler}",
+    }
+
+
+_RANGES = {"magnitudes": 0.0, "onsets": 0.0, "durations": 0.0, "k": 0.0, "gamma": 0.0, "thresholds": 0.0}
+
+
+def load_sweep_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SweepConfig:
+    """A :class:`SweepConfig` from a TOML file's ``[sweep]`` table and command-line overrides.
+
+    Keys (all optional): ``scenario``, ``magnitudes``, ``onsets``, ``durations``, ``k``, ``gamma``,
+    ``thresholds``, ``model_error`` (each a list of numbers or a ``"start:stop:count"`` string),
+    ``directions`` (a set name, a ``"x,y,z;..."`` string or a list of [x, y, z]), ``duration_s``,
+    ``detectors`` (list of names), ``sample`` and ``seed``. ``overrides`` take the same keys as strings.
+    """
+    import tomllib
+
+    values: dict[str, Any] = {}
+    source = "command line"
+    if path is not None:
+        source = str(path)
+        try:
+            data = tomllib.loads(Path(path).read_text())
+        except OSError as exc:
+            raise ConfigError(f"cannot read sweep file {source!r}: {exc.strerror}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+        unknown_top = set(data) - {"sweep"}
+        if unknown_top:
+            raise ConfigError(f"{source}: key {sorted(unknown_top)[0]!r}: unknown (the sweep goes in a [sweep] table)")
+        values = dict(data.get("sweep", {}))
+    values.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    kwargs: dict[str, Any] = {}
+    known = {f for f in SweepConfig.__dataclass_fields__}
+    for key, value in values.items():
+        where = f"{source}: key 'sweep.{key}'" if path is not None else f"--{key.replace('_', '-')}"
+        if key not in known:
+            raise ConfigError(f"{where}: unknown key")
+        if key in _RANGES or key == "model_error":
+            if isinstance(value, str):
+                kwargs[key] = parse_range(value, where, minimum=-0.99 if key == "model_error" else _RANGES[key])
+            elif isinstance(value, list) and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
+                kwargs[key] = parse_range(
+                    ",".join(str(float(v)) for v in value),
+                    where,
+                    minimum=-0.99 if key == "model_error" else _RANGES[key],
+                )
+            else:
+                raise ConfigError(f"{where}: must be a list of numbers or 'start:stop:count', got {value!r}")
+        elif key == "directions":
+            if isinstance(value, str):
+                kwargs[key] = parse_directions(value)
+            elif isinstance(value, list):
+                kwargs[key] = parse_directions(";".join(",".join(str(float(x)) for x in v) for v in value))
+            else:
+                raise ConfigError(f"{where}: must be a set name, 'x,y,z;...' or a list of [x, y, z], got {value!r}")
+        elif key == "detectors":
+            names = value.split(",") if isinstance(value, str) else value
+            if not isinstance(names, list) or not all(isinstance(n, str) and n.strip() for n in names):
+                raise ConfigError(f"{where}: must be detector names, got {value!r}")
+            kwargs[key] = tuple(n.strip() for n in names)
+        elif key in ("sample", "seed"):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"{where}: must be a whole number, got {value!r}")
+            kwargs[key] = value
+        elif key == "duration_s":
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"{where}: must be a number [s], got {value!r}")
+            kwargs[key] = float(value)
+        elif key == "scenario":
+            if not isinstance(value, str):
+                raise ConfigError(f"{where}: must be a scenario name, got {value!r}")
+            kwargs[key] = value
+    config = SweepConfig(**kwargs)
+    config.resolve_scenario()  # unknown scenario or detector: say so before any work
+    return config

@@ -1,0 +1,161 @@
+"""Sweeps: the grid, its results table, resume, workers, Dask, and the checks before any work."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from detector import ConfigError
+from detector.cli import main
+from detector.sweep import SweepConfig, load_results, load_sweep_config, parse_directions, run_sweep, sweep_points
+
+SMALL = SweepConfig(
+    scenario="paper-collision",
+    magnitudes=(0.0, 60.0),
+    onsets=(3.0, 11.0),
+    durations=(0.5,),
+    duration_s=14.0,
+    detectors=("momentum", "adaptive"),
+)
+
+
+def _rows(out: Path) -> list[dict]:
+    """The results without the wall time (which differs between runs)."""
+    return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in load_results(out).to_pylist()]
+
+
+@pytest.fixture(scope="module")
+def small_sweep(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sweep") / "small"
+    facts = run_sweep(SMALL, out, workers=1)
+    assert facts["run"] == 8 and facts["failed"] == 0
+    return out
+
+
+def test_small_sweep_has_one_row_per_point_and_detector(small_sweep: Path) -> None:
+    rows = _rows(small_sweep)
+    points = sweep_points(SMALL)
+    assert len(points) == 2 * 2 * 2  # directions x magnitudes x onsets
+    assert len(rows) == len(points) * 2
+    assert sorted({(r["index"], r["detector"]) for r in rows}) == sorted(
+        (p.index, d) for p in points for d in ("adaptive", "momentum")
+    )
+    for r in rows:
+        assert r["error"] is None and r["false_alarms"] == 0
+        if r["magnitude_n"] == 60.0:  # far above threshold: every detector, within a few ms
+            assert r["detected"] and not r["alarm_at_onset"] and r["delay_ms"] < 15.0, r
+            assert abs(r["peak_residual_1"]) + abs(r["peak_residual_2"]) + abs(r["peak_residual_3"]) > 10.0
+        else:  # zero force: nothing to detect
+            assert not r["detected"] and r["delay_ms"] is None and r["joints"] == ""
+
+
+def test_killed_sweep_resumes_to_the_same_table(small_sweep: Path, tmp_path: Path) -> None:
+    out = tmp_path / "killed"
+    seen = []
+
+    def kill_after_three(index: int) -> None:
+        seen.append(index)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(SMALL, out, workers=1, on_point=kill_after_three)
+    assert len(list((out / "points").glob("point-*.parquet"))) == 3
+    with pytest.raises(ConfigError, match="already holds 3 points of a sweep: use --resume"):
+        run_sweep(SMALL, out, workers=1)
+    facts = run_sweep(SMALL, out, workers=1, resume=True)
+    assert (facts["run"], facts["skipped"]) == (5, 3)
+    rows = _rows(out)
+    assert rows == _rows(small_sweep)
+    assert len({(r["index"], r["detector"]) for r in rows}) == len(rows)  # no duplicates
+
+
+def test_results_do_not_depend_on_workers_or_order(small_sweep: Path, tmp_path: Path) -> None:
+    out = tmp_path / "two"
+    run_sweep(SMALL, out, workers=2)
+    assert _rows(out) == _rows(small_sweep)
+    # Seeds follow from each point's values, not its position: a sample keeps them.
+    sample = {p.index: p.seed for p in sweep_points(SweepConfig(**{**SMALL.__dict__, "sample": 3, "seed": 0}))}
+    full = {p.index: p.seed for p in sweep_points(SMALL)}
+    assert all(full[i] == seed for i, seed in sample.items())
+
+
+def test_dask_local_cluster_gives_the_same_rows(small_sweep: Path, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        out = tmp_path / "dask"
+        facts = run_sweep(SMALL, out, scheduler=cluster.scheduler_address)
+        assert facts["workers"].startswith("dask")
+    assert _rows(out) == _rows(small_sweep)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"magnitudes": "5:50:0"}, "is an empty range"),
+        ({"magnitudes": "50:5:4"}, "is inverted"),
+        ({"onsets": "-1,2"}, "must be finite and >= 0"),
+        ({"directions": "0,0,0"}, "is a zero vector"),
+        ({"directions": "1,2"}, "is not 3 finite numbers"),
+        ({"detectors": "momentum,kalman"}, "unknown detector 'kalman'"),
+        ({"scenario": "nowhere"}, "unknown scenario 'nowhere'"),
+        ({"onsets": "39", "durations": "2"}, "ends after the episode"),
+        ({"k": "20:5:3"}, "is inverted"),
+    ],
+)
+def test_bad_sweeps_are_refused_before_any_work(overrides: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        load_sweep_config(None, overrides)
+
+
+def test_unreachable_scheduler_is_refused_before_any_work(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    with pytest.raises(ConfigError, match=r"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:9'"):
+        run_sweep(SMALL, tmp_path / "x", scheduler="tcp://127.0.0.1:9", scheduler_timeout_s=2.0)
+    assert not list((tmp_path / "x").glob("points/*.parquet"))
+
+
+def test_sweep_file(tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text('[sweep]\nmagnitudes = "10:30:3"\ndirections = [[1, 0, 0], [0, 0, -2]]\nk = [20, 50]\n')
+    config = load_sweep_config(path)
+    assert config.magnitudes == (10.0, 20.0, 30.0)
+    assert [name for name, _ in config.directions] == ["d1", "d2"]
+    np.testing.assert_allclose(config.directions[1][1], (0.0, 0.0, -1.0))
+    assert config.k == (20.0, 50.0)
+    assert len(sweep_points(config)) == 2 * 2 * 3 * 10 * 2
+    path.write_text("[sweep]\nmagnitude = [1]\n")
+    with pytest.raises(ConfigError, match=r"s\.toml: key 'sweep\.magnitude': unknown key"):
+        load_sweep_config(path)
+    path.write_text("magnitudes = [1]\n")
+    with pytest.raises(ConfigError, match="goes in a \\[sweep\\] table"):
+        load_sweep_config(path)
+    assert parse_directions("axes")[0] == ("+x", (1.0, 0.0, 0.0))
+
+
+def test_sweep_command_writes_results_summary_and_figures(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "cli"
+    argv = ["sweep", "--magnitudes", "0,60", "--onsets", "3", "--durations", "0.5", "--duration", "8"]
+    argv += ["--detectors", "momentum,adaptive", "--k", "20,50", "--workers", "1", "--out", str(out), "--record"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "| detector | detection rate |" in printed and "episodes per minute" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["facts"]["points"] == 2 * 2 * 2
+    momentum = summary["detectors"]["momentum"]
+    assert momentum["detection_rate"] == 1.0 and set(momentum["by_setting"]) == {"k"}
+    assert momentum["minimal_magnitude_caught_everywhere_n"] == {"push1": 60.0, "push2": 60.0}
+    names = {p.name for p in (out / "figures").iterdir()}
+    assert {
+        "detection_rate_momentum.png",
+        "median_delay_adaptive.png",
+        "minimal_magnitude.png",
+        "tradeoff.png",
+    } <= names
+    assert (out / "results.parquet").stat().st_size > 0
+    assert len(list((out / "runs").iterdir())) == 8  # --record: one run directory per episode
+    assert main(argv[:-1]) == 2  # the same --out without --resume
+    assert "use --resume" in capsys.readouterr().err
