@@ -31,7 +31,6 @@ import numpy as np
 
 from detector import kernels
 from detector.arm import ArmParams
-from detector.detectors import AdaptiveConfig, PaperConfig
 from detector.dynamics import AnalyticModel
 from detector.episode import DetectorSpec, EpisodeConfig, EpisodeResult, run_episode
 from detector.simulator import load_model
@@ -69,7 +68,7 @@ TRAJECTORY, CONTROLLER, MOMENTUM, PAPER, ADAPTIVE = range(5)
 
 
 @numba.njit(cache=True)
-def _replay(kind, q, qd, tau, rows, q0, kin, pi, cols, x0, cfg, thr, dt):
+def _replay(kind, q, qd, tau, rows, q0, kin, min_sv, pi, cols, x0, cfg, thr, dt):
     """Feed every sample through one component; returns a checksum, so that nothing is optimized away.
 
     ``rows``: the path samples (p, p_dot, p_ddot) for TRAJECTORY, else the desired (q, qd, qdd) of the
@@ -96,7 +95,7 @@ def _replay(kind, q, qd, tau, rows, q0, kin, pi, cols, x0, cfg, thr, dt):
     for i in range(n):
         if kind == TRAJECTORY:
             kernels.desired_kernel(
-                dh_ik, off_pos, off_rot, ee_off, branch, 1e-3, rows, i, q_prev, out9, rot, org, jac, jac_dot, pe, work
+                dh_ik, off_pos, off_rot, ee_off, branch, min_sv, rows, i, q_prev, out9, rot, org, jac, jac_dot, pe, work
             )
             total += out9[0]
             continue
@@ -146,14 +145,20 @@ def replay_costs(result: EpisodeResult, repeats: int = 5) -> dict[str, float]:
     """Median cost [us per sample] of each component alone, replaying ``result``'s sensed samples.
 
     Returns ``{"trajectory", "controller", "momentum", "paper", "adaptive"}``; each detector's figure
-    includes the kinematics and regressors it needs by itself (in an episode the detectors share them).
+    includes the kinematics and regressors it needs by itself (in an episode the detectors share them), so
+    the momentum figure is that of the observer run alone, not its share of a paper episode. Settings and
+    thresholds are those of ``result``'s first detector of each kind (the defaults where it has none).
     """
     from detector.fast_episode import _kinematics, adaptive_row, paper_row
-    from detector.trajectory import sample_path
+    from detector.trajectory import JointTrajectory, sample_path
 
     model = AnalyticModel(result.config.controller_arm)
+    trajectory = JointTrajectory(model, result.config.path, np.array(result.config.arm.q_home))
     off_pos, off_rot, gvec, ee_off, dh_ik = _kinematics(model)
-    kin = (off_pos, off_rot, gvec, ee_off, dh_ik, np.array([1.0, 1.0]))
+    kin = (off_pos, off_rot, gvec, ee_off, dh_ik, np.array([float(trajectory.shoulder), float(trajectory.elbow)]))
+    specs = {}
+    for trace in result.detectors.values():
+        specs.setdefault(trace.spec.kind, trace.spec)
     q, qd, tau = result.q_sensed, result.qd_sensed, result.tau
     path_rows = sample_path(result.config.path, result.t)
     desired = np.column_stack([result.q_des, result.qd_des, result.qdd_des])
@@ -162,13 +167,14 @@ def replay_costs(result: EpisodeResult, repeats: int = 5) -> dict[str, float]:
     cols = np.array(model.base.columns, dtype=np.int64)
     x0 = model.parameters()
     dt = float(result.t[1] - result.t[0])
-    thr = np.array([[2.0, 2.0, 2.0]])
+    adaptive = specs.get("adaptive", DetectorSpec("adaptive"))
+    thr = np.array([adaptive.thresholds])
     configs = {
         TRAJECTORY: np.zeros((1, 3)),
         CONTROLLER: np.zeros((1, 3)),
-        MOMENTUM: np.array([[50.0, 50.0, 50.0]]),
-        PAPER: paper_row(PaperConfig())[None, :],
-        ADAPTIVE: adaptive_row(AdaptiveConfig())[None, :],
+        MOMENTUM: np.array([specs.get("momentum", DetectorSpec("momentum")).config.k]),
+        PAPER: paper_row(specs.get("paper", DetectorSpec("paper")).config)[None, :],
+        ADAPTIVE: adaptive_row(adaptive.config)[None, :],
     }
     names = {
         TRAJECTORY: "trajectory",
@@ -183,7 +189,7 @@ def replay_costs(result: EpisodeResult, repeats: int = 5) -> dict[str, float]:
         cfg = configs[kind]
 
         def once(kind: int = kind, rows: np.ndarray = rows, cfg: np.ndarray = cfg) -> float:
-            return _replay(kind, q, qd, tau, rows, q0, kin, pi, cols, x0, cfg, thr, dt)
+            return _replay(kind, q, qd, tau, rows, q0, kin, trajectory.min_singular_value, pi, cols, x0, cfg, thr, dt)
 
         once()  # compile or load, outside the timing
         out[name] = median_time(once, repeats)[0] / len(q) * 1e6

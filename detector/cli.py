@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -167,7 +168,13 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         elif args.push:
             episode = replace(episode, pushes=tuple(_parse_push(p) for p in args.push))
         if args.duration is not None:
-            episode = replace(episode, duration_s=args.duration)
+            # Pushes given on the command line must fit; the scenario's own are cut with a note.
+            if not args.push:
+                longer, episode = episode, episode.shortened(args.duration)
+                for note in longer.left_out_by(args.duration):
+                    print(f"collision-testbed: note: {note}", file=sys.stderr)
+            else:
+                episode = replace(episode, duration_s=args.duration)
         if args.seed is not None:
             episode = replace(episode, seed=args.seed)
         sensors = episode.sensors
@@ -259,7 +266,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
             thr = calibrate_thresholds(m_r, args.margin)
         except InvalidParameterError as exc:
             raise ConfigError(f"cannot calibrate detector {name!r}: {exc}") from exc
-        lines.append(f"{name} = [{', '.join(f'{v:.6g}' for v in thr)}]")
+        # A quoted key: detector names come from scenario files and may hold any character.
+        lines.append(f"{json.dumps(name)} = [{', '.join(f'{v:.6g}' for v in thr)}]")
         m_r_text, thr_text = (", ".join(f"{v:.4g}" for v in values) for values in (m_r, thr))
         print(f"{name:<10} m_r = [{m_r_text}] N m  ->  T = [{thr_text}]")
     try:
@@ -296,7 +304,6 @@ class SweepProgress:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    import json
 
     from detector import sweep as sw
     from detector.sweep_report import summarize_sweep, sweep_table, write_sweep_figures
@@ -338,16 +345,20 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     pq.write_table(table, tmp)
     os.replace(tmp, out / "results.parquet")
     summary = summarize_sweep(table, facts)
-    summary["config"] = {k: v for k, v in config.__dict__.items()}
+    summary["config"] = config.to_dict()
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     write_sweep_figures(table, summary, out / "figures")
     print(sweep_table(summary))
     print(f"wrote {out}/ (points/, results.parquet, summary.json, figures/)")
+    if facts["failed"]:
+        errors = [e for e in table.column("error").to_pylist() if e]
+        print(f"collision-testbed: {facts['failed']} point(s) failed; the first: {errors[0]}", file=sys.stderr)
+        if facts["failed"] == facts["run"]:
+            return 1
     return 0
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    import json
 
     from detector.bench import run_bench
 
@@ -451,7 +462,7 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--eta",
         metavar="ETA",
-        help="gate ratio of the adaptive residual: no adaptation while |r| > eta T (default 0.5)",
+        help="gate ratio of the adaptive residual: no adaptation while |r| > eta T (default 0.8)",
     )
     p.add_argument(
         "--thresholds",

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -22,7 +22,7 @@ from detector.dynamics import AnalyticModel
 from detector.exceptions import DivergenceError, InvalidParameterError
 from detector.fast_episode import LOG_FIELDS
 from detector.metrics import DetectorMetrics, evaluate
-from detector.pushes import PAPER_PUSHES, Push
+from detector.pushes import PAPER_PUSHES, Push, force_rows
 from detector.sensors import SensorConfig, Sensors
 from detector.simulator import Simulator
 from detector.thresholds import PAPER_THRESHOLDS, validate_thresholds
@@ -143,6 +143,33 @@ class EpisodeConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise InvalidParameterError(f"EpisodeConfig.seed must be a whole number >= 0, got {self.seed!r}")
 
+    def left_out_by(self, duration_s: float) -> list[str]:
+        """What :meth:`shortened` would leave out of a ``duration_s`` [s] episode, one line each."""
+        notes = [
+            f"push {i + 1} (at {p.onset_s:g} s) begins after the {duration_s:g} s episode and is left out"
+            for i, p in enumerate(self.pushes)
+            if p.onset_s >= duration_s
+        ]
+        if self.changes.has_payload and self.changes.payload_at_s >= duration_s:
+            notes.append(
+                f"the payload (at {self.changes.payload_at_s:g} s) comes after the {duration_s:g} s episode "
+                "and is left out"
+            )
+        return notes
+
+    def shortened(self, duration_s: float) -> EpisodeConfig:
+        """This episode cut to ``duration_s`` [s], without the pushes and payload that would come after it.
+
+        An episode that schedules something after its end is refused when it runs; this is the explicit way
+        to take a shorter look at a longer scenario (``collision-testbed run --duration`` prints what it
+        leaves out).
+        """
+        pushes = tuple(p for p in self.pushes if p.onset_s < duration_s)
+        changes = self.changes
+        if changes.has_payload and changes.payload_at_s >= duration_s:
+            changes = replace(changes, payload_mass_kg=0.0, payload_at_s=0.0)
+        return replace(self, duration_s=duration_s, pushes=pushes, changes=changes)
+
 
 @dataclass
 class DetectorTrace:
@@ -223,6 +250,7 @@ class _Plan:
         self.sim = Simulator(config.arm)
         self.dt = self.sim.dt_s
         self.n_steps = round(config.duration_s / self.dt)
+        self._check_timing()
         self.decimation = config.detector_decimation
         self.controller_model = AnalyticModel(config.controller_arm)
         self.trajectory = JointTrajectory(self.controller_model, config.path, np.array(config.arm.q_home))
@@ -248,6 +276,32 @@ class _Plan:
         arm = self.config.changes.arm_at(self.config.arm, self.config.changes.payload_at_s)
         self.sim.set_link_inertia(N_JOINTS, link_inertias(arm)[N_JOINTS - 1])
 
+    def _check_timing(self) -> None:
+        """Everything the episode schedules must happen within it, on whole physics steps."""
+        cfg, dt = self.config, self.dt
+        if self.n_steps < 2:
+            raise InvalidParameterError(
+                f"EpisodeConfig.duration_s = {cfg.duration_s:g} s is shorter than two physics steps ({dt:g} s)"
+            )
+        for i, push in enumerate(cfg.pushes):
+            if push.onset_s >= cfg.duration_s:
+                raise InvalidParameterError(
+                    f"push {i + 1} begins at {push.onset_s:g} s, not before the end of the {cfg.duration_s:g} s "
+                    "episode: lengthen the episode or drop the push (--no-push, --push, a scenario's [[pushes]])"
+                )
+            k0, k1 = push.window_steps(dt)
+            if k1 <= k0:
+                raise InvalidParameterError(
+                    f"push {i + 1} lasts {push.duration_s:g} s, less than half a physics step "
+                    f"({dt:g} s): it would never act"
+                )
+        changes = cfg.changes
+        if changes.has_payload and changes.payload_at_s >= cfg.duration_s:
+            raise InvalidParameterError(
+                f"the payload is attached at {changes.payload_at_s:g} s, not before the end of the "
+                f"{cfg.duration_s:g} s episode"
+            )
+
     @staticmethod
     def kinematic_key(arm: ArmParams) -> tuple:
         """What the regressors depend on besides the state: the DH table and gravity."""
@@ -255,13 +309,7 @@ class _Plan:
 
     def force_rows(self, k0: int, k1: int) -> np.ndarray:
         """The push force of steps [k0, k1) [N], world, one row per step."""
-        rows = np.zeros((k1 - k0, N_JOINTS))
-        for push in self.config.pushes:
-            a, b = push.window_steps(self.dt)
-            lo, hi = max(a, k0), min(b, k1)
-            if lo < hi:
-                rows[lo - k0 : hi - k0] += push.force_world
-        return rows
+        return force_rows(self.config.pushes, k0, k1, self.dt)
 
 
 ENGINES = ("auto", "compiled", "reference")

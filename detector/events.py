@@ -8,7 +8,7 @@ import numpy as np
 
 from detector.dynamics import AnalyticModel
 
-__all__ = ["CollisionEvent", "alarm_mask", "find_events", "estimate_force"]
+__all__ = ["CollisionEvent", "find_events", "estimate_force"]
 
 
 @dataclass(frozen=True)
@@ -31,11 +31,6 @@ class CollisionEvent:
     @property
     def isolated_link(self) -> int:
         return max(self.joints)
-
-
-def alarm_mask(residual: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
-    """Per sample, whether any joint's |r_j| exceeds T_j (N x 3 -> N)."""
-    return np.any(np.abs(residual) > np.asarray(thresholds), axis=1)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

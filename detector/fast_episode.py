@@ -11,7 +11,7 @@ full episode.
 Python runs between chunks of a few thousand steps: it samples the path and the sensor noise for the
 next chunk (vectorized), reports progress, and turns a status code from the loop into the same
 exception the reference raises. Everything is compiled once and cached on disk (``cache=True``): the
-first run after installation compiles for about a minute, later runs load in a fraction of a second.
+first run after installation compiles for about 10 s, later runs load in a fraction of a second.
 """
 
 from __future__ import annotations
@@ -32,6 +32,8 @@ from numba import types
 from detector import kernels
 from detector.arm import N_JOINTS
 from detector.detectors import AdaptiveConfig, MomentumConfig, PaperConfig
+from detector.detectors.adaptive import adaptive_divergence
+from detector.detectors.paper import paper_divergence
 from detector.exceptions import DivergenceError, SensorError, TrajectoryError
 from detector.trajectory import sample_path
 
@@ -280,7 +282,7 @@ def _run_chunk(
                     if pap_div[n, 0] == 0.0:
                         status[0], status[1], status[2], status[3] = PAPER_DIVERGED, k, n, bad
                         return
-                    pap_div[n, 1], pap_div[n, 2] = i * dt_det, bad
+                    pap_div[n, 1], pap_div[n, 2], pap_div[n, 3] = i * dt_det, bad, pap_x[n, bad]
                     _write_nan(det_r, det_x, o, n_ada + n, i, xi, c)
                     continue
                 for j in range(3):
@@ -319,7 +321,7 @@ def _run_chunk(
                     if ada_div[n, 0] == 0.0:
                         status[0], status[1], status[2], status[3] = ADAPTIVE_DIVERGED, k, n, -2 - res
                         return
-                    ada_div[n, 1], ada_div[n, 2] = i * dt_det, -2 - res
+                    ada_div[n, 1], ada_div[n, 2], ada_div[n, 3] = i * dt_det, -2 - res, ada_x[n, -2 - res]
                     _write_nan(det_r, det_x, o, n, i, xi, c)
                     continue
                 for j in range(3):
@@ -434,7 +436,7 @@ def _detector_arrays(plan) -> _Arrays:
         np.array([p[2] for p in pap]).reshape(npp, c),
         np.zeros((npp, 3)),
         np.array([p[0] for p in pap], dtype=np.int64),
-        np.array([[float(p[3]), np.nan, -1.0] for p in pap]).reshape(npp, 3),
+        np.array([[float(p[3]), np.nan, -1.0, np.nan] for p in pap]).reshape(npp, 4),  # record, t, index, value
     )
     x0 = np.array([a[3] for a in ada]).reshape(na, c)
     ada_t = (
@@ -447,7 +449,7 @@ def _detector_arrays(plan) -> _Arrays:
         np.zeros((na, 6)),
         np.tile(np.array([-np.inf, np.nan]), (na, 1)),
         np.array([a[0] for a in ada], dtype=np.int64),
-        np.array([[float(a[4]), np.nan, -1.0] for a in ada]).reshape(na, 3),
+        np.array([[float(a[4]), np.nan, -1.0, np.nan] for a in ada]).reshape(na, 4),
     )
     return _Arrays(mom_t, pap_t, ada_t, cols)
 
@@ -606,7 +608,7 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
             status,
         )
         if status[0] != OK:
-            _raise_status(plan, status, log, path, k0)
+            _raise_status(plan, arrays, status, log, path, k0)
         if progress is not None:
             progress(k1 / n_steps)
     det_params = [None] * n_det
@@ -616,12 +618,7 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
         for n, out in enumerate(outs):
             det_params[out] = det_x[offset + n]
             if not np.isnan(div[n, 1]):
-                b, limit = int(div[n, 2]), plan.specs[out].config.divergence_limit
-                name = plan.detector_models[out].base.names[b]
-                diverged[out] = (
-                    float(div[n, 1]),
-                    f"X_hat[{b}] ({name}) left the divergence limit {limit:g} at t = {div[n, 1]:.3f} s",
-                )
+                diverged[out] = (float(div[n, 1]), _divergence(plan, out, float(div[n, 1]), int(div[n, 2]), div[n, 3]))
     return {
         "log": {name: log[i] for i, name in enumerate(LOG_FIELDS)},
         "residuals": [det_r[i] for i in range(n_det)],
@@ -641,7 +638,14 @@ def _raise_trajectory(code: int, t: float, p: np.ndarray, min_sv: float) -> None
     )
 
 
-def _raise_status(plan, status: np.ndarray, log: np.ndarray, path: np.ndarray, k0: int) -> None:
+def _divergence(plan, out: int, t: float, index: int, value: float) -> str:
+    """The reference detectors' divergence message, for detector ``out``."""
+    spec, model = plan.specs[out], plan.detector_models[out]
+    message = paper_divergence if spec.kind == "paper" else adaptive_divergence
+    return message(spec.config, plan.dt * plan.decimation, t, index, model.base.names[index], float(value))
+
+
+def _raise_status(plan, arrays: _Arrays, status: np.ndarray, log: np.ndarray, path: np.ndarray, k0: int) -> None:
     code, k, a, b = (int(v) for v in status)
     t = k * plan.dt
     if code == SENSOR:
@@ -650,10 +654,6 @@ def _raise_status(plan, status: np.ndarray, log: np.ndarray, path: np.ndarray, k
         raise SensorError(f"joint {b + 1} {channel} sensor read {float(value)} at t = {t:.3f} s")
     if code in (UNREACHABLE, SINGULAR):
         _raise_trajectory(code, t, path[k - k0, :3], plan.trajectory.min_singular_value)
-    kind = "paper" if code == PAPER_DIVERGED else "adaptive"
-    spec, model = [(s, m) for s, m in zip(plan.specs, plan.detector_models, strict=True) if s.kind == kind][a]
-    label = "the paper's adaptive residual" if kind == "paper" else "the adaptive residual"
-    raise DivergenceError(
-        f"{label} diverged at t = {t:.3f} s: X_hat[{b}] ({model.base.names[b]}) left the divergence limit "
-        f"{spec.config.divergence_limit:g} (detector {spec.name!r})"
-    )
+    # status[2] counts detectors of that kind; the kernel left the diverged X_hat in place.
+    outputs, x = (arrays.pap[3], arrays.pap[1]) if code == PAPER_DIVERGED else (arrays.ada[8], arrays.ada[2])
+    raise DivergenceError(_divergence(plan, int(outputs[a]), t, b, x[a, b]))

@@ -135,9 +135,10 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
         if trace.parameters is None:
             continue
         fig, ax = plt.subplots(figsize=(10, 5))
-        ds = slice(None, None, max(1, len(trace.t) // 4000))
+        t_x = trace.parameters_t
+        ds = slice(None, None, max(1, len(t_x) // 4000))
         for b, label in enumerate(trace.base_names):
-            ax.plot(trace.t[ds], trace.parameters[ds, b], lw=1, label=f"x{b + 1} {label}")
+            ax.plot(t_x[ds], trace.parameters[ds, b], lw=1, label=f"x{b + 1} {label}")
         _shade_pushes(ax, result)
         ax.set_xlabel("time [s]")
         ax.set_ylabel(r"$\hat X$ [parameter units]")

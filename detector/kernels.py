@@ -54,9 +54,11 @@ CHAIN_ROWS = 8
 N = 3
 FLUSH = 1e-150  # as detector.detectors.adaptive
 
-FASTMATH = {"reassoc", "contract", "arcp", "nsz"}  # not nnan/ninf: NaN checks must keep working
-jit = numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
-inline = numba.njit(cache=True, error_model="numpy", fastmath=FASTMATH, inline="always")
+# Strict IEEE arithmetic, no fast-math flags: with "contract" or "reassoc", LLVM fuses and reorders
+# differently depending on how a kernel was inlined (compiled afresh in one process, loaded from numba's
+# cache in another), and a sweep's results then depended on which worker ran a point, in the last bit.
+jit = numba.njit(cache=True, error_model="numpy")
+inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 
 # ---------------------------------------------------------------- small value helpers

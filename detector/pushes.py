@@ -8,7 +8,7 @@ import numpy as np
 
 from detector._validate import finite, non_negative, positive, vector
 
-__all__ = ["Push", "PAPER_PUSHES", "PAPER_CODE_PUSHES", "force_at"]
+__all__ = ["Push", "PAPER_PUSHES", "PAPER_CODE_PUSHES", "force_rows"]
 
 
 @dataclass(frozen=True)
@@ -57,11 +57,12 @@ PAPER_CODE_PUSHES: tuple[Push, ...] = (
 """The pushes of the paper's published code, stronger than its text says."""
 
 
-def force_at(pushes: tuple[Push, ...], step: int, dt_s: float) -> np.ndarray:
-    """Sum of the forces acting during physics step ``step`` [N], world."""
-    total = np.zeros(3)
+def force_rows(pushes: tuple[Push, ...], k0: int, k1: int, dt_s: float) -> np.ndarray:
+    """The summed push force of each physics step in [k0, k1) [N], world, one row per step."""
+    rows = np.zeros((k1 - k0, 3))
     for push in pushes:
-        k0, k1 = push.window_steps(dt_s)
-        if k0 <= step < k1:
-            total += push.force_world
-    return total
+        a, b = push.window_steps(dt_s)
+        lo, hi = max(a, k0), min(b, k1)
+        if lo < hi:
+            rows[lo - k0 : hi - k0] += push.force_world
+    return rows

@@ -58,7 +58,7 @@ def recording_entities(result: EpisodeResult) -> dict[str, int]:
         out[f"/plots/residual/{name}"] = len(trace.t)
         out[f"/plots/threshold/{name}"] = 2
         if trace.parameters is not None:
-            out[f"/plots/x_hat/{name}"] = len(trace.t)
+            out[f"/plots/x_hat/{name}"] = len(trace.parameters_t)
     return out
 
 
@@ -166,7 +166,7 @@ def _log(rec: rr.RecordingStream, result: EpisodeResult, scene_hz: float) -> Non
             [f"+T {j}" for j in _JOINTS] + [f"-T {j}" for j in _JOINTS],
         )
         if trace.parameters is not None:
-            _send(rec, f"/plots/x_hat/{name}", trace.t, trace.parameters, list(trace.base_names))
+            _send(rec, f"/plots/x_hat/{name}", trace.parameters_t, trace.parameters, list(trace.base_names))
         for event in trace.metrics.events:
             rec.set_time("time", duration=event.onset_s)
             peaks = ", ".join(f"{v:+.2f}" for v in event.peak_residual)

@@ -35,7 +35,9 @@ class RunOutput:
 
 
 def save_timeseries(result: EpisodeResult, path: Path) -> None:
-    """The episode's arrays as ``.npz`` (physics-rate arrays by name; per detector ``<name>/residual`` ...)."""
+    """The episode's arrays as ``.npz``: the logged physics steps by name (``t`` their times), and per
+    detector ``<name>/t``, ``<name>/residual``, ``<name>/adapting`` and, for adaptive detectors,
+    ``<name>/parameters`` at the times ``<name>/parameters_t`` (every ``log_every``-th sample)."""
     arrays = {name: getattr(result, name) for name in ("t", "q", "qd", "q_sensed", "qd_sensed", "q_des")}
     for name in ("qd_des", "qdd_des", "tau", "tau_ext", "force", "ee", "ee_des"):
         arrays[name] = getattr(result, name)
@@ -45,6 +47,7 @@ def save_timeseries(result: EpisodeResult, path: Path) -> None:
         arrays[f"{name}/adapting"] = trace.adapting
         if trace.parameters is not None:
             arrays[f"{name}/parameters"] = trace.parameters
+            arrays[f"{name}/parameters_t"] = trace.parameters_t
     with open(path, "wb") as f:
         np.savez(f, **arrays)
 

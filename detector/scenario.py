@@ -96,37 +96,56 @@ DEFAULT_SCENARIO = "paper-collision"
 def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmParams:
     """A nominal model that is wrong: ``arm`` with its links' masses, centres of mass and inertias scaled.
 
+    The factors multiply the arm's own ``mass_scale``, ``com_scale`` and ``inertia_scale`` (an error of 0
+    leaves ``arm`` as it is).
+
     Args:
         arm: the true arm.
         error: a fraction (0.3: every link's mass, centre-of-mass offset and inertia x 1.3), or a table
             ``{"mass": [e1, e2, e3], "com": [...], "inertia": [...]}`` of per-link fractions (missing ones 0),
             or ``{"random": P, "seed": S}``: each of the nine factors drawn uniformly in [1 - P, 1 + P].
+
+    Raises:
+        InvalidParameterError: a fraction that is not a number > -1, an unknown key, a bad seed.
     """
+
+    def fraction(value: Any, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= -1.0:
+            raise InvalidParameterError(f"{where} must be a fraction > -1, got {value!r}")
+        return float(value)
+
     if isinstance(error, Mapping):
         keys = set(error)
-        if keys <= {"random", "seed"} and "random" in keys:
-            spread = float(error["random"])
-            if not (math.isfinite(spread) and 0.0 <= spread < 1.0):
+        if "random" in keys:
+            if keys - {"random", "seed"}:
+                raise InvalidParameterError(f"model_error: 'random' goes with 'seed' only, got keys {sorted(keys)}")
+            spread = fraction(error["random"], "model_error.random")
+            if not 0.0 <= spread < 1.0:
                 raise InvalidParameterError(f"model_error.random must be in [0, 1), got {spread!r}")
-            rng = np.random.default_rng(int(error.get("seed", 0)))
-            scales = 1.0 + rng.uniform(-spread, spread, (3, 3))
-            return replace(arm, mass_scale=tuple(scales[0]), com_scale=tuple(scales[1]), inertia_scale=tuple(scales[2]))
-        unknown = keys - {"mass", "com", "inertia"}
-        if unknown:
-            raise InvalidParameterError(
-                f"model_error: unknown key {sorted(unknown)[0]!r} (mass, com, inertia, random, seed)"
-            )
-        scales = {}
-        for key, field_name in (("mass", "mass_scale"), ("com", "com_scale"), ("inertia", "inertia_scale")):
-            values = error.get(key, (0.0, 0.0, 0.0))
-            if not isinstance(values, list | tuple) or len(values) != 3:
-                raise InvalidParameterError(f"model_error.{key} must be 3 fractions, got {values!r}")
-            scales[field_name] = tuple(1.0 + float(v) for v in values)
-        return replace(arm, **scales)
-    if isinstance(error, bool) or not isinstance(error, int | float) or not (math.isfinite(error) and error > -1.0):
-        raise InvalidParameterError(f"model_error must be a fraction > -1, got {error!r}")
-    scale = tuple(1.0 + error for _ in range(3))
-    return replace(arm, mass_scale=scale, com_scale=scale, inertia_scale=scale)
+            seed = error.get("seed", 0)
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+                raise InvalidParameterError(f"model_error.seed must be a whole number >= 0, got {seed!r}")
+            factors = 1.0 + np.random.default_rng(seed).uniform(-spread, spread, (3, 3))
+        else:
+            unknown = keys - {"mass", "com", "inertia"}
+            if unknown:
+                name = sorted(unknown)[0]
+                hint = "needs 'random'" if name == "seed" else "is unknown (mass, com, inertia, or random and seed)"
+                raise InvalidParameterError(f"model_error.{name} {hint}")
+            factors = np.ones((3, 3))
+            for row, key in enumerate(("mass", "com", "inertia")):
+                values = error.get(key, (0.0, 0.0, 0.0))
+                if not isinstance(values, list | tuple) or len(values) != 3:
+                    raise InvalidParameterError(f"model_error.{key} must be 3 fractions, got {values!r}")
+                factors[row] = [1.0 + fraction(v, f"model_error.{key}[{i}]") for i, v in enumerate(values)]
+    else:
+        factors = np.full((3, 3), 1.0 + fraction(error, "model_error"))
+    return replace(
+        arm,
+        mass_scale=tuple(float(a * f) for a, f in zip(arm.mass_scale, factors[0], strict=True)),
+        com_scale=tuple(float(a * f) for a, f in zip(arm.com_scale, factors[1], strict=True)),
+        inertia_scale=tuple(float(a * f) for a, f in zip(arm.inertia_scale, factors[2], strict=True)),
+    )
 
 
 def default_detectors(arm: ArmParams | None = None) -> tuple[DetectorSpec, ...]:
@@ -362,6 +381,8 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
         nominal = _guard(top, "model_error", lambda: with_model_error(arm, default_error))
         specs = [replace(s, thresholds=default_thresholds) for s in default_detectors(nominal)]
     else:
+        if not detectors_reader.table:
+            raise top.error("detectors", "is an empty table: name at least one detector, or leave it out for all three")
         for det_name in list(detectors_reader.table):
             r = detectors_reader.table_(det_name)
             assert r is not None

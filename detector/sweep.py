@@ -20,6 +20,7 @@ is a row with its error (the sweep goes on).
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import os
 import time
@@ -66,8 +67,8 @@ DIRECTION_SETS: dict[str, tuple[tuple[str, tuple[float, float, float]], ...]] = 
 """Named direction sets: ``paper`` (the directions of the paper's two pushes) and ``axes`` (±x, ±y, ±z)."""
 
 
-def parse_range(text: str, name: str, minimum: float = 0.0) -> tuple[float, ...]:
-    """``start:stop:count`` (inclusive, evenly spaced) or a comma list, each value >= ``minimum``."""
+def parse_range(text: str, name: str, minimum: float = 0.0, strict: bool = False) -> tuple[float, ...]:
+    """``start:stop:count`` (inclusive, evenly spaced) or a comma list, each value >= ``minimum`` (> if strict)."""
     text = text.strip()
     try:
         if ":" in text:
@@ -87,9 +88,29 @@ def parse_range(text: str, name: str, minimum: float = 0.0) -> tuple[float, ...]
     if not values:
         raise ConfigError(f"{name}: no values in {text!r}")
     for v in values:
-        if not math.isfinite(v) or v < minimum:
-            raise ConfigError(f"{name}: value {v:g} in {text!r} must be finite and >= {minimum:g}")
+        if not _within(v, minimum, strict):
+            raise ConfigError(f"{name}: value {v:g} in {text!r} must be finite and {_bound(minimum, strict)}")
     return values
+
+
+def _within(v: float, minimum: float, strict: bool) -> bool:
+    return math.isfinite(v) and (v > minimum if strict else v >= minimum)
+
+
+def _bound(minimum: float, strict: bool) -> str:
+    return f"{'>' if strict else '>='} {minimum:g}"
+
+
+# Each swept axis: its smallest allowed value and whether that value itself is excluded.
+_RANGES: dict[str, tuple[float, bool]] = {
+    "magnitudes": (0.0, False),  # 0 N: a point without force, the false-alarm baseline
+    "onsets": (0.0, False),
+    "durations": (0.0, True),
+    "k": (0.0, True),
+    "gamma": (0.0, False),  # 0 freezes X_hat
+    "thresholds": (0.0, True),
+    "model_error": (-1.0, True),  # a fraction: -100 % would be a massless arm
+}
 
 
 def parse_directions(text: str) -> tuple[tuple[str, tuple[float, float, float]], ...]:
@@ -152,19 +173,37 @@ class SweepConfig:
         for name in ("magnitudes", "onsets", "durations"):
             if not getattr(self, name):
                 raise ConfigError(f"sweep: {name} is empty")
+        for name, (minimum, strict) in _RANGES.items():
+            values = tuple(float(v) for v in getattr(self, name))
+            for v in values:
+                if not _within(v, minimum, strict):
+                    raise ConfigError(f"sweep: {name} value {v!r} must be finite and {_bound(minimum, strict)}")
+            object.__setattr__(self, name, values)
         if not self.directions:
             raise ConfigError("sweep: directions is empty")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"sweep: duration_s must be > 0, got {self.duration_s!r}")
-        if any(d <= 0 for d in self.durations):
-            raise ConfigError(f"sweep: durations must be > 0, got {self.durations}")
         late = [(o, d) for o in self.onsets for d in self.durations if o + d > self.duration_s]
         if late:
             raise ConfigError(
                 f"sweep: a push at {late[0][0]:g} s for {late[0][1]:g} s ends after the episode ({self.duration_s:g} s)"
             )
-        if self.sample < 0:
-            raise ConfigError(f"sweep: sample must be >= 0, got {self.sample}")
+        for name in ("sample", "seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"sweep: {name} must be a whole number >= 0, got {value!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The grid as plain JSON values (``OUT/sweep.json``, and what ``--resume`` compares)."""
+        out: dict[str, Any] = {}
+        for name in self.__dataclass_fields__:
+            value = getattr(self, name)
+            if name == "directions":
+                value = [[n, list(v)] for n, v in value]
+            elif isinstance(value, tuple):
+                value = list(value)
+            out[name] = value
+        return out
 
     def resolve_scenario(self) -> Scenario:
         scenarios = builtin_scenarios()
@@ -245,7 +284,8 @@ def _point_scenario(scenario: Scenario, config: SweepConfig, point: SweepPoint) 
             cfg = replace(cfg, gamma=point.gamma)
         arm = with_model_error(episode.arm, point.model_error) if point.model_error is not None else d.arm
         thresholds = (point.thresholds,) * 3 if point.thresholds is not None else d.thresholds
-        detectors.append(replace(d, config=cfg, arm=arm, thresholds=thresholds))
+        # One detector running away must not cost the point the others' rows: it is recorded instead.
+        detectors.append(replace(d, config=cfg, arm=arm, thresholds=thresholds, on_divergence="record"))
     return replace(scenario, episode=episode, detectors=tuple(detectors))
 
 
@@ -370,6 +410,30 @@ def load_results(out_dir: str | Path):
     return table.sort_by([("index", "ascending"), ("detector", "ascending")])
 
 
+def _write_json(path: Path, value: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(value, indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _check_same_grid(out_dir: Path, config: SweepConfig) -> None:
+    """A resumed sweep must be the one on disk: point indices mean nothing across grids."""
+    path = out_dir / "sweep.json"
+    try:
+        stored = json.loads(path.read_text())
+    except OSError as exc:
+        raise ConfigError(f"{out_dir} holds sweep points but no sweep.json: cannot tell which grid they are") from exc
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc}): cannot tell which grid the points are") from exc
+    now = config.to_dict()
+    for key in sorted(set(stored) | set(now)):
+        if stored.get(key) != now.get(key):
+            raise ConfigError(
+                f"--resume: {out_dir} is a sweep with {key} = {stored.get(key)!r}, this one has {now.get(key)!r}: "
+                "resume with the same grid, or use another --out"
+            )
+
+
 def _connect(scheduler: str, timeout_s: float):  # returns a dask.distributed Client
     try:
         from distributed import Client
@@ -415,9 +479,12 @@ def run_sweep(
     existing = done_points(out_dir)
     if existing and not resume:
         raise ConfigError(f"{out_dir} already holds {len(existing)} points of a sweep: use --resume, or another --out")
+    if existing:
+        _check_same_grid(out_dir, config)
     todo = [p for p in points if p.index not in existing]
     try:
         points_dir.mkdir(parents=True, exist_ok=True)
+        _write_json(out_dir / "sweep.json", config.to_dict())
     except OSError as exc:
         raise TestbedError(f"cannot write the output directory {str(out_dir)!r}: {exc.strerror}") from exc
     record_dir = str(out_dir / "runs") if record else None
@@ -475,7 +542,10 @@ def run_sweep(
     }
 
 
-_RANGES = {"magnitudes": 0.0, "onsets": 0.0, "durations": 0.0, "k": 0.0, "gamma": 0.0, "thresholds": 0.0}
+def _is_vector(v: Any) -> bool:
+    return (
+        isinstance(v, list) and len(v) == 3 and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+    )
 
 
 def load_sweep_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> SweepConfig:
@@ -509,22 +579,19 @@ def load_sweep_config(path: str | Path | None = None, overrides: dict[str, Any] 
         where = f"{source}: key 'sweep.{key}'" if path is not None else f"--{key.replace('_', '-')}"
         if key not in known:
             raise ConfigError(f"{where}: unknown key")
-        if key in _RANGES or key == "model_error":
+        if key in _RANGES:
+            minimum, strict = _RANGES[key]
             if isinstance(value, str):
-                kwargs[key] = parse_range(value, where, minimum=-0.99 if key == "model_error" else _RANGES[key])
+                kwargs[key] = parse_range(value, where, minimum, strict)
             elif isinstance(value, list) and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value):
-                kwargs[key] = parse_range(
-                    ",".join(str(float(v)) for v in value),
-                    where,
-                    minimum=-0.99 if key == "model_error" else _RANGES[key],
-                )
+                kwargs[key] = parse_range(",".join(repr(float(v)) for v in value), where, minimum, strict)
             else:
                 raise ConfigError(f"{where}: must be a list of numbers or 'start:stop:count', got {value!r}")
         elif key == "directions":
             if isinstance(value, str):
                 kwargs[key] = parse_directions(value)
-            elif isinstance(value, list):
-                kwargs[key] = parse_directions(";".join(",".join(str(float(x)) for x in v) for v in value))
+            elif isinstance(value, list) and value and all(_is_vector(v) for v in value):
+                kwargs[key] = parse_directions(";".join(",".join(repr(float(x)) for x in v) for v in value))
             else:
                 raise ConfigError(f"{where}: must be a set name, 'x,y,z;...' or a list of [x, y, z], got {value!r}")
         elif key == "detectors":
@@ -533,8 +600,8 @@ def load_sweep_config(path: str | Path | None = None, overrides: dict[str, Any] 
                 raise ConfigError(f"{where}: must be detector names, got {value!r}")
             kwargs[key] = tuple(n.strip() for n in names)
         elif key in ("sample", "seed"):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(f"{where}: must be a whole number, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"{where}: must be a whole number >= 0, got {value!r}")
             kwargs[key] = value
         elif key == "duration_s":
             if isinstance(value, bool) or not isinstance(value, int | float):

@@ -81,17 +81,16 @@ def sweep_table(summary: dict[str, Any]) -> str:
     directions = sorted(
         {d for det in summary["detectors"].values() for d in det["minimal_magnitude_caught_everywhere_n"]}
     )
-    head = "| detector | detection rate | median delay [ms] | false alarms / episode | "
-    head += " | ".join(f"smallest push caught everywhere, {d} [N]" for d in directions) + " |"
-    lines = [head, "|" + "---|" * (4 + len(directions))]
+    columns = ["detector", "detection rate", "median delay [ms]", "false alarms / episode"]
+    columns += [f"smallest push caught everywhere, {d} [N]" for d in directions]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for name, det in summary["detectors"].items():
         rate = "-" if det["detection_rate"] is None else f"{det['detection_rate']:.0%}"
         delay = "-" if det["median_delay_ms"] is None else f"{det['median_delay_ms']:.0f}"
         minimal = [det["minimal_magnitude_caught_everywhere_n"].get(d) for d in directions]
         cells = ["none" if m is None else f"{m:g}" for m in minimal]
-        lines.append(
-            f"| {name} | {rate} | {delay} | {det['false_alarms_per_episode']:.2f} | " + " | ".join(cells) + " |"
-        )
+        row = [name, rate, delay, f"{det['false_alarms_per_episode']:.2f}", *cells]
+        lines.append("| " + " | ".join(row) + " |")
     facts = summary["facts"]
     rate = facts.get("episodes_per_min")
     lines.append(
@@ -113,6 +112,11 @@ def _grid(rows: list[dict], value) -> tuple[np.ndarray, list[float], list[float]
             if values:
                 grid[i, j] = float(np.median(values)) if value is _delay else float(np.mean(values))
     return grid, mags, onsets
+
+
+def _legend(ax) -> None:
+    if ax.get_legend_handles_labels()[0]:  # a sweep whose every point failed has nothing to label
+        ax.legend()
 
 
 def _delay(r: dict) -> float | None:
@@ -199,7 +203,7 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
     ax.set_xticks(np.arange(len(directions)) + width * (len(names) - 1) / 2, directions)
     ax.set_ylabel("smallest push caught at every onset and duration [N]")
     ax.set_title("Minimal detected magnitude per direction (hatched: not caught everywhere up to the largest)")
-    ax.legend()
+    _legend(ax)
     fig.tight_layout()
     fig.savefig(out_dir / "minimal_magnitude.png", dpi=100)
     plt.close(fig)
@@ -219,7 +223,7 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
             ax.set_xlabel("false alarms per episode")
             ax.set_ylabel("detection rate")
             ax.set_title(f"trade-off over {setting} (values annotated)")
-            ax.legend()
+            _legend(ax)
             ax.grid(alpha=0.3)
     else:
         ax = axes[0, 0]
@@ -228,7 +232,7 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
         ax.set_xlabel("false alarms per episode")
         ax.set_ylabel("detection rate")
         ax.set_title("detection against false alarms (no detector setting crossed)")
-        ax.legend()
+        _legend(ax)
         ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(out_dir / "tradeoff.png", dpi=100)

@@ -10,6 +10,8 @@ The README's reproduction table is this output (a test holds the two together).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from detector.episode import EpisodeResult, run_episode
@@ -56,7 +58,10 @@ def _x_motion(result: EpisodeResult, name: str) -> tuple[float, list[str]]:
 
 def _diverged(result: EpisodeResult, det: str) -> str | None:
     t = result.detectors[det].diverged_at_s
-    return None if t is None else f"diverged at {t:.1f} s ({result.detectors[det].divergence.split(' left')[0]})"
+    if t is None:
+        return None
+    what = re.search(r"X_hat\[\d+\] \(\w+\)", result.detectors[det].divergence or "")
+    return f"diverged at {t:.1f} s ({what.group(0) if what else 'see summary.json'})"
 
 
 def report() -> str:

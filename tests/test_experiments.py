@@ -18,6 +18,17 @@ from detector.summary import validate_summary
 SHORT = ["--duration", "5", "--push", "2,0.5,-25,5,0"]
 
 
+FIGURES = [
+    "fig01_desired_ee.png",
+    "fig02_external_force.png",
+    "fig08_positions.png",
+    "fig09_velocities_accelerations.png",
+    "fig10_parameters_adaptive.png",
+    "fig10_parameters_paper.png",
+    "fig11_residuals.png",
+]
+
+
 def _rows(path: Path) -> dict[str, int]:
     """Rows per time-indexed entity of a recording, read back with Rerun's own reader."""
     out = {}
@@ -75,28 +86,37 @@ def test_recording_entities_match_the_writer(tmp_path: Path) -> None:
     from detector.recording import write_recording
 
     scenario = builtin_scenarios()["paper-collision"]
-    from dataclasses import replace
 
-    result = run_episode(replace(scenario.episode, duration_s=1.0), scenario.detectors)
+    result = run_episode(scenario.episode.shortened(5.0), scenario.detectors)  # the first push at 4 s
     path = write_recording(result, tmp_path / "r.rrd")
     rows = _rows(path)
     for entity, n in recording_entities(result).items():
         assert rows[entity] == n, entity
 
 
+def test_a_thinned_log_still_writes_every_output(tmp_path: Path) -> None:
+    scenario = tmp_path / "thin.toml"
+    scenario.write_text(
+        'description = "thin"\nduration_s = 6.0\nlog_every = 5\n'
+        "[[pushes]]\nonset_s = 4.0\nduration_s = 1.0\nforce_N = [-25.0, 5.0, 3.0]\n"
+    )
+    out = tmp_path / "o"
+    assert main(["run", "--config", str(scenario), "--out", str(out)]) == 0
+    data = np.load(out / "timeseries.npz")
+    assert len(data["t"]) == 1200 and data["t"][1] == pytest.approx(0.005)
+    assert len(data["adaptive/t"]) == 6000  # residuals stay at the detector rate
+    assert len(data["adaptive/parameters_t"]) == len(data["adaptive/parameters"]) == 1200
+    rows = _rows(out / "recording.rrd")
+    assert rows["/plots/q/actual"] == 1200 and rows["/plots/residual/adaptive"] == 6000
+    assert rows["/plots/x_hat/adaptive"] == 1200 and rows["/world/ee"] == 300  # 50 Hz scene
+    assert sorted(p.name for p in (out / "figures").iterdir()) == FIGURES
+
+
 def test_figures_are_non_empty_images(short_run: Path) -> None:
     import matplotlib.image as mpimg
 
     names = sorted(p.name for p in (short_run / "figures").iterdir())
-    assert names == [
-        "fig01_desired_ee.png",
-        "fig02_external_force.png",
-        "fig08_positions.png",
-        "fig09_velocities_accelerations.png",
-        "fig10_parameters_adaptive.png",
-        "fig10_parameters_paper.png",
-        "fig11_residuals.png",
-    ]
+    assert names == FIGURES
     for name in names:
         image = mpimg.imread(short_run / "figures" / name)
         assert image.shape[0] > 300 and image.shape[1] > 500
@@ -118,6 +138,20 @@ def test_run_prints_the_push_table(tmp_path: Path, capsys) -> None:
     assert "1     adaptive    yes" in out
 
 
+def test_a_shorter_run_says_which_pushes_it_leaves_out(tmp_path: Path, capsys) -> None:
+    assert main(["run", "--duration", "6", "--no-recording", "--no-figures", "--out", str(tmp_path / "o")]) == 0
+    captured = capsys.readouterr()
+    assert "note: push 2 (at 33 s) begins after the 6 s episode and is left out" in captured.err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert [p["onset_s"] for p in summary["detectors"]["adaptive"]["pushes"]] == [4.0]
+    # Pushes given on the command line are the user's own: they must fit.
+    _fails(
+        ["run", "--duration", "6", "--push", "7,0.5,10,0,0", "--out", str(tmp_path / "p")],
+        capsys,
+        "push 1 begins at 7 s",
+    )
+
+
 def test_scenarios_are_listed_name_first(capsys) -> None:
     assert main(["scenarios"]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -127,13 +161,20 @@ def test_scenarios_are_listed_name_first(capsys) -> None:
 
 @pytest.mark.parametrize("path", sorted(SCENARIO_DIR.glob("*.toml")), ids=lambda p: p.stem)
 def test_every_builtin_scenario_loads_and_runs(path: Path) -> None:
-    from dataclasses import replace
 
     scenario = load_scenario(path)
     assert scenario.name == path.stem and scenario.description
-    result = run_episode(replace(scenario.episode, duration_s=1.0), scenario.detectors)
-    for trace in result.detectors.values():
-        assert np.all(np.isfinite(trace.residual))
+    result = run_episode(scenario.episode, scenario.detectors)
+    for name, trace in result.detectors.items():
+        # A recorded divergence (paper-code's 0.1 s step) leaves NaN from its sample on and nowhere before.
+        finite = np.all(np.isfinite(trace.residual), axis=1)
+        n = int(finite.sum())
+        assert finite[:n].all(), name
+        if trace.diverged_at_s is None:
+            assert n == len(finite), name
+        else:
+            assert trace.t[n] == pytest.approx(trace.diverged_at_s), name
+        assert len(trace.metrics.pushes) == len(scenario.episode.pushes), name
 
 
 def test_paper_collision_file_is_the_embedded_default() -> None:
@@ -146,7 +187,7 @@ def test_calibrate_then_run_with_its_thresholds(tmp_path: Path) -> None:
     thr = tmp_path / "thr.toml"
     assert main(["calibrate", "--duration", "3", "--detectors", "momentum,paper", "--out", str(thr)]) == 0
     text = thr.read_text()
-    assert "[thresholds]" in text and "momentum = [" in text
+    assert "[thresholds]" in text and '"momentum" = [' in text
     out = tmp_path / "o"
     args = ["run", "--duration", "3", "--detectors", "momentum,paper", "--thresholds", str(thr), "--out", str(out)]
     assert main([*args, "--no-recording", "--no-figures"]) == 0
@@ -156,6 +197,21 @@ def test_calibrate_then_run_with_its_thresholds(tmp_path: Path) -> None:
     written = tomllib.loads(text)["thresholds"]
     for name in ("momentum", "paper"):
         np.testing.assert_allclose(summary["detectors"][name]["thresholds"], written[name], rtol=1e-5)
+
+
+def test_calibrated_thresholds_of_any_detector_name_read_back(tmp_path: Path) -> None:
+    scenario = tmp_path / "named.toml"
+    scenario.write_text('duration_s = 2.0\npushes = []\n[detectors."arm 1.momentum"]\nkind = "momentum"\n')
+    thr = tmp_path / "thr.toml"
+    assert main(["calibrate", "--config", str(scenario), "--out", str(thr)]) == 0
+    out = tmp_path / "o"
+    args = ["run", "--config", str(scenario), "--thresholds", str(thr), "--no-recording", "--no-figures"]
+    assert main([*args, "--out", str(out)]) == 0
+    import tomllib
+
+    written = tomllib.loads(thr.read_text())["thresholds"]["arm 1.momentum"]
+    summary = json.loads((out / "summary.json").read_text())
+    np.testing.assert_allclose(summary["detectors"]["arm 1.momentum"]["thresholds"], written, rtol=1e-5)
 
 
 def test_overrides_reach_the_episode(tmp_path: Path) -> None:
@@ -200,6 +256,8 @@ def test_malformed_toml_is_a_clear_error(tmp_path: Path, capsys) -> None:
         ("[[pushes]]\nonset_s = 1\nduration_s = -2\nforce_N = [1, 0, 0]\n", ["Push.duration_s must be > 0"]),
         ("[sensors]\nvelocity_noise_std = -0.1\n", ["SensorConfig.velocity_noise_std must be >= 0"]),
         ("[path]\ntype = 'circle'\n", ["key 'path.type': must be 'ellipse' or 'hold'"]),
+        ("[detectors]\n", ["key 'detectors': is an empty table"]),
+        ("seed = 1.5\n", ["key 'seed': must be a whole number"]),
     ],
 )
 def test_bad_scenario_files_name_key_and_file(tmp_path: Path, capsys, text: str, needles: list[str]) -> None:
@@ -232,9 +290,30 @@ def test_a_failing_run_keeps_the_previous_output(tmp_path: Path, capsys) -> None
     out = tmp_path / "o"
     assert main(["run", "--duration", "1", "--no-recording", "--no-figures", "--out", str(out)]) == 0
     before = (out / "summary.json").read_text()
-    # k = 20 for the paper's law diverges: the run fails after it started writing.
+    # k = 20 for the paper's law diverges during the episode, before anything is written.
     _fails(["run", "--duration", "1", "--k", "paper=20", "--out", str(out)], capsys, "diverged")
     assert (out / "summary.json").read_text() == before
+    assert not list(tmp_path.glob(".o.*"))
+
+
+def test_a_run_failing_halfway_through_writing_keeps_the_previous_output(tmp_path: Path, capsys, monkeypatch) -> None:
+    import detector.figures
+    from detector.exceptions import TestbedError
+
+    out = tmp_path / "o"
+    assert main(["run", "--duration", "1", "--no-recording", "--no-figures", "--out", str(out)]) == 0
+    before = (out / "summary.json").read_text()
+
+    def fail_after_one_figure(result, directory: Path, name: str) -> None:
+        directory.mkdir()
+        (directory / "fig01_desired_ee.png").write_bytes(b"half")
+        raise TestbedError("the disk is full")
+
+    monkeypatch.setattr(detector.figures, "write_figures", fail_after_one_figure)
+    # Summary, time series and recording are written by now; the figures fail.
+    _fails(["run", "--duration", "2", "--out", str(out)], capsys, "the disk is full")
+    assert (out / "summary.json").read_text() == before
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
     assert not list(tmp_path.glob(".o.*"))
 
 

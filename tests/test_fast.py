@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import re
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from detector import AnalyticModel, ArmParams, DivergenceError, InvalidParameterError, TrajectoryError, kernels
 from detector._numba_cache import REGISTERED, SOURCES, _PackageCacheLocator
+from detector.changes import ArmChanges
 from detector.detectors import AdaptiveConfig, PaperConfig
 from detector.episode import DetectorSpec, EpisodeConfig, run_episode
 from detector.fast_episode import _kinematics
+from detector.pushes import PAPER_PUSHES
 from detector.reference import random_states
 from detector.sensors import SensorConfig
 from detector.trajectory import EllipsePath
@@ -75,9 +80,47 @@ def test_compiled_and_reference_agree_over_a_full_episode(both_engines) -> None:
         assert [p.delay_ms for p in other.metrics.pushes] == [p.delay_ms for p in trace.metrics.pushes]
 
 
+def test_engines_agree_on_every_schedule_and_change() -> None:
+    """Decimated detectors, thinned logs, latency, a payload, friction drift, Coulomb friction, and a recorded
+    divergence of the paper's law (k = 2 at 3 ms runs away after the push, at 5.02 s)."""
+    cfg = EpisodeConfig(
+        duration_s=12.0,
+        pushes=PAPER_PUSHES[:1],
+        detector_decimation=3,
+        log_every=7,
+        sensors=SensorConfig(position_noise_std=1e-5, velocity_noise_std=1e-4, latency_steps=2),
+        seed=2,
+        changes=ArmChanges(
+            payload_mass_kg=1.5, payload_at_s=7.0, viscous_friction_rate=0.02, coulomb_friction=(0.3, 0.2, 0.1)
+        ),
+    )
+    specs = [
+        DetectorSpec("momentum", arm=WRONG),
+        DetectorSpec("paper", PaperConfig(k=2.0), on_divergence="record"),
+        DetectorSpec("adaptive", arm=WRONG),
+    ]
+    fast, ref = run_episode(cfg, specs, engine="compiled"), run_episode(cfg, specs, engine="reference")
+    assert len(fast.t) == len(ref.t) == 1715  # every 7th of 12000 steps
+    for name in ("t", "q", "qd", "q_sensed", "qd_sensed", "tau", "tau_ext", "ee"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(ref, name), atol=1e-12, rtol=0, err_msg=name)
+    for name, trace in ref.detectors.items():
+        other = fast.detectors[name]
+        np.testing.assert_array_equal(other.t, trace.t, err_msg=name)
+        # The paper's law runs away: round-off grows with it, relative to values of 1e3 and more.
+        np.testing.assert_allclose(other.residual, trace.residual, atol=1e-12, rtol=1e-9, err_msg=name)
+        np.testing.assert_array_equal(other.adapting, trace.adapting, err_msg=name)
+        if trace.parameters is not None:
+            np.testing.assert_array_equal(other.parameters_t, trace.parameters_t, err_msg=name)
+            np.testing.assert_allclose(other.parameters, trace.parameters, atol=1e-12, rtol=1e-9, err_msg=name)
+        assert other.diverged_at_s == trace.diverged_at_s, name
+        assert other.metrics.false_alarms == trace.metrics.false_alarms, name
+    assert ref.detectors["paper"].diverged_at_s == pytest.approx(5.019)
+    assert ref.detectors["adaptive"].parameters_t[1] == pytest.approx(0.021)  # 7 samples of 3 ms
+
+
 def test_quantized_sensing_agrees_to_one_count() -> None:
     counts = 2**16
-    cfg = EpisodeConfig(duration_s=3.0, sensors=SensorConfig(encoder_counts_per_rev=counts))
+    cfg = EpisodeConfig(duration_s=3.0, pushes=(), sensors=SensorConfig(encoder_counts_per_rev=counts))
     fast = run_episode(cfg, [DetectorSpec("momentum")], engine="compiled")
     ref = run_episode(cfg, [DetectorSpec("momentum")], engine="reference")
     quantum = 2 * np.pi / counts
@@ -86,7 +129,7 @@ def test_quantized_sensing_agrees_to_one_count() -> None:
 
 
 def test_compiled_is_deterministic_to_the_bit() -> None:
-    cfg = EpisodeConfig(duration_s=5.0, sensors=SensorConfig(velocity_noise_std=1e-3), seed=9)
+    cfg = EpisodeConfig(sensors=SensorConfig(velocity_noise_std=1e-3), seed=9).shortened(5.0)
     specs = [DetectorSpec("momentum"), DetectorSpec("paper"), DetectorSpec("adaptive")]
     a, b = run_episode(cfg, specs, engine="compiled"), run_episode(cfg, specs, engine="compiled")
     np.testing.assert_array_equal(a.q, b.q)
@@ -94,10 +137,45 @@ def test_compiled_is_deterministic_to_the_bit() -> None:
         np.testing.assert_array_equal(a.detectors[name].residual, b.detectors[name].residual)
 
 
+# The adaptive law does not run away at stable gains (dt gamma < 2 is checked up front): a limit just below
+# the true parameters, which a 30 % light model adapts towards, takes the same path.
+LIGHT = ArmParams(mass_scale=(0.7,) * 3, com_scale=(0.7,) * 3, inertia_scale=(0.7,) * 3)
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        DetectorSpec("paper", PaperConfig(k=20.0)),
+        DetectorSpec("adaptive", AdaptiveConfig(divergence_limit=4.0), arm=LIGHT),
+    ],
+    ids=["paper", "adaptive"],
+)
+def test_divergence_is_told_the_same_by_both_engines(spec: DetectorSpec) -> None:
+    short = EpisodeConfig(duration_s=1.0, pushes=())
+    messages = {}
+    for engine in ("compiled", "reference"):
+        with pytest.raises(DivergenceError) as info:
+            run_episode(short, [spec], engine=engine)
+        messages[engine] = str(info.value)
+    # When, which parameter and its value, and the gains to change. A runaway amplifies round-off, so the
+    # value may differ in its third digit between the engines; the rest of the message may not.
+    value = r"= (-?\d[\d.e+-]*), beyond"
+    pattern = r"diverged at t = \d\.\d{3} s: X_hat\[\d+\] \(\w+\) " + value
+    assert all(re.search(pattern, m) for m in messages.values()), messages
+    values = [float(re.search(value, m).group(1)) for m in messages.values()]
+    assert values[0] == pytest.approx(values[1], rel=0.02)
+    assert re.sub(value, "", messages["compiled"]) == re.sub(value, "", messages["reference"])
+    assert ("k = 20, lambda1 = 1.5" if spec.kind == "paper" else "gamma = 30 1/s, lambda0 = 1") in messages["compiled"]
+    recorded = [
+        run_episode(short, [replace(spec, on_divergence="record")], engine=e).detectors[spec.name]
+        for e in ("compiled", "reference")
+    ]
+    assert recorded[0].diverged_at_s == recorded[1].diverged_at_s
+    assert [re.sub(value, "", r.divergence) for r in recorded] == [re.sub(value, "", messages["compiled"])] * 2
+
+
 def test_compiled_errors_match_the_reference() -> None:
-    with pytest.raises(DivergenceError, match=r"paper's adaptive residual diverged at t = \d+\.\d{3} s"):
-        run_episode(EpisodeConfig(duration_s=1.0), [DetectorSpec("paper", PaperConfig(k=20.0))], engine="compiled")
-    far = EpisodeConfig(duration_s=10.0, path=EllipsePath(amplitude_m=(1.5, 0.2, 0.2)))
+    far = EpisodeConfig(duration_s=10.0, pushes=(), path=EllipsePath(amplitude_m=(1.5, 0.2, 0.2)))
     for engine in ("compiled", "reference"):
         # At the edge of the workspace either check may fire first (round-off); time and point agree.
         with pytest.raises(TrajectoryError, match=r"p\(3\.760 s\) = .* is (out of the arm's reach|singular)"):
@@ -106,7 +184,7 @@ def test_compiled_errors_match_the_reference() -> None:
 
 def test_engine_choice() -> None:
     other_geometry = ArmParams(dh_a=(0.0, 0.55, 0.4))
-    cfg = EpisodeConfig(duration_s=0.2)
+    cfg = EpisodeConfig(duration_s=0.2, pushes=())
     with pytest.raises(InvalidParameterError, match="one kinematic model"):
         run_episode(cfg, [DetectorSpec("momentum", arm=other_geometry)], engine="compiled")
     # auto falls back to the reference loop, which handles any detector model.

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from detector import AnalyticModel, InvalidParameterError, SensorError
+from detector.changes import ArmChanges
 from detector.episode import DetectorSpec, EpisodeConfig, run_episode
 from detector.events import estimate_force, find_events
-from detector.pushes import PAPER_PUSHES, Push, force_at
+from detector.pushes import PAPER_PUSHES, Push, force_rows
 from detector.reference import MujocoReference
 from detector.sensors import SensorConfig, Sensors
 from detector.thresholds import calibrate_thresholds
@@ -39,12 +41,12 @@ def test_same_seed_same_run_to_the_bit() -> None:
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
     for name in a.detectors:
         np.testing.assert_array_equal(a.detectors[name].residual, b.detectors[name].residual)
-    other = run_episode(EpisodeConfig(duration_s=0.6, sensors=NOISY, seed=4), specs[:1])
+    other = run_episode(replace(cfg, seed=4), specs[:1])
     assert not np.array_equal(other.q_sensed, a.q_sensed)
 
 
 def test_detectors_at_a_lower_rate() -> None:
-    cfg = EpisodeConfig(duration_s=6.0, detector_decimation=5)
+    cfg = EpisodeConfig(detector_decimation=5).shortened(6.0)
     res = run_episode(cfg, [DetectorSpec("momentum")])
     trace = res.detectors["momentum"]
     assert len(trace.t) == 1200 and trace.t[1] == pytest.approx(0.005)
@@ -71,13 +73,35 @@ def test_nan_from_a_sensor_is_an_error() -> None:
 
 
 def test_pushes_act_on_their_steps() -> None:
+    """The schedule both step loops use: step k carries the force of the pushes active over [k dt, (k+1) dt)."""
     dt = 1e-3
-    assert np.all(force_at(PAPER_PUSHES, 3999, dt) == 0.0)
-    np.testing.assert_array_equal(force_at(PAPER_PUSHES, 4000, dt), [-25.0, 5.0, 0.0])
-    np.testing.assert_array_equal(force_at(PAPER_PUSHES, 4999, dt), [-25.0, 5.0, 0.0])
-    assert np.all(force_at(PAPER_PUSHES, 5000, dt) == 0.0)
-    np.testing.assert_array_equal(force_at(PAPER_PUSHES, 33349, dt), [0.0, -15.0, 5.0])
-    assert np.all(force_at(PAPER_PUSHES, 33350, dt) == 0.0)
+    rows = force_rows(PAPER_PUSHES, 3990, 33360, dt)
+    at = lambda k: rows[k - 3990]  # noqa: E731 - a row by its step number
+    assert np.all(at(3999) == 0.0)
+    np.testing.assert_array_equal(at(4000), [-25.0, 5.0, 0.0])
+    np.testing.assert_array_equal(at(4999), [-25.0, 5.0, 0.0])
+    assert np.all(at(5000) == 0.0)
+    np.testing.assert_array_equal(at(33349), [0.0, -15.0, 5.0])
+    assert np.all(at(33350) == 0.0)
+    both = force_rows((Push(0.0, 1.0, (1.0, 0.0, 0.0)), Push(0.5, 1.0, (0.0, 2.0, 0.0))), 0, 2000, dt)
+    np.testing.assert_array_equal(both[700], [1.0, 2.0, 0.0])  # overlapping pushes add
+
+
+def test_episode_timing_is_checked() -> None:
+    with pytest.raises(InvalidParameterError, match=r"push 2 begins at 33 s, not before the end of the 2 s episode"):
+        run_episode(EpisodeConfig(duration_s=2.0, pushes=(Push(1.0, 0.5, (1, 0, 0)), Push(33.0, 0.3, (1, 0, 0)))), [])
+    with pytest.raises(InvalidParameterError, match=r"lasts 0\.0004 s, less than half a physics step"):
+        run_episode(EpisodeConfig(duration_s=2.0, pushes=(Push(1.0, 0.0004, (1, 0, 0)),)), [])
+    with pytest.raises(InvalidParameterError, match=r"duration_s = 0\.0004 s is shorter than two physics steps"):
+        run_episode(EpisodeConfig(duration_s=0.0004, pushes=()), [])
+    late = EpisodeConfig(duration_s=2.0, pushes=(), changes=ArmChanges(payload_mass_kg=1.0, payload_at_s=5.0))
+    with pytest.raises(InvalidParameterError, match=r"payload is attached at 5 s, not before the end"):
+        run_episode(late, [])
+    # The explicit way to a shorter look: what would come after the end is left out, and said so.
+    assert late.left_out_by(2.0) == ["the payload (at 5 s) comes after the 2 s episode and is left out"]
+    short = EpisodeConfig().shortened(10.0)
+    assert short.duration_s == 10.0 and short.pushes == PAPER_PUSHES[:1]
+    assert EpisodeConfig().left_out_by(10.0) == ["push 2 (at 33 s) begins after the 10 s episode and is left out"]
 
 
 def test_calibration_formula() -> None:

@@ -85,7 +85,7 @@ def test_constant_push_gives_the_first_order_response(k: float) -> None:
 
 
 def test_adaptive_equals_momentum_with_frozen_parameters() -> None:
-    cfg = EpisodeConfig(duration_s=6.0)
+    cfg = EpisodeConfig().shortened(6.0)
     specs = [
         DetectorSpec("momentum", arm=WRONG_ARM),
         DetectorSpec("adaptive", AdaptiveConfig(gamma=0.0), arm=WRONG_ARM),
@@ -147,7 +147,7 @@ def test_gate_keeps_pushes_out_of_the_parameters(wrong_model_with_pushes) -> Non
 
 def test_paper_residual_divergence_is_an_error() -> None:
     with pytest.raises(DivergenceError, match=r"paper's adaptive residual diverged at t = \d+\.\d{3} s"):
-        run_episode(EpisodeConfig(duration_s=1.0), [DetectorSpec("paper", PaperConfig(k=20.0))])
+        run_episode(EpisodeConfig(duration_s=1.0, pushes=()), [DetectorSpec("paper", PaperConfig(k=20.0))])
 
 
 @pytest.mark.parametrize(
@@ -176,4 +176,4 @@ def test_unstable_adaptation_rate_is_rejected() -> None:
         AdaptiveResidual(AnalyticModel(), 1e-3, AdaptiveConfig(gamma=2500.0))
     unstable = r"MomentumConfig\.k = 50 1/s is unstable at the detector's dt = 0\.1 s"
     with pytest.raises(InvalidParameterError, match=unstable):
-        run_episode(EpisodeConfig(duration_s=1.0, detector_decimation=100), [DetectorSpec("momentum")])
+        run_episode(EpisodeConfig(duration_s=1.0, pushes=(), detector_decimation=100), [DetectorSpec("momentum")])

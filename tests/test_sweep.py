@@ -73,6 +73,48 @@ def test_killed_sweep_resumes_to_the_same_table(small_sweep: Path, tmp_path: Pat
     assert len({(r["index"], r["detector"]) for r in rows}) == len(rows)  # no duplicates
 
 
+def test_resume_refuses_another_grid(small_sweep: Path, tmp_path: Path) -> None:
+    import shutil
+    from dataclasses import replace
+
+    out = tmp_path / "copy"
+    shutil.copytree(small_sweep, out)
+    assert json.loads((out / "sweep.json").read_text())["magnitudes"] == [0.0, 60.0]
+    with pytest.raises(
+        ConfigError, match=r"is a sweep with magnitudes = \[0\.0, 60\.0\], this one has \[0\.0, 30\.0\]"
+    ):
+        run_sweep(replace(SMALL, magnitudes=(0.0, 30.0)), out, workers=1, resume=True)
+    facts = run_sweep(SMALL, out, workers=1, resume=True)
+    assert (facts["run"], facts["skipped"]) == (0, 8)
+
+
+def test_a_diverging_detector_is_recorded_and_the_point_kept(tmp_path: Path) -> None:
+    config = SweepConfig(
+        magnitudes=(40.0,), onsets=(1.0,), durations=(0.5,), duration_s=2.0, detectors=("momentum", "paper"), k=(20.0,)
+    )
+    facts = run_sweep(config, tmp_path / "d", workers=1)
+    assert facts["failed"] == 0
+    rows = {(r["index"], r["detector"]): r for r in _rows(tmp_path / "d")}
+    for index in (0, 1):
+        paper, momentum = rows[index, "paper"], rows[index, "momentum"]
+        assert paper["error"] is None and paper["diverged_at_s"] == pytest.approx(0.035, abs=0.01)  # k = 20
+        assert momentum["diverged_at_s"] is None and momentum["detected"] and momentum["delay_ms"] < 15.0
+
+
+def test_a_sweep_where_every_point_failed_exits_non_zero(tmp_path: Path, capsys, monkeypatch) -> None:
+    import detector.episode
+    from detector.exceptions import SensorError
+
+    def broken_sensor(*args, **kwargs):
+        raise SensorError("joint 2 velocity sensor read nan at t = 0.001 s")
+
+    monkeypatch.setattr(detector.episode, "run_episode", broken_sensor)
+    argv = ["sweep", "--magnitudes", "10", "--onsets", "1", "--durations", "0.5", "--duration", "2"]
+    assert main([*argv, "--workers", "1", "--out", str(tmp_path / "f")]) == 1
+    err = capsys.readouterr().err
+    assert "2 point(s) failed; the first: SensorError: joint 2 velocity sensor read nan" in err
+
+
 def test_results_do_not_depend_on_workers_or_order(small_sweep: Path, tmp_path: Path) -> None:
     out = tmp_path / "two"
     run_sweep(SMALL, out, workers=2)
@@ -104,6 +146,11 @@ def test_dask_local_cluster_gives_the_same_rows(small_sweep: Path, tmp_path: Pat
         ({"scenario": "nowhere"}, "unknown scenario 'nowhere'"),
         ({"onsets": "39", "durations": "2"}, "ends after the episode"),
         ({"k": "20:5:3"}, "is inverted"),
+        ({"k": "0,20"}, r"value 0 in '0,20' must be finite and > 0"),
+        ({"thresholds": "0"}, "must be finite and > 0"),
+        ({"gamma": "-1"}, "must be finite and >= 0"),
+        ({"model_error": "-1,0.3"}, "must be finite and > -1"),
+        ({"seed": -1}, "must be a whole number >= 0"),
     ],
 )
 def test_bad_sweeps_are_refused_before_any_work(overrides: dict, message: str) -> None:
@@ -133,6 +180,11 @@ def test_sweep_file(tmp_path: Path) -> None:
     path.write_text("magnitudes = [1]\n")
     with pytest.raises(ConfigError, match="goes in a \\[sweep\\] table"):
         load_sweep_config(path)
+    path.write_text("[sweep]\ndirections = [1, 0, 0]\n")
+    with pytest.raises(ConfigError, match=r"sweep\.directions': must be a set name, 'x,y,z;\.\.\.' or a list of"):
+        load_sweep_config(path)
+    with pytest.raises(ConfigError, match=r"sweep: k value 0\.0 must be finite and > 0"):
+        SweepConfig(k=(0.0,))
     assert parse_directions("axes")[0] == ("+x", (1.0, 0.0, 0.0))
 
 

@@ -136,8 +136,18 @@ def test_scenario_files_of_unknown_dynamics() -> None:
 def test_model_error_tables(tmp_path: Path) -> None:
     arm = with_model_error(ArmParams(), {"mass": [0.1, 0.0, -0.2], "inertia": [0.0, 0.5, 0.0]})
     assert arm.mass_scale == (1.1, 1.0, 0.8) and arm.inertia_scale == (1.0, 1.5, 1.0) and arm.com_scale == (1, 1, 1)
-    with pytest.raises(InvalidParameterError, match="model_error: unknown key 'masses'"):
+    with pytest.raises(InvalidParameterError, match=r"model_error\.masses is unknown"):
         with_model_error(ArmParams(), {"masses": [0.1, 0.1, 0.1]})
+    with pytest.raises(InvalidParameterError, match=r"model_error\.mass\[0\] must be a fraction > -1, got 'a'"):
+        with_model_error(ArmParams(), {"mass": ["a", 0, 0]})
+    with pytest.raises(InvalidParameterError, match=r"model_error\.seed must be a whole number >= 0, got -1"):
+        with_model_error(ArmParams(), {"random": 0.3, "seed": -1})
+    with pytest.raises(InvalidParameterError, match=r"model_error\.seed needs 'random'"):
+        with_model_error(ArmParams(), {"seed": 3})
+    # The error multiplies the arm's own scales; an error of 0 leaves the arm as it is.
+    scaled = ArmParams(mass_scale=(1.2, 1.2, 1.2))
+    assert with_model_error(scaled, 0.0) == scaled
+    assert with_model_error(scaled, 0.5).mass_scale == pytest.approx((1.8, 1.8, 1.8))
     bad = tmp_path / "bad.toml"
     bad.write_text('model_error = "a lot"\n')
     with pytest.raises(ConfigError, match=r"bad\.toml: key 'model_error': must be a fraction or a table"):
@@ -189,5 +199,7 @@ def test_bad_changes_are_rejected(kwargs: dict, message: str) -> None:
 def test_every_unknown_dynamics_scenario_is_in_the_report() -> None:
     module = runpy.run_path(str(EXPERIMENTS / "unknown_dynamics.py"), run_name="unknown_dynamics")
     files = {p.stem for p in SCENARIO_DIR.glob("*.toml")}
-    assert set(module["SCENARIOS"]) <= files
+    # Every scenario file but the paper's own ones is an unknown-dynamics one, and each is in the report.
+    paper = {"paper-collision", "paper-contact-free", "paper-code", "recommended"}
+    assert set(module["SCENARIOS"]) == files - paper
     assert {"model-error", "payload", "friction-drift", "sensor-noise", "all-at-once"} <= set(module["SCENARIOS"])

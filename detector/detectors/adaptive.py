@@ -11,7 +11,7 @@ from detector.detectors.detector import Detector, check_step, gain_vector
 from detector.dynamics import AnalyticModel
 from detector.exceptions import DivergenceError, InvalidParameterError
 
-__all__ = ["AdaptiveConfig", "AdaptiveResidual"]
+__all__ = ["AdaptiveConfig", "AdaptiveResidual", "adaptive_divergence"]
 
 _DENORMAL_FLUSH = 1e-150  # far above the denormal range (2e-308), far below anything physical
 
@@ -39,10 +39,10 @@ class AdaptiveConfig:
         dead_zone: no adaptation while every ``|r_j|`` is inside its dead zone,
             ``max(dead_zone * T_j, noise_sigmas * sigma_j)``, with sigma_j the residual's noise measured on
             line (below). The regressor and the residual carry the same velocity noise, so their product has
-            a mean and a noisy adaptation learns a bias: without the dead zone the sensor-noise scenario's
-            contact-free envelope rose from 1.3 to 3.9 N m, with 244 false alarms in 40 s. A fixed zone wide
-            enough for that noise (0.25 T) stops the refinement a payload or friction drift needs, so the zone
-            follows the measured noise and this floor is 0 by default.
+            a mean and a noisy adaptation learns a bias. Over the unknown-dynamics scenarios the dead zone
+            takes the false alarms from 23 to 14 at eta 0.8 (``experiments/unknown_dynamics.py``, the
+            ablation table in the README). A fixed zone wide enough for that noise stops the refinement a
+            payload or friction drift needs, so the zone follows the measured noise and this floor is 0.
         noise_sigmas: width of the dead zone in residual noise standard deviations.
         noise_window_s: time constant [s] of the running estimate ``sigma_j^2 = mean((r_k - r_k-1)^2) / 2``;
             the observer passes the momentum's sensor noise into r unfiltered, so r's noise is nearly white
@@ -70,6 +70,18 @@ class AdaptiveConfig:
             object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
         for name in ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas"):
             object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
+
+
+def adaptive_divergence(config: AdaptiveConfig, dt_s: float, t_s: float, index: int, name: str, value: float) -> str:
+    """What to tell the user when the adaptation runs away: when, which parameter, its value and the gains.
+
+    One message for both step loops (the reference detector and :mod:`detector.fast_episode`).
+    """
+    return (
+        f"the adaptive residual diverged at t = {t_s:.3f} s: X_hat[{index}] ({name}) = {value:.3g}, beyond the "
+        f"divergence limit {config.divergence_limit:g} (gamma = {config.gamma:g} 1/s, lambda0 = "
+        f"{config.lambda0:g}, k = {config.k[0]:g}, dt = {dt_s:g} s): lower gamma or raise lambda0"
+    )
 
 
 class AdaptiveResidual(Detector):
@@ -137,6 +149,7 @@ class AdaptiveResidual(Detector):
         return self._adapting
 
     def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        t_sample = self.time_s
         y_p = self.model.momentum_regressor(q, qd)
         y_beta = self.model.beta_regressor(q, qd)
         if self._previous is None:
@@ -161,7 +174,7 @@ class AdaptiveResidual(Detector):
             gram = self._phi @ self._phi.T + self.config.lambda0 * np.eye(self.model.n)
             step = self._phi.T @ np.linalg.solve(gram, r)
             self._x -= self.dt_s * (self.config.gamma * step + self.config.leakage * (self._x - self._x0))
-            self._check()
+            self._check(t_sample)
         return r
 
     def _gate(self, r: np.ndarray) -> bool:
@@ -178,11 +191,10 @@ class AdaptiveResidual(Detector):
             return True
         return self._suspect_since_s is not None and t - self._suspect_since_s >= self.config.rearm_after_s
 
-    def _check(self) -> None:
+    def _check(self, t_sample: float) -> None:
         bad = ~np.isfinite(self._x) | (np.abs(self._x) > self.config.divergence_limit)
         if np.any(bad):
             i = int(np.flatnonzero(bad)[0])
             raise DivergenceError(
-                f"the adaptive residual diverged at t = {self.time_s:.3f} s: X_hat[{i}] "
-                f"({self.model.base.names[i]}) = {self._x[i]:.3g} (gamma = {self.config.gamma:g})"
+                adaptive_divergence(self.config, self.dt_s, t_sample, i, self.model.base.names[i], self._x[i])
             )

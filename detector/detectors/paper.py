@@ -11,7 +11,7 @@ from detector.detectors.detector import Detector, check_step, gain_vector
 from detector.dynamics import AnalyticModel
 from detector.exceptions import DivergenceError
 
-__all__ = ["PaperConfig", "PaperAdaptiveResidual"]
+__all__ = ["PaperConfig", "PaperAdaptiveResidual", "paper_divergence"]
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,19 @@ class PaperConfig:
         object.__setattr__(self, "k", tuple(gain_vector("PaperConfig", "k", self.k)))
         for name in ("lambda1", "lambda2", "divergence_limit"):
             object.__setattr__(self, name, positive("PaperConfig", name, getattr(self, name)))
+
+
+def paper_divergence(config: PaperConfig, dt_s: float, t_s: float, index: int, name: str, value: float) -> str:
+    """What to tell the user when eq. 3.9 runs away: when, which parameter, its value and the gains.
+
+    One message for both step loops (the reference detector and :mod:`detector.fast_episode`).
+    """
+    return (
+        f"the paper's adaptive residual diverged at t = {t_s:.3f} s: X_hat[{index}] ({name}) = {value:.3g}, "
+        f"beyond the divergence limit {config.divergence_limit:g} (k = {config.k[0]:g}, lambda1 = "
+        f"{config.lambda1:g}, lambda2 = {config.lambda2:g}, dt = {dt_s:g} s); its lambda2^-1 Y^T r_dot step "
+        "grows with k: lower k or raise lambda2"
+    )
 
 
 class PaperAdaptiveResidual(Detector):
@@ -99,8 +112,5 @@ class PaperAdaptiveResidual(Detector):
         if np.any(bad) or not np.all(np.isfinite(self._r_hat)):
             i = int(np.flatnonzero(bad)[0]) if np.any(bad) else 0
             raise DivergenceError(
-                f"the paper's adaptive residual diverged at t = {self.time_s:.3f} s: "
-                f"X_hat[{i}] ({self.model.base.names[i]}) = {self._x[i]:.3g} "
-                f"(k = {self.config.k[0]:g}, lambda1 = {self.config.lambda1:g}, lambda2 = {self.config.lambda2:g}, "
-                f"dt = {self.dt_s:g} s); its lambda2^-1 Y^T r_dot step grows with k: lower k or raise lambda2"
+                paper_divergence(self.config, self.dt_s, self.time_s, i, self.model.base.names[i], self._x[i])
             )
