@@ -304,7 +304,6 @@ class SweepProgress:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-
     from detector import sweep as sw
     from detector.sweep_report import summarize_sweep, sweep_table, write_sweep_figures
 
@@ -359,7 +358,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-
     from detector.bench import run_bench
 
     _compile_notice("compiled")
