@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from detector._atomic import replaced
 from detector.arm import ArmParams
 from detector.dynamics import AnalyticModel
 from detector.episode import ENGINES
@@ -272,9 +273,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         print(f"{name:<10} m_r = [{m_r_text}] N m  ->  T = [{thr_text}]")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-        tmp.write_text("\n".join(lines) + "\n")
-        os.replace(tmp, out)
+        with replaced(out) as tmp:
+            tmp.write_text("\n".join(lines) + "\n")
     except OSError as exc:
         raise TestbedError(f"cannot write the thresholds file {str(out)!r}: {exc.strerror}") from exc
     print(f"wrote {out} (use it with: collision-testbed run {scenario.name} --thresholds {out})")
@@ -340,12 +340,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     table = sw.load_results(out)
     import pyarrow.parquet as pq
 
-    tmp = out / f".results.parquet.tmp-{os.getpid()}"
-    pq.write_table(table, tmp)
-    os.replace(tmp, out / "results.parquet")
+    with replaced(out / "results.parquet") as tmp:
+        pq.write_table(table, tmp)
     summary = summarize_sweep(table, facts)
     summary["config"] = config.to_dict()
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    with replaced(out / "summary.json") as tmp:
+        tmp.write_text(json.dumps(summary, indent=2, default=str) + "\n")
     write_sweep_figures(table, summary, out / "figures")
     print(sweep_table(summary))
     print(f"wrote {out}/ (points/, results.parquet, summary.json, figures/)")

@@ -24,6 +24,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from detector._atomic import replaced
 from detector.arm import N_JOINTS
 from detector.dynamics import AnalyticModel
 from detector.episode import EpisodeResult
@@ -199,13 +200,9 @@ def write_recording(
         rec.flush()
         return None
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    with replaced(path) as tmp:
         rec.save(tmp)
         _log(rec, result, scene_hz)
         rec.flush()
         rec.disconnect()
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
     return path

@@ -22,7 +22,6 @@ from __future__ import annotations
 import itertools
 import json
 import math
-import os
 import time
 import zlib
 from collections.abc import Callable, Sequence
@@ -33,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from detector._atomic import replaced
 from detector.exceptions import ConfigError, TestbedError
 from detector.pushes import PAPER_PUSHES, Push
 from detector.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, with_model_error
@@ -349,9 +349,8 @@ def _write_point(points_dir: Path, index: int, rows: list[dict]) -> None:
     import pyarrow.parquet as pq
 
     table = pa.Table.from_pylist(rows, schema=_schema())
-    tmp = points_dir / f".point-{index:06d}.parquet.tmp-{os.getpid()}"
-    pq.write_table(table, tmp)
-    os.replace(tmp, points_dir / f"point-{index:06d}.parquet")
+    with replaced(points_dir / f"point-{index:06d}.parquet") as tmp:
+        pq.write_table(table, tmp)
 
 
 def _schema():
@@ -408,12 +407,6 @@ def load_results(out_dir: str | Path):
         return pa.Table.from_pylist([], schema=_schema())
     table = pa.concat_tables([pq.read_table(f, schema=_schema()) for f in files])
     return table.sort_by([("index", "ascending"), ("detector", "ascending")])
-
-
-def _write_json(path: Path, value: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(value, indent=2) + "\n")
-    os.replace(tmp, path)
 
 
 def _check_same_grid(out_dir: Path, config: SweepConfig) -> None:
@@ -484,7 +477,8 @@ def run_sweep(
     todo = [p for p in points if p.index not in existing]
     try:
         points_dir.mkdir(parents=True, exist_ok=True)
-        _write_json(out_dir / "sweep.json", config.to_dict())
+        with replaced(out_dir / "sweep.json") as tmp:
+            tmp.write_text(json.dumps(config.to_dict(), indent=2) + "\n")
     except OSError as exc:
         raise TestbedError(f"cannot write the output directory {str(out_dir)!r}: {exc.strerror}") from exc
     record_dir = str(out_dir / "runs") if record else None

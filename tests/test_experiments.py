@@ -326,3 +326,17 @@ def test_help_explains_options(command: str, capsys) -> None:
     if command in ("run", "calibrate"):
         for needle in ("--duration", "[s]", "--push", "[N]", "--k", "default", "--model-error", "--thresholds"):
             assert needle in text, needle
+
+
+def test_a_file_is_replaced_whole_or_not_at_all(tmp_path) -> None:
+    from detector._atomic import replaced
+
+    target = tmp_path / "summary.json"
+    target.write_text("old")
+    with pytest.raises(RuntimeError), replaced(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("interrupted")
+    assert target.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
+    with replaced(target) as tmp:
+        tmp.write_text("new")
+    assert target.read_text() == "new" and sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
