@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import os
+import shlex
 import sys
 import time
 import tomllib
@@ -16,13 +17,14 @@ from pathlib import Path
 import numpy as np
 
 from detector._atomic import replaced
+from detector._validate import non_negative, positive
 from detector.arm import ArmParams
 from detector.dynamics import AnalyticModel
 from detector.episode import ENGINES
 from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
 from detector.pushes import Push
 from detector.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, load_scenario, with_model_error
-from detector.thresholds import calibrate_thresholds
+from detector.thresholds import THRESHOLD_FLOOR, calibrate_thresholds
 
 __all__ = ["main", "Progress"]
 
@@ -162,15 +164,16 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         detectors = [d for d in detectors if d.name in wanted]
     names = [d.name for d in detectors]
     try:
-        if args.no_push and args.push:
+        pushes, no_push = getattr(args, "push", None), getattr(args, "no_push", False)
+        if no_push and pushes:
             raise ConfigError("--push and --no-push exclude each other")
-        if args.no_push:
+        if no_push:
             episode = replace(episode, pushes=())
-        elif args.push:
-            episode = replace(episode, pushes=tuple(_parse_push(p) for p in args.push))
+        elif pushes:
+            episode = replace(episode, pushes=tuple(_parse_push(p) for p in pushes))
         if args.duration is not None:
             # Pushes given on the command line must fit; the scenario's own are cut with a note.
-            if not args.push:
+            if not pushes:
                 longer, episode = episode, episode.shortened(args.duration)
                 for note in longer.left_out_by(args.duration):
                     print(f"collision-testbed: note: {note}", file=sys.stderr)
@@ -198,7 +201,8 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
             for field_name, flag in flags.items()
             if getattr(args, flag)
         }
-        thresholds = _read_thresholds(args.thresholds, names) if args.thresholds else {}
+        given = getattr(args, "thresholds", None)
+        thresholds = _read_thresholds(given, names) if given else {}
         updated = []
         for d in detectors:
             config = d.config
@@ -246,38 +250,77 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _program() -> str:
+    """The command as the user typed it (``.venv/bin/collision-testbed``), so a printed command runs as is."""
+    typed = sys.argv[0] if sys.argv else ""
+    return typed if Path(typed).name == "collision-testbed" else "collision-testbed"
+
+
+def _run_command(argv: Sequence[str], thresholds: Path) -> str:
+    """The ``run`` command that uses a calibration: the calibrate command's own scenario and overrides
+    (its ``--out`` and ``--margin``/``--floor`` left out), and ``--thresholds FILE``."""
+    words, skip = [_program(), "run"], False
+    for word in argv[1:]:
+        if skip:
+            skip = False
+            continue
+        flag = word.split("=", 1)[0]
+        if flag in ("--out", "--margin", "--floor"):
+            skip = "=" not in word
+            continue
+        words.append(word)
+    return shlex.join([*words, "--thresholds", str(thresholds)])
+
+
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from detector.episode import run_episode
 
-    scenario = _apply_overrides(_scenario(args), args)
-    episode = replace(scenario.episode, pushes=())
+    plain = _scenario(args)
+    # Without pushes before the overrides, so that --duration has no pushes to leave out and note.
+    scenario = _apply_overrides(replace(plain, episode=replace(plain.episode, pushes=())), args)
+    episode = scenario.episode
+    try:
+        floor = positive("calibrate", "floor", args.floor)
+        margin = non_negative("calibrate", "margin", args.margin)
+    except InvalidParameterError as exc:
+        raise ConfigError(f"--{str(exc).split('.', 1)[1]}") from exc
+    # Not inside runs/<scenario>/: the run that uses the file replaces that directory.
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-thresholds.toml"
     _compile_notice(args.engine)
     result = run_episode(
         episode, scenario.detectors, progress=Progress(f"calibrate {scenario.name}"), engine=args.engine
     )
-    out = Path(args.out) if args.out else Path("runs") / scenario.name / "thresholds.toml"
     lines = [
         f"# collision-testbed calibrate: scenario {scenario.name!r} without pushes, {episode.duration_s:g} s;",
-        f"# T = 2 m_r + {args.margin:g} * 2 m_r (paper section 5), m_r the largest |r| of each joint.",
+        f"# T = max(2 m_r + {margin:g} * 2 m_r, {floor:g}) (paper section 5, and a floor), m_r the largest |r|",
+        "# of each joint.",
         "[thresholds]",
     ]
+    floored = []
     for name, trace in result.detectors.items():
         m_r = np.max(np.abs(trace.residual), axis=0)
-        try:
-            thr = calibrate_thresholds(m_r, args.margin)
-        except InvalidParameterError as exc:
-            raise ConfigError(f"cannot calibrate detector {name!r}: {exc}") from exc
+        thr = calibrate_thresholds(m_r, margin, floor)
         # A quoted key: detector names come from scenario files and may hold any character.
         lines.append(f"{json.dumps(name)} = [{', '.join(f'{v:.6g}' for v in thr)}]")
         m_r_text, thr_text = (", ".join(f"{v:.4g}" for v in values) for values in (m_r, thr))
         print(f"{name:<10} m_r = [{m_r_text}] N m  ->  T = [{thr_text}]")
+        joints = [str(j + 1) for j, v in enumerate(m_r) if 2.0 * v * (1.0 + margin) < floor]
+        if joints:
+            floored.append(f"{name} (joint {', '.join(joints)})")
+    if floored:
+        print(
+            f"collision-testbed: warning: the floor of {floor:g} N m replaces the paper's formula for "
+            f"{'; '.join(floored)}: their contact-free residual is below {floor / (2 * (1 + margin)):.3g} N m "
+            "(`--floor` sets it)",
+            file=sys.stderr,
+        )
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         with replaced(out) as tmp:
             tmp.write_text("\n".join(lines) + "\n")
     except OSError as exc:
         raise TestbedError(f"cannot write the thresholds file {str(out)!r}: {exc.strerror}") from exc
-    print(f"wrote {out} (use it with: collision-testbed run {scenario.name} --thresholds {out})")
+    print(f"wrote {out}; use it with:\n  {_run_command(args.argv, out)}")
     return 0
 
 
@@ -421,7 +464,9 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------- parser
-def _add_scenario_args(p: argparse.ArgumentParser) -> None:
+def _add_scenario_args(p: argparse.ArgumentParser, pushes: bool = True) -> None:
+    """The scenario and its overrides; ``pushes=False`` (calibrate) leaves out --push, --no-push and
+    --thresholds, which a run without pushes that computes thresholds has no use for."""
     p.add_argument(
         "scenario", nargs="?", help=f"a built-in scenario name or a .toml file (default: {DEFAULT_SCENARIO})"
     )
@@ -430,16 +475,17 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
         "--detectors",
         metavar="NAMES",
         help="comma list of the scenario's detectors to run "
-        "(momentum, paper, adaptive; default: all of the scenario's)",
+        "(momentum, paper, paper-tuned, adaptive, ...: `scenarios` lists each scenario's; default: all of them)",
     )
-    p.add_argument(
-        "--push",
-        action="append",
-        metavar="ONSET,DURATION,FX,FY,FZ",
-        help="a push at the end-effector: onset [s], duration [s], force [N] in world axes; "
-        "repeatable; replaces the scenario's pushes",
-    )
-    p.add_argument("--no-push", action="store_true", help="no pushes at all")
+    if pushes:
+        p.add_argument(
+            "--push",
+            action="append",
+            metavar="ONSET,DURATION,FX,FY,FZ",
+            help="a push at the end-effector: onset [s], duration [s], force [N] in world axes; "
+            "repeatable; replaces the scenario's pushes",
+        )
+        p.add_argument("--no-push", action="store_true", help="no pushes at all")
     p.add_argument("--duration", type=float, metavar="S", help="simulated time [s] (default: the scenario's, 40)")
     p.add_argument("--seed", type=int, metavar="N", help="seed of the sensor noise (default: the scenario's, 0)")
     p.add_argument(
@@ -462,11 +508,12 @@ def _add_scenario_args(p: argparse.ArgumentParser) -> None:
         metavar="ETA",
         help="gate ratio of the adaptive residual: no adaptation while |r| > eta T (default 0.8)",
     )
-    p.add_argument(
-        "--thresholds",
-        metavar="FILE|T|T1,T2,T3",
-        help="thresholds [N m]: a file from `calibrate`, or numbers for every detector (default 2)",
-    )
+    if pushes:
+        p.add_argument(
+            "--thresholds",
+            metavar="FILE|T|T1,T2,T3",
+            help="thresholds [N m]: a file from `calibrate`, or numbers for every detector (default 2)",
+        )
     p.add_argument("--noise-position", type=float, metavar="STD", help="joint position noise std [rad] (default 0)")
     p.add_argument("--noise-velocity", type=float, metavar="STD", help="joint velocity noise std [rad/s] (default 0)")
     p.add_argument("--noise-torque", type=float, metavar="STD", help="torque reading noise std [N m] (default 0)")
@@ -507,12 +554,25 @@ def _parser() -> argparse.ArgumentParser:
         description="Run the scenario without pushes and write T = 2 m_r + margin * 2 m_r "
         "per detector and joint (paper section 5) to a TOML file for `run --thresholds FILE`.",
     )
-    _add_scenario_args(cal)
-    cal.add_argument("--out", metavar="FILE", help="thresholds file (default: runs/<scenario>/thresholds.toml)")
+    _add_scenario_args(cal, pushes=False)
+    cal.add_argument("--out", metavar="FILE", help="thresholds file (default: runs/<scenario>-thresholds.toml)")
     cal.add_argument("--margin", type=float, default=0.1, help="safety margin as a fraction of 2 m_r (default 0.1)")
+    cal.add_argument(
+        "--floor",
+        type=float,
+        default=THRESHOLD_FLOOR,
+        metavar="T",
+        help=f"smallest threshold [N m]: a near-zero residual (an exact model) would otherwise give a threshold "
+        f"that round-off crosses (default {THRESHOLD_FLOOR:g})",
+    )
     cal.set_defaults(func=_cmd_calibrate)
 
-    scen = sub.add_parser("scenarios", help="list the built-in scenarios")
+    scen = sub.add_parser(
+        "scenarios",
+        help="list the built-in scenarios",
+        description="List the built-in scenarios (shipped with the package) by name, with one line on each; "
+        "`run NAME` runs one, and a .toml file of your own is run with `run FILE.toml`.",
+    )
     scen.set_defaults(func=_cmd_scenarios)
 
     sweep = sub.add_parser(
@@ -563,18 +623,31 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", metavar="N,M", help="worker counts for the sweep throughput (default 1 and all)")
     bench.set_defaults(func=_cmd_bench)
 
-    check = sub.add_parser("check", help="compare the analytic model's torques with MuJoCo and Pinocchio")
+    check = sub.add_parser(
+        "check",
+        help="compare the analytic model's torques with MuJoCo and Pinocchio",
+        description="Compare the analytic model (inverse dynamics, regressor, mass matrix, bias forces) with "
+        "MuJoCo's mj_inverse and Pinocchio's rnea on the same MJCF at random states; exits 1 if any "
+        "difference is above 1e-9.",
+    )
     check.add_argument("--states", type=int, default=100, help="number of random states (default 100)")
     check.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     check.set_defaults(func=_cmd_check)
-    params = sub.add_parser("params", help="print the base parameters of the paper's arm as a Markdown table")
+    params = sub.add_parser(
+        "params",
+        help="print the base parameters of the paper's arm as a Markdown table",
+        description="Print the base parameters X of eq. 2.3 (found by QR of the regressor) for the paper's "
+        "arm: name, definition in terms of the links' inertial parameters and friction, and value.",
+    )
     params.set_defaults(func=_cmd_params)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``collision-testbed``; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
+    args.argv = argv
     np.set_printoptions(precision=4, suppress=True)
     try:
         return int(args.func(args))

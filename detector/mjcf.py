@@ -7,16 +7,16 @@ a test fails if the two drift apart.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 
 from detector.arm import N_JOINTS, ArmParams, link_inertias
+from detector.resources import model_path
 
 __all__ = ["MODEL_PATH", "to_mjcf", "quat_x"]
 
-MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "arm3r.xml"
-"""The checked-in model of the paper's arm."""
+MODEL_PATH = model_path("arm3r")
+"""The checked-in model of the paper's arm (``models/arm3r.xml``, shipped in the wheel)."""
 
 
 def _f(x: float) -> str:

@@ -72,6 +72,7 @@ from detector.detectors import DETECTOR_KINDS
 from detector.episode import DetectorSpec, EpisodeConfig
 from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
 from detector.pushes import PAPER_PUSHES, Push
+from detector.resources import scenario_dir
 from detector.sensors import SensorConfig
 from detector.thresholds import PAPER_THRESHOLDS
 from detector.trajectory import EllipsePath, HoldPath
@@ -87,8 +88,8 @@ __all__ = [
     "default_detectors",
 ]
 
-SCENARIO_DIR = Path(__file__).resolve().parent.parent / "experiments" / "scenarios"
-"""Where the built-in scenario files live (in the repository, next to the package)."""
+SCENARIO_DIR = scenario_dir()
+"""Where the built-in scenario files are (``experiments/scenarios/``, shipped in the wheel)."""
 
 DEFAULT_SCENARIO = "paper-collision"
 
@@ -446,11 +447,12 @@ def load_scenario(path: str | Path) -> Scenario:
 def builtin_scenarios() -> dict[str, Scenario]:
     """The built-in scenarios by name: the files of :data:`SCENARIO_DIR`, and ``paper-collision`` embedded."""
     out = {DEFAULT_SCENARIO: Scenario()}
-    if SCENARIO_DIR.is_dir():
-        for path in sorted(SCENARIO_DIR.glob("*.toml")):
-            try:
-                scenario = load_scenario(path)
-            except TestbedError as exc:  # pragma: no cover - every shipped file is tested
-                raise ConfigError(f"built-in scenario {path.name} is broken: {exc}") from exc
-            out[scenario.name] = scenario
+    if not SCENARIO_DIR.is_dir():  # a broken installation, not an empty list
+        raise ConfigError(f"the built-in scenarios are missing (no directory {str(SCENARIO_DIR)!r}): reinstall")
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        try:
+            scenario = load_scenario(path)
+        except TestbedError as exc:  # pragma: no cover - every shipped file is tested
+            raise ConfigError(f"built-in scenario {path.name} is broken: {exc}") from exc
+        out[scenario.name] = scenario
     return out

@@ -4,13 +4,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from detector._validate import non_negative, vector
+from detector._validate import non_negative, positive, vector
 from detector.exceptions import InvalidParameterError
 
-__all__ = ["PAPER_THRESHOLDS", "calibrate_thresholds", "validate_thresholds"]
+__all__ = ["PAPER_THRESHOLDS", "THRESHOLD_FLOOR", "calibrate_thresholds", "validate_thresholds"]
 
 PAPER_THRESHOLDS: tuple[float, float, float] = (2.0, 2.0, 2.0)
 """Section 5: the upper and lower thresholds, +-2 on every joint [N m]."""
+
+THRESHOLD_FLOOR = 0.1
+"""The smallest threshold a calibration gives [N m] (not in the paper).
+
+The paper's formula scales the largest contact-free residual m_r. Where a residual is near zero (an exact
+model without sensor noise gives m_r of 1e-15 N m, round-off) the formula gives a threshold that the next
+run crosses on round-off alone, or on anything the one calibration run did not contain. 0.1 N m, 5 % of
+the paper's +-2 N m, is of the order of a joint torque sensor's resolution: below it a real robot's
+residual cannot tell a contact from its sensor. ``calibrate --floor`` changes it.
+"""
 
 
 def validate_thresholds(owner: str, value: object) -> tuple[float, float, float]:
@@ -22,19 +32,22 @@ def validate_thresholds(owner: str, value: object) -> tuple[float, float, float]
     return thresholds  # type: ignore[return-value]
 
 
-def calibrate_thresholds(max_abs_residual: np.ndarray, margin: float = 0.1) -> tuple[float, float, float]:
-    """The paper's ``T_i = 2 m_r,i + eps`` with ``eps = margin * 2 m_r,i`` (section 5: 10%).
+def calibrate_thresholds(
+    max_abs_residual: np.ndarray, margin: float = 0.1, floor: float = THRESHOLD_FLOOR
+) -> tuple[float, float, float]:
+    """The paper's ``T_i = max(2 m_r,i + eps, floor)`` with ``eps = margin * 2 m_r,i`` (section 5: 10%).
 
     Args:
         max_abs_residual: m_r, the largest |r_i| of each joint in a contact-free run [N m].
         margin: the safety margin as a fraction of ``2 m_r``.
+        floor: the smallest threshold returned [N m] (:data:`THRESHOLD_FLOOR`; not in the paper).
 
     Raises:
-        InvalidParameterError: a negative or non-finite m_r, or an m_r of 0 (a threshold of 0 would flag
-            every sample).
+        InvalidParameterError: a negative or non-finite m_r, a negative margin or a floor that is not > 0.
     """
     margin = non_negative("calibrate_thresholds", "margin", margin)
+    floor = positive("calibrate_thresholds", "floor", floor)
     m_r = np.asarray(vector("calibrate_thresholds", "max_abs_residual", list(np.ravel(max_abs_residual))))
-    if np.any(m_r <= 0.0):
-        raise InvalidParameterError(f"calibrate_thresholds: max_abs_residual must be > 0, got {m_r.tolist()}")
-    return tuple(float(v) for v in 2.0 * m_r * (1.0 + margin))  # type: ignore[return-value]
+    if np.any(m_r < 0.0):
+        raise InvalidParameterError(f"calibrate_thresholds: max_abs_residual must be >= 0, got {m_r.tolist()}")
+    return tuple(max(float(v), floor) for v in 2.0 * m_r * (1.0 + margin))  # type: ignore[return-value]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import shlex
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,7 @@ from detector.episode import run_episode
 from detector.recording import recording_entities
 from detector.scenario import SCENARIO_DIR, Scenario, builtin_scenarios, load_scenario
 from detector.summary import validate_summary
+from detector.thresholds import THRESHOLD_FLOOR
 
 SHORT = ["--duration", "5", "--push", "2,0.5,-25,5,0"]
 
@@ -199,6 +202,26 @@ def test_calibrate_then_run_with_its_thresholds(tmp_path: Path) -> None:
         np.testing.assert_allclose(summary["detectors"][name]["thresholds"], written[name], rtol=1e-5)
 
 
+def test_calibration_survives_the_run_it_suggests_and_has_a_floor(tmp_path: Path, monkeypatch, capsys) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["calibrate", "--duration", "2", "--detectors", "momentum,paper"]) == 0
+    out, err = capsys.readouterr()
+    thr = Path("runs") / "paper-collision-thresholds.toml"
+    written = tomllib.loads(thr.read_text())["thresholds"]
+    # The exact model leaves the paper's residual at round-off: the floor stands in, with a warning.
+    # So does the momentum observer's (about 1e-3 N m over 2 s): both get the floor, with a warning.
+    assert written["paper"] == written["momentum"] == [THRESHOLD_FLOOR] * 3
+    assert "warning: the floor of 0.1 N m replaces the paper's formula for momentum (joint 1, 2, 3); " in err
+    assert "paper (joint 1, 2, 3)" in err
+    suggested = shlex.split(out.splitlines()[-1])
+    assert suggested[:2] == ["collision-testbed", "run"] and suggested[-2:] == ["--thresholds", str(thr)]
+    assert main([*suggested[1:], "--no-recording", "--no-figures"]) == 0
+    assert tomllib.loads(thr.read_text())["thresholds"] == written, "the run replaced the calibration"
+    summary = json.loads((Path("runs") / "paper-collision" / "summary.json").read_text())
+    assert summary["detectors"]["paper"]["false_alarms"]["count"] == 0
+    np.testing.assert_allclose(summary["detectors"]["momentum"]["thresholds"], written["momentum"], rtol=1e-5)
+
+
 def test_calibrated_thresholds_of_any_detector_name_read_back(tmp_path: Path) -> None:
     scenario = tmp_path / "named.toml"
     scenario.write_text('duration_s = 2.0\npushes = []\n[detectors."arm 1.momentum"]\nkind = "momentum"\n')
@@ -324,8 +347,18 @@ def test_help_explains_options(command: str, capsys) -> None:
     assert exc.value.code == 0
     text = capsys.readouterr().out
     if command in ("run", "calibrate"):
-        for needle in ("--duration", "[s]", "--push", "[N]", "--k", "default", "--model-error", "--thresholds"):
+        for needle in ("--duration", "[s]", "--k", "default", "--model-error", "paper-tuned"):
             assert needle in text, needle
+    if command == "run":
+        for needle in ("--push", "[N]", "--no-push", "--thresholds"):
+            assert needle in text, needle
+    if command == "calibrate":  # it runs without pushes and computes the thresholds
+        options = text.split("options:", 1)[1]
+        for needle in ("--push", "--no-push", "--thresholds FILE|T"):
+            assert needle not in options, needle
+        assert "--floor" in text and "--margin" in text
+    _usage, _, rest = text.partition("\n\n")
+    assert rest.strip() and not rest.lstrip().startswith(("options", "positional")), "no description"
 
 
 def test_a_file_is_replaced_whole_or_not_at_all(tmp_path) -> None:

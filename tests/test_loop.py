@@ -15,7 +15,7 @@ from detector.events import estimate_force, find_events
 from detector.pushes import PAPER_PUSHES, Push, force_rows
 from detector.reference import MujocoReference
 from detector.sensors import SensorConfig, Sensors
-from detector.thresholds import calibrate_thresholds
+from detector.thresholds import THRESHOLD_FLOOR, calibrate_thresholds
 
 NOISY = SensorConfig(
     position_noise_std=1e-4, velocity_noise_std=1e-3, torque_noise_std=0.01, encoder_counts_per_rev=2**16
@@ -107,8 +107,13 @@ def test_episode_timing_is_checked() -> None:
 def test_calibration_formula() -> None:
     """T = 2 m_r + 10 % of 2 m_r (section 5)."""
     assert calibrate_thresholds(np.array([1.0, 0.5, 0.25])) == pytest.approx((2.2, 1.1, 0.55))
-    with pytest.raises(InvalidParameterError, match="must be > 0"):
-        calibrate_thresholds(np.array([1.0, 0.0, 0.25]))
+    # A near-zero envelope (an exact model's round-off) gets the floor, not a threshold of 1e-15 N m.
+    assert calibrate_thresholds(np.array([1.0, 3e-15, 0.0])) == pytest.approx((2.2, THRESHOLD_FLOOR, THRESHOLD_FLOOR))
+    assert calibrate_thresholds(np.array([1.0, 0.02, 0.25]), floor=0.5) == pytest.approx((2.2, 0.5, 0.55))
+    with pytest.raises(InvalidParameterError, match="max_abs_residual must be >= 0"):
+        calibrate_thresholds(np.array([1.0, -0.1, 0.25]))
+    with pytest.raises(InvalidParameterError, match="floor must be > 0"):
+        calibrate_thresholds(np.array([1.0, 0.5, 0.25]), floor=0.0)
 
 
 def test_events_isolation_and_identification() -> None:

@@ -11,7 +11,7 @@ import detector
 
 
 def _modules() -> list[str]:
-    return ["detector"] + [f"detector.{m.name}" for m in pkgutil.iter_modules(detector.__path__)]
+    return ["detector"] + [m.name for m in pkgutil.walk_packages(detector.__path__, prefix="detector.")]
 
 
 @pytest.mark.parametrize("module_name", _modules())
