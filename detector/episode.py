@@ -6,6 +6,7 @@ Data flows one way: simulator -> sensors -> controller and detectors -> logs. Th
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -31,6 +32,7 @@ from detector.trajectory import CartesianPath, EllipsePath, JointTrajectory
 __all__ = [
     "DetectorSpec",
     "EpisodeConfig",
+    "ENGINE_VARIABLE",
     "DetectorTrace",
     "EpisodeResult",
     "run_episode",
@@ -314,6 +316,10 @@ class _Plan:
 
 ENGINES = ("auto", "compiled", "reference")
 
+ENGINE_VARIABLE = "COLLISION_TESTBED_ENGINE"
+"""An environment variable that decides what ``engine="auto"`` means: ``reference`` runs every episode on
+the numpy loop (to check that nothing depends on the compiled one), ``compiled`` insists on it."""
+
 
 def run_episode(
     config: EpisodeConfig,
@@ -330,7 +336,8 @@ def run_episode(
         engine: ``compiled`` (the numba step loop of :mod:`detector.fast_episode`), ``reference`` (the
             plain numpy loop below, with :class:`AnalyticModel` and the detector classes), or ``auto``:
             compiled when the controller and every detector share one kinematic model (DH table and
-            gravity; their inertial and friction parameters may all differ), else reference.
+            gravity; their inertial and friction parameters may all differ), else reference; the
+            environment variable ``COLLISION_TESTBED_ENGINE`` (:data:`ENGINE_VARIABLE`) overrides ``auto``.
 
     Raises:
         InvalidParameterError: duplicate detector names, an unknown engine, or ``compiled`` for a plan
@@ -344,6 +351,12 @@ def run_episode(
         raise InvalidParameterError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     wall_start = time.perf_counter()
     plan = _Plan(config, detectors)
+    if engine == "auto" and os.environ.get(ENGINE_VARIABLE, "auto") != "auto":
+        engine = os.environ[ENGINE_VARIABLE]
+        if engine not in ENGINES:
+            raise InvalidParameterError(
+                f"environment variable {ENGINE_VARIABLE} must be one of {', '.join(ENGINES)}, got {engine!r}"
+            )
     if engine == "auto":
         engine = "compiled" if fast_episode.supported(plan) else "reference"
     if engine == "compiled":

@@ -12,7 +12,7 @@ from detector import AnalyticModel, ArmParams, DivergenceError, InvalidParameter
 from detector._numba_cache import REGISTERED, SOURCES, _PackageCacheLocator
 from detector.changes import ArmChanges
 from detector.detectors import AdaptiveConfig, PaperConfig
-from detector.episode import DetectorSpec, EpisodeConfig, run_episode
+from detector.episode import ENGINE_VARIABLE, DetectorSpec, EpisodeConfig, run_episode
 from detector.fast_episode import _kinematics
 from detector.pushes import PAPER_PUSHES
 from detector.reference import random_states
@@ -179,6 +179,18 @@ def test_compiled_errors_match_the_reference() -> None:
         # At the edge of the workspace either check may fire first (round-off); time and point agree.
         with pytest.raises(TrajectoryError, match=r"p\(3\.760 s\) = .* is (out of the arm's reach|singular)"):
             run_episode(far, [DetectorSpec("momentum")], engine=engine)
+
+
+def test_the_environment_decides_what_auto_means(monkeypatch) -> None:
+    cfg = EpisodeConfig(duration_s=0.05, pushes=())
+    monkeypatch.delenv(ENGINE_VARIABLE, raising=False)
+    assert run_episode(cfg, [DetectorSpec("momentum")]).engine == "compiled"
+    monkeypatch.setenv(ENGINE_VARIABLE, "reference")
+    assert run_episode(cfg, [DetectorSpec("momentum")]).engine == "reference"
+    assert run_episode(cfg, [DetectorSpec("momentum")], engine="compiled").engine == "compiled"
+    monkeypatch.setenv(ENGINE_VARIABLE, "fast")
+    with pytest.raises(InvalidParameterError, match=r"COLLISION_TESTBED_ENGINE must be one of .* got 'fast'"):
+        run_episode(cfg, [DetectorSpec("momentum")])
 
 
 def test_engine_choice() -> None:
