@@ -134,17 +134,26 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
     for name, trace in result.detectors.items():
         if trace.parameters is None:
             continue
-        fig, ax = plt.subplots(figsize=(10, 5))
         t_x = trace.parameters_t
         ds = slice(None, None, max(1, len(t_x) // 4000))
+        # One panel per link (the digit in each base parameter's name), so that no two lines of a panel
+        # share a colour and each legend stays short.
+        groups: dict[str, list[int]] = {}
         for b, label in enumerate(trace.base_names):
-            ax.plot(t_x[ds], trace.parameters[ds, b], lw=1, label=f"x{b + 1} {label}")
-        _shade_pushes(ax, result)
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(r"$\hat X$ [parameter units]")
-        ax.set_title(f"Adapted base parameters, detector '{name}' (paper Fig. {n}){suffix}")
-        ax.legend(fontsize=6, ncol=3, loc="center left", bbox_to_anchor=(1.0, 0.5))
-        ax.grid(alpha=0.3)
+            groups.setdefault(next((c for c in label if c.isdigit()), "other"), []).append(b)
+        fig, axes = plt.subplots(len(groups), 1, figsize=(10, 2.6 * len(groups)), sharex=True, squeeze=False)
+        for ax, (link, members) in zip(axes[:, 0], groups.items(), strict=True):
+            colors = plt.get_cmap("tab10" if len(members) <= 10 else "tab20")
+            for c, b in enumerate(members):
+                ax.plot(
+                    t_x[ds], trace.parameters[ds, b], lw=1, color=colors(c), label=f"x{b + 1} {trace.base_names[b]}"
+                )
+            _shade_pushes(ax, result)
+            ax.set_ylabel(r"$\hat X$" + (f", link {link}" if link != "other" else ""))
+            ax.legend(fontsize=8, ncol=1, loc="center left", bbox_to_anchor=(1.0, 0.5))
+            ax.grid(alpha=0.3)
+        axes[-1, 0].set_xlabel("time [s]")
+        axes[0, 0].set_title(f"Adapted base parameters, detector '{name}' (paper Fig. {n}){suffix}")
         written.append(_save(fig, out_dir / f"fig{n:02d}_parameters_{name}.png"))
 
     # Figures 7/11: residuals with thresholds, push windows shaded, the true torque for reference.

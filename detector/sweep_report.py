@@ -202,7 +202,7 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
                 bar.set_alpha(0.4)
     ax.set_xticks(np.arange(len(directions)) + width * (len(names) - 1) / 2, directions)
     ax.set_ylabel("smallest push caught at every onset and duration [N]")
-    ax.set_title("Minimal detected magnitude per direction (hatched: not caught everywhere up to the largest)")
+    ax.set_title("Smallest push caught everywhere, per direction\n(hatched: not caught everywhere up to the largest)")
     _legend(ax)
     fig.tight_layout()
     fig.savefig(out_dir / "minimal_magnitude.png", dpi=100)
