@@ -19,7 +19,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from detector._validate import non_negative, vector
+from detector._validate import fail, non_negative, show, vector
 from detector.exceptions import InvalidParameterError
 
 __all__ = ["N_JOINTS", "ArmParams", "LinkInertia", "link_inertias"]
@@ -77,13 +77,13 @@ class ArmParams:
         for name in ("masses", "radii", "lengths", "mass_scale", "inertia_scale"):
             for i, v in enumerate(getattr(self, name)):
                 if v <= 0.0:
-                    raise InvalidParameterError(f"ArmParams.{name}[{i}] must be > 0, got {v!r}")
+                    raise fail("ArmParams", f"{name}[{i}]", f"must be > 0, got {show(v)}")
         for i, v in enumerate(self.com_scale):
             if v < 0.0:
-                raise InvalidParameterError(f"ArmParams.com_scale[{i}] must be >= 0, got {v!r}")
+                raise fail("ArmParams", f"com_scale[{i}]", f"must be >= 0, got {show(v)}")
         for i, v in enumerate(self.viscous_friction):
             if v < 0.0:
-                raise InvalidParameterError(f"ArmParams.viscous_friction[{i}] must be >= 0, got {v!r}")
+                raise fail("ArmParams", f"viscous_friction[{i}]", f"must be >= 0, got {show(v)}")
         for i in range(N_JOINTS):
             if self.dh_a[i] == 0.0 and self.dh_d[i] == 0.0:
                 raise InvalidParameterError(

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from detector._validate import non_negative, vector
+from detector._validate import fail, non_negative, show, vector
 from detector.arm import ArmParams
 from detector.exceptions import InvalidParameterError
 
@@ -45,7 +45,7 @@ class ArmChanges:
             values = vector(owner, name, getattr(self, name), broadcast=True)
             for i, v in enumerate(values):
                 if v < 0.0:
-                    raise InvalidParameterError(f"{owner}.{name}[{i}] must be >= 0, got {v!r}")
+                    raise fail(owner, f"{name}[{i}]", f"must be >= 0, got {show(v)}")
             object.__setattr__(self, name, values)
 
     @property

@@ -14,6 +14,7 @@ __all__ = [
     "TrajectoryError",
     "SensorError",
     "DivergenceError",
+    "PhysicsError",
 ]
 
 
@@ -24,7 +25,18 @@ class TestbedError(Exception):
 
 
 class InvalidParameterError(TestbedError, ValueError):
-    """A parameter is non-physical or out of range (negative gain, NaN mass, empty range ...)."""
+    """A parameter is non-physical or out of range (negative gain, NaN mass, empty range ...).
+
+    Attributes:
+        field: the offending field as the raising class names it (``duration_s``, ``force_world[0]``),
+            when known; lets a caller name the key or flag the user wrote instead.
+        problem: the message without its ``Owner.field`` prefix (``must be > 0, got -5.0``), when known.
+    """
+
+    def __init__(self, message: str, *, field: str | None = None, problem: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
+        self.problem = problem if problem is not None else message
 
 
 class ModelFileError(TestbedError):
@@ -45,3 +57,8 @@ class SensorError(TestbedError):
 
 class DivergenceError(TestbedError, ArithmeticError):
     """A numerical quantity (adapted parameters, residual) became non-finite or exploded."""
+
+
+class PhysicsError(TestbedError, ArithmeticError):
+    """The simulation itself broke: MuJoCo raised a warning (BADQACC, BADQPOS, BADQVEL, BADCTRL ...) and
+    reset or patched its state, or the state became non-finite. What follows such a step is no result."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detector._validate import non_negative, vector
+from detector._validate import fail, non_negative, show, vector
 from detector.exceptions import InvalidParameterError
 
 __all__ = ["PAPER_THRESHOLDS", "calibrate_thresholds", "validate_thresholds"]
@@ -18,7 +18,7 @@ def validate_thresholds(owner: str, value: object) -> tuple[float, float, float]
     thresholds = vector(owner, "thresholds", value, broadcast=True)
     for i, v in enumerate(thresholds):
         if v <= 0.0:
-            raise InvalidParameterError(f"{owner}.thresholds[{i}] must be > 0, got {v!r}")
+            raise fail(owner, f"thresholds[{i}]", f"must be > 0, got {show(v)}")
     return thresholds  # type: ignore[return-value]
 
 

@@ -6,9 +6,8 @@ import abc
 
 import numpy as np
 
-from detector._validate import positive, vector
+from detector._validate import fail, positive, show, vector
 from detector.dynamics import AnalyticModel
-from detector.exceptions import InvalidParameterError
 
 __all__ = ["Detector", "gain_vector", "check_step"]
 
@@ -18,7 +17,7 @@ def gain_vector(owner: str, name: str, value: float | tuple[float, ...]) -> np.n
     gains = np.array(vector(owner, name, value, broadcast=True))
     for i, g in enumerate(gains):
         if g <= 0.0:
-            raise InvalidParameterError(f"{owner}.{name}[{i}] must be > 0, got {g!r}")
+            raise fail(owner, f"{name}[{i}]", f"must be > 0, got {show(g)}")
     return gains
 
 
@@ -26,8 +25,8 @@ def check_step(owner: str, name: str, gains: np.ndarray, dt_s: float) -> None:
     """A first-order filter ``x += k dt (u - x)`` is stable only while ``k dt < 2``: refuse the others."""
     worst = float(np.max(gains))
     if worst * dt_s >= 2.0:
-        raise InvalidParameterError(
-            f"{owner}.{name} = {worst:g} 1/s is unstable at the detector's dt = {dt_s:g} s (needs {name} * dt < 2)"
+        raise fail(
+            owner, name, f"= {worst:g} 1/s is unstable at the detector's dt = {dt_s:g} s (needs {name} * dt < 2)"
         )
 
 
