@@ -6,6 +6,7 @@ Data flows one way: simulator -> sensors -> controller and detectors -> logs. Th
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -13,7 +14,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from detector import fast_episode
-from detector._validate import non_negative, positive, positive_int
+from detector._validate import fail, non_negative, positive, positive_int, show
 from detector.arm import N_JOINTS, ArmParams, link_inertias
 from detector.changes import ArmChanges
 from detector.controller import ComputedTorqueController, ControllerGains
@@ -35,6 +36,7 @@ __all__ = [
     "EpisodeResult",
     "run_episode",
     "build_detector",
+    "check_schedule",
     "ENGINES",
 ]
 
@@ -74,9 +76,8 @@ class DetectorSpec:
             )
         object.__setattr__(self, "thresholds", validate_thresholds(f"DetectorSpec({self.kind})", self.thresholds))
         if self.on_divergence not in ("stop", "record"):
-            raise InvalidParameterError(
-                f"DetectorSpec.on_divergence must be 'stop' or 'record', got {self.on_divergence!r}"
-            )
+            problem = f"must be 'stop' or 'record', got {self.on_divergence!r}"
+            raise InvalidParameterError(f"DetectorSpec.on_divergence {problem}", field="on_divergence", problem=problem)
         if not self.name:
             object.__setattr__(self, "name", self.kind)
 
@@ -141,15 +142,21 @@ class EpisodeConfig:
             if not isinstance(push, Push):
                 raise InvalidParameterError(f"EpisodeConfig.pushes[{i}] must be a Push, got {push!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise InvalidParameterError(f"EpisodeConfig.seed must be a whole number >= 0, got {self.seed!r}")
+            raise fail("EpisodeConfig", "seed", f"must be a whole number >= 0, got {show(self.seed)}")
 
     def left_out_by(self, duration_s: float) -> list[str]:
-        """What :meth:`shortened` would leave out of a ``duration_s`` [s] episode, one line each."""
-        notes = [
-            f"push {i + 1} (at {p.onset_s:g} s) begins after the {duration_s:g} s episode and is left out"
-            for i, p in enumerate(self.pushes)
-            if p.onset_s >= duration_s
-        ]
+        """What :meth:`shortened` would leave out of, or cut short in, a ``duration_s`` [s] episode."""
+        notes = []
+        for i, p in enumerate(self.pushes):
+            if p.onset_s >= duration_s:
+                notes.append(
+                    f"push {i + 1} (at {p.onset_s:g} s) begins after the {duration_s:g} s episode and is left out"
+                )
+            elif p.end_s > duration_s:
+                notes.append(
+                    f"push {i + 1} (at {p.onset_s:g} s for {p.duration_s:g} s) would end after the {duration_s:g} s "
+                    f"episode and is cut to {duration_s - p.onset_s:g} s"
+                )
         if self.changes.has_payload and self.changes.payload_at_s >= duration_s:
             notes.append(
                 f"the payload (at {self.changes.payload_at_s:g} s) comes after the {duration_s:g} s episode "
@@ -162,9 +169,14 @@ class EpisodeConfig:
 
         An episode that schedules something after its end is refused when it runs; this is the explicit way
         to take a shorter look at a longer scenario (``collision-testbed run --duration`` prints what it
-        leaves out).
+        leaves out). A push that begins before the new end but would last beyond it is cut to end with the
+        episode (and :meth:`left_out_by` says so).
         """
-        pushes = tuple(p for p in self.pushes if p.onset_s < duration_s)
+        pushes = tuple(
+            p if p.end_s <= duration_s else replace(p, duration_s=duration_s - p.onset_s)
+            for p in self.pushes
+            if p.onset_s < duration_s
+        )
         changes = self.changes
         if changes.has_payload and changes.payload_at_s >= duration_s:
             changes = replace(changes, payload_mass_kg=0.0, payload_at_s=0.0)
@@ -250,7 +262,7 @@ class _Plan:
         self.sim = Simulator(config.arm)
         self.dt = self.sim.dt_s
         self.n_steps = round(config.duration_s / self.dt)
-        self._check_timing()
+        check_schedule(config, self.dt)
         self.decimation = config.detector_decimation
         self.controller_model = AnalyticModel(config.controller_arm)
         self.trajectory = JointTrajectory(self.controller_model, config.path, np.array(config.arm.q_home))
@@ -264,6 +276,49 @@ class _Plan:
         self.n_log = -(-self.n_steps // self.log_every)
         self.n_det = -(-self.n_steps // self.decimation)
         self.n_param_log = -(-self.n_det // self.log_every)
+        self._check_memory()
+
+    def log_bytes(self, log_every: int | None = None) -> int:
+        """What the episode's logs take in memory [bytes] with ``log_every`` (default: the episode's).
+
+        The physics-rate logs (``LOG_FIELDS``, N x 3 each, and their times), the push force of every step
+        (the reference loop), and per detector its residual, gate and sensed positions at the detector rate
+        and, for adapting detectors, X_hat at every ``log_every``-th sample.
+        """
+        every = self.log_every if log_every is None else log_every
+        n_log = -(-self.n_steps // every)
+        n_param = -(-self.n_det // every)
+        physics = n_log * (len(LOG_FIELDS) * N_JOINTS + 1) * 8 + self.n_steps * N_JOINTS * 8
+        per_detector = self.n_det * (N_JOINTS * 8 + 1 + 8)  # residual, gate, time
+        parameters = sum(n_param * d.model.base.size * 8 for d in self.detectors if d.parameters is not None)
+        return physics + len(self.detectors) * per_detector + self.n_det * N_JOINTS * 8 + parameters
+
+    def _check_memory(self) -> None:
+        """Refuse, before any work, an episode whose logs would not fit in the memory available."""
+        need = self.log_bytes()
+        available = available_memory_bytes()
+        if available is None or need <= available:
+            return
+        config = self.config
+        hint = next(
+            (
+                f"log_every = {e} needs about {_gib(self.log_bytes(e))}"
+                for e in (10, 100, 1000)
+                if self.log_bytes(e) <= available
+            ),
+            None,
+        )
+        advice = (
+            f"keep every N-th step with the scenario key log_every ({hint}) or shorten the episode"
+            if hint
+            else "shorten the episode or raise detector_decimation (residuals are kept at the detector rate)"
+        )
+        raise InvalidParameterError(
+            f"a {config.duration_s:g} s episode ({self.n_steps} steps of {self.dt:g} s, log_every = "
+            f"{config.log_every}) would keep about {_gib(need)} of logs in memory, more than the "
+            f"{_gib(available)} available: {advice}",
+            field="duration_s",
+        )
 
     def reset(self) -> None:
         """The simulated arm at rest at q0 with the episode's Coulomb friction."""
@@ -276,32 +331,6 @@ class _Plan:
         arm = self.config.changes.arm_at(self.config.arm, self.config.changes.payload_at_s)
         self.sim.set_link_inertia(N_JOINTS, link_inertias(arm)[N_JOINTS - 1])
 
-    def _check_timing(self) -> None:
-        """Everything the episode schedules must happen within it, on whole physics steps."""
-        cfg, dt = self.config, self.dt
-        if self.n_steps < 2:
-            raise InvalidParameterError(
-                f"EpisodeConfig.duration_s = {cfg.duration_s:g} s is shorter than two physics steps ({dt:g} s)"
-            )
-        for i, push in enumerate(cfg.pushes):
-            if push.onset_s >= cfg.duration_s:
-                raise InvalidParameterError(
-                    f"push {i + 1} begins at {push.onset_s:g} s, not before the end of the {cfg.duration_s:g} s "
-                    "episode: lengthen the episode or drop the push (--no-push, --push, a scenario's [[pushes]])"
-                )
-            k0, k1 = push.window_steps(dt)
-            if k1 <= k0:
-                raise InvalidParameterError(
-                    f"push {i + 1} lasts {push.duration_s:g} s, less than half a physics step "
-                    f"({dt:g} s): it would never act"
-                )
-        changes = cfg.changes
-        if changes.has_payload and changes.payload_at_s >= cfg.duration_s:
-            raise InvalidParameterError(
-                f"the payload is attached at {changes.payload_at_s:g} s, not before the end of the "
-                f"{cfg.duration_s:g} s episode"
-            )
-
     @staticmethod
     def kinematic_key(arm: ArmParams) -> tuple:
         """What the regressors depend on besides the state: the DH table and gravity."""
@@ -312,7 +341,78 @@ class _Plan:
         return force_rows(self.config.pushes, k0, k1, self.dt)
 
 
+def check_schedule(cfg: EpisodeConfig, dt: float) -> None:
+    """Everything the episode schedules must happen within it, on whole physics steps of ``dt`` [s].
+
+    Raises:
+        InvalidParameterError: an episode shorter than two steps; a push beginning at or after the end,
+            ending after it, or shorter than half a step; a payload at or after the end; a sensor latency
+            not shorter than the episode. Its ``field`` names what to change (``pushes[0].duration_s``).
+    """
+    n_steps = round(cfg.duration_s / dt)
+    if n_steps < 2:
+        raise InvalidParameterError(
+            f"EpisodeConfig.duration_s = {cfg.duration_s:g} s is shorter than two physics steps ({dt:g} s)",
+            field="duration_s",
+            problem=f"{cfg.duration_s:g} s is shorter than two physics steps ({dt:g} s)",
+        )
+    for i, push in enumerate(cfg.pushes):
+        if push.onset_s >= cfg.duration_s:
+            raise InvalidParameterError(
+                f"push {i + 1} begins at {push.onset_s:g} s, not before the end of the {cfg.duration_s:g} s "
+                "episode: lengthen the episode or drop the push (--no-push, --push, a scenario's [[pushes]])",
+                field=f"pushes[{i}].onset_s",
+            )
+        k0, k1 = push.window_steps(dt)
+        if k1 <= k0:
+            raise InvalidParameterError(
+                f"push {i + 1} lasts {push.duration_s:g} s, less than half a physics step "
+                f"({dt:g} s): it would never act",
+                field=f"pushes[{i}].duration_s",
+            )
+        if k1 > n_steps:
+            raise InvalidParameterError(
+                f"push {i + 1} (at {push.onset_s:g} s for {push.duration_s:g} s) ends at {push.end_s:g} s, after "
+                f"the end of the {cfg.duration_s:g} s episode: shorten the push or lengthen the episode",
+                field=f"pushes[{i}].duration_s",
+            )
+    changes = cfg.changes
+    if changes.has_payload and changes.payload_at_s >= cfg.duration_s:
+        raise InvalidParameterError(
+            f"the payload is attached at {changes.payload_at_s:g} s, not before the end of the "
+            f"{cfg.duration_s:g} s episode",
+            field="changes.payload_at_s",
+        )
+    latency = cfg.sensors.latency_steps
+    if latency >= n_steps:
+        raise InvalidParameterError(
+            f"the sensor latency of {latency} steps ({latency * dt:g} s) is not shorter than the "
+            f"{cfg.duration_s:g} s episode: no reading would ever reach the controller and the detectors",
+            field="sensors.latency_steps",
+        )
+
+
 ENGINES = ("auto", "compiled", "reference")
+
+
+def available_memory_bytes() -> int | None:
+    """Memory available to a new allocation [bytes]: ``MemAvailable`` of /proc/meminfo, else the physical
+    memory (``sysconf``), else None (unknown: nothing is refused)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def _gib(n_bytes: int) -> str:
+    return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
 
 
 def run_episode(
@@ -388,6 +488,7 @@ def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -
         if drift:
             sim.set_viscous_friction(changes.viscous_friction_at(config.arm, tk))
         sim.begin_step()
+        sim.check_physics(k, forces[k])
         q_s, qd_s = sensors.sense_state(sim.q_sensor, sim.qd_sensor, tk)
         q_d, qd_d, qdd_d = trajectory(tk)
         tau = controller(q_s, qd_s, q_d, qd_d, qdd_d)
@@ -397,6 +498,7 @@ def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -
             log["tau_ext"][row], log["ee"][row] = tau_ext, sim.ee_position_world()
             log["q"][row], log["qd"][row] = sim.data.qpos, sim.data.qvel
         sim.end_step()
+        sim.check_physics(k, forces[k])
         tau_s = sensors.sense_torque(sim.tau_sensor, tk)
         if k % every == 0:
             log["q_sensed"][row], log["qd_sensed"][row] = q_s, qd_s

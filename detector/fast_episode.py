@@ -35,7 +35,8 @@ from detector.detectors import AdaptiveConfig, MomentumConfig, PaperConfig
 from detector.detectors.adaptive import adaptive_divergence
 from detector.detectors.paper import paper_divergence
 from detector.exceptions import DivergenceError, SensorError, TrajectoryError
-from detector.trajectory import sample_path
+from detector.simulator import physics_error
+from detector.trajectory import non_finite_path, sample_path
 
 __all__ = ["LOG_FIELDS", "supported", "simulate", "is_compiled", "mujoco_library"]
 
@@ -56,7 +57,7 @@ LOG_FIELDS = (
 """The per-step logs, in the order of the loop's log array (each N x 3)."""
 (L_Q, L_QD, L_QS, L_QDS, L_QDES, L_QDDES, L_QDDDES, L_TAU, L_TAUEXT, L_FORCE, L_EE, L_EEDES) = range(len(LOG_FIELDS))
 
-OK, SENSOR, UNREACHABLE, SINGULAR, PAPER_DIVERGED, ADAPTIVE_DIVERGED = range(6)
+OK, SENSOR, UNREACHABLE, SINGULAR, PAPER_DIVERGED, ADAPTIVE_DIVERGED, PHYSICS = range(7)
 KIND_MOMENTUM, KIND_PAPER, KIND_ADAPTIVE = range(3)
 CHUNK_STEPS = 4000
 CHAIN = kernels.CHAIN_ROWS
@@ -84,7 +85,7 @@ def _run_chunk(
     k0,
     k1,
     ptrs,  # [model address, data address]
-    mj,  # (sensordata, ctrl, xfrc_applied, site_xpos, xipos, qpos, qvel): views of MuJoCo's memory
+    mj,  # (sensordata, ctrl, xfrc_applied, site_xpos, xipos, qpos, qvel, warning counts): views of MuJoCo's memory
     ids,  # [ee site, link-3 body, decimation, latency, n_momentum, n_paper, n_adaptive, log_every]
     kin,  # (off_pos, off_rot, gvec, ee_off, dh_ik, branch, [dt, dt_det, min_sv, quantum, kp, kd])
     ctrl_pi,  # (1, 33) the controller's standard parameters
@@ -107,7 +108,8 @@ def _run_chunk(
     status,  # int64 [code, step, a, b]
 ):
     """Physics steps [k0, k1) with controller and detectors, as the reference loop in detector.episode."""
-    sensordata, ctrl, xfrc, site_xpos, xipos, qpos, qvel = mj
+    sensordata, ctrl, xfrc, site_xpos, xipos, qpos, qvel, warn = mj
+    n_warn = warn.shape[0]
     off_pos, off_rot, gvec, ee_off, dh_ik, branch, sc = kin
     dt, dt_det, min_sv, quantum, kp, kd = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
     ee_id, body, dec, lat = ids[0], ids[1], ids[2], ids[3]
@@ -150,6 +152,11 @@ def _run_chunk(
             for j in range(3):
                 damping[j] = fv0[j] + fv_rate[j] * t
         _mj_step1(m_ptr, d_ptr)
+        # ---- broken physics: MuJoCo's checks of qpos and qvel (it resets the state on a bad one)
+        for w in range(n_warn):
+            if warn[w] != 0:
+                status[0], status[1], status[2], status[3] = PHYSICS, k, w, 1
+                return
         logged = k % every == 0
         li = k // every
         # ---- sensors (Sensors.sense_state): latency, quantization, noise
@@ -225,6 +232,15 @@ def _run_chunk(
                 log[L_Q, li, j] = qpos[j]
                 log[L_QD, li, j] = qvel[j]
         _mj_step2(m_ptr, d_ptr)
+        # ---- broken physics: bad ctrl (MuJoCo zeroes it), bad qacc (MuJoCo resets), or a non-finite state
+        for w in range(n_warn):
+            if warn[w] != 0:
+                status[0], status[1], status[2], status[3] = PHYSICS, k, w, 2
+                return
+        for j in range(3):
+            if not (math.isfinite(qpos[j]) and math.isfinite(qvel[j])):
+                status[0], status[1], status[2], status[3] = PHYSICS, k, -1, 2
+                return
         # ---- sensed torque (Sensors.sense_torque)
         for j in range(3):
             v = sensordata[6 + j]
@@ -482,6 +498,10 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
     # The path, checked every 10 ms before anything runs (JointTrajectory.check).
     check_t = np.append(np.arange(0.0, plan.config.duration_s, 0.01), plan.config.duration_s)
     rows = sample_path(traj.path, check_t)
+    finite = np.isfinite(rows).all(axis=1)
+    if not finite.all():
+        n = int(np.flatnonzero(~finite)[0])
+        raise TrajectoryError(non_finite_path(float(check_t[n]), rows[n]))
     bad, code = _check_path(
         dh_ik,
         off_pos,
@@ -555,7 +575,16 @@ def simulate(plan, progress: Callable[[float], None] | None = None) -> dict:
         ),
     )
     model, data = sim.model, sim.data
-    mj = (data.sensordata, data.ctrl, data.xfrc_applied, data.site_xpos, data.xipos, data.qpos, data.qvel)
+    mj = (
+        data.sensordata,
+        data.ctrl,
+        data.xfrc_applied,
+        data.site_xpos,
+        data.xipos,
+        data.qpos,
+        data.qvel,
+        sim.warning_counts,
+    )
     ee_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee")
     body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"link{N_JOINTS}")
     ids = np.array([ee_id, body, dec, lat, len(arrays.mom[0]), n_pap, n_ada, plan.log_every], dtype=np.int64)
@@ -648,6 +677,9 @@ def _divergence(plan, out: int, t: float, index: int, value: float) -> str:
 def _raise_status(plan, arrays: _Arrays, status: np.ndarray, log: np.ndarray, path: np.ndarray, k0: int) -> None:
     code, k, a, b = (int(v) for v in status)
     t = k * plan.dt
+    if code == PHYSICS:
+        info = int(plan.sim.data.warning[a].lastinfo) if a >= 0 else 0
+        raise physics_error(k, t, a, info, plan.force_rows(k, k + 1)[0])
     if code == SENSOR:
         channel = ("position", "velocity", "torque")[a]
         value = plan.sim.data.sensordata[3 * a + b]

@@ -13,7 +13,10 @@ import numpy as np
 
 from detector.arm import N_JOINTS, ArmParams, link_inertias
 
-__all__ = ["MODEL_PATH", "to_mjcf", "quat_x"]
+__all__ = ["MODEL_PATH", "TIMESTEP_S", "to_mjcf", "quat_x"]
+
+TIMESTEP_S = 0.001
+"""The physics step of the generated model [s] (1 kHz, paper section 4.5)."""
 
 MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "arm3r.xml"
 """The checked-in model of the paper's arm."""
@@ -57,7 +60,7 @@ def to_mjcf(params: ArmParams | None = None) -> str:
         '<mujoco model="arm3r">',
         '  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>',
         "  <!-- 1 kHz physics; explicit damping (eulerdamp off) so tau_f = f_v qd holds step by step. -->",
-        f'  <option timestep="0.001" gravity="0 0 {_f(-p.gravity)}" integrator="Euler">',
+        f'  <option timestep="{TIMESTEP_S:g}" gravity="0 0 {_f(-p.gravity)}" integrator="Euler">',
         '    <flag eulerdamp="disable" contact="disable"/>',
         "  </option>",
         "  <default>",

@@ -11,11 +11,11 @@ import mujoco
 import numpy as np
 
 from detector.arm import N_JOINTS, ArmParams, LinkInertia
-from detector.exceptions import ModelFileError
+from detector.exceptions import ModelFileError, PhysicsError
 from detector.mjcf import to_mjcf
 from detector.spatial import cross
 
-__all__ = ["load_model", "ee_force_to_xfrc", "Simulator"]
+__all__ = ["load_model", "ee_force_to_xfrc", "Simulator", "physics_error"]
 
 _REQUIRED = (
     [(mujoco.mjtObj.mjOBJ_JOINT, f"joint{i + 1}") for i in range(N_JOINTS)]
@@ -74,6 +74,50 @@ def load_model(source: ArmParams | str | Path | None = None) -> mujoco.MjModel:
     return model
 
 
+_WARNING_TEXT = {
+    "mjWARN_INERTIA": "an inertia matrix too close to singular",
+    "mjWARN_CONTACTFULL": "too many contacts",
+    "mjWARN_CNSTRFULL": "too many constraints",
+    "mjWARN_VGEOMFULL": "too many visual geoms",
+    "mjWARN_BADQPOS": "NaN, Inf or huge value in qpos at DOF {info} (joint {joint})",
+    "mjWARN_BADQVEL": "NaN, Inf or huge value in qvel at DOF {info} (joint {joint})",
+    "mjWARN_BADQACC": (
+        "NaN, Inf or huge value in qacc at DOF {info} (joint {joint}): the simulation is unstable, MuJoCo reset it"
+    ),
+    "mjWARN_BADCTRL": "NaN, Inf or huge value in ctrl at actuator {info} (joint {joint}): MuJoCo zeroed every control",
+}
+
+
+def physics_error(
+    step: int, time_s: float, warning: int, info: int = 0, force_world: np.ndarray | None = None
+) -> PhysicsError:
+    """The one-line error of a step at which the physics broke.
+
+    Args:
+        step: the physics step (0-based) that broke.
+        time_s: its start time [s].
+        warning: the index of the MuJoCo warning (``mjtWarning``), or -1 for a non-finite state without one.
+        info: MuJoCo's ``lastinfo`` of the warning (the DOF or actuator).
+        force_world: the push acting during that step [N], if any, to name it.
+    """
+    if warning < 0:
+        what = "the joint state became NaN or infinite"
+    else:
+        try:
+            name = mujoco.mjtWarning(warning).name
+        except ValueError:  # pragma: no cover - a newer MuJoCo with more warnings
+            name = f"warning {warning}"
+        what = f"MuJoCo warned {name.removeprefix('mjWARN_')} ("
+        what += _WARNING_TEXT.get(name, "see MuJoCo's message above").format(info=info, joint=info + 1) + ")"
+    push = ""
+    if force_world is not None and np.any(force_world):
+        push = f" while a push of {float(np.linalg.norm(force_world)):.3g} N acts"
+    return PhysicsError(
+        f"the physics broke at step {step} (t = {time_s:.3f} s){push}: {what}; what follows is no result, so the "
+        "episode is stopped"
+    )
+
+
 def ee_force_to_xfrc(force_world: np.ndarray, ee_position_world: np.ndarray, com_world: np.ndarray) -> np.ndarray:
     """The ``xfrc_applied`` row that acts like the force F at the end-effector.
 
@@ -125,6 +169,8 @@ class Simulator:
         self.qd_sensor = self.data.sensordata[n : 2 * n]
         self.tau_sensor = self.data.sensordata[2 * n : 3 * n]
         self._jacp = np.zeros((3, n))
+        # A view of MuJoCo's warning counters (mjData.warning[i].number), zeroed by every reset.
+        self.warning_counts = self.data.warning.number
 
     def reset(self, q0: np.ndarray) -> None:
         """At rest at ``q0`` [rad], time 0, no force (``mj_resetData`` then ``mj_forward``)."""
@@ -190,6 +236,16 @@ class Simulator:
     def set_coulomb_friction(self, values: tuple[float, float, float]) -> None:
         """Coulomb friction [N m] of each joint (``dof_frictionloss``), which no detector's model has."""
         self.model.dof_frictionloss[:] = values
+
+    def check_physics(self, step: int, force_world: np.ndarray | None = None) -> None:
+        """Raise :class:`PhysicsError` if MuJoCo warned since the reset or the state is not finite."""
+        counts = self.warning_counts
+        if counts.any():
+            w = int(np.flatnonzero(counts)[0])
+            info = int(self.data.warning[w].lastinfo)
+            raise physics_error(step, step * self.dt_s, w, info, force_world)
+        if not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all()):
+            raise physics_error(step, step * self.dt_s, -1, 0, force_world)
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when none)."""

@@ -21,6 +21,7 @@ from typing import Protocol
 
 import numpy as np
 
+from detector._validate import non_negative, positive, vector
 from detector.dynamics import AnalyticModel
 from detector.exceptions import InvalidParameterError, TrajectoryError
 
@@ -63,14 +64,10 @@ class EllipsePath:
     amplitude_m: tuple[float, float, float] = (0.6, 0.2, 0.2)
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.period_s) and self.period_s > 0.0):
-            raise InvalidParameterError(f"EllipsePath.period_s must be > 0, got {self.period_s!r}")
-        if not (math.isfinite(self.ramp_s) and self.ramp_s >= 0.0):
-            raise InvalidParameterError(f"EllipsePath.ramp_s must be >= 0, got {self.ramp_s!r}")
+        object.__setattr__(self, "period_s", positive("EllipsePath", "period_s", self.period_s))
+        object.__setattr__(self, "ramp_s", non_negative("EllipsePath", "ramp_s", self.ramp_s))
         for name in ("center_m", "amplitude_m"):
-            value = getattr(self, name)
-            if len(value) != 3 or not all(math.isfinite(v) for v in value):
-                raise InvalidParameterError(f"EllipsePath.{name} must be 3 finite numbers, got {value!r}")
+            object.__setattr__(self, name, vector("EllipsePath", name, getattr(self, name)))
 
     def sample(self, times: np.ndarray) -> np.ndarray:
         """The path at many times at once: n x 9 rows ``[p, p_dot, p_ddot]`` [m, m/s, m/s^2]."""
@@ -102,6 +99,9 @@ class HoldPath:
 
     point_m: tuple[float, float, float] = (0.0, 0.5, 0.9)
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "point_m", vector("HoldPath", "point_m", self.point_m))
+
     def sample(self, times: np.ndarray) -> np.ndarray:
         out = np.zeros((np.asarray(times).size, 9))
         out[:, :3] = self.point_m
@@ -109,6 +109,11 @@ class HoldPath:
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.array(self.point_m, dtype=float), np.zeros(3), np.zeros(3)
+
+
+def non_finite_path(t: float, row: np.ndarray) -> str:
+    """The message for a path whose point, velocity or acceleration at ``t`` is NaN or infinite."""
+    return f"path at {t:.3f} s is not finite: p, p_dot, p_ddot = {np.round(row, 4).tolist()}"
 
 
 def sample_path(path: CartesianPath, times: np.ndarray) -> np.ndarray:
@@ -209,6 +214,8 @@ class JointTrajectory:
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p, p_dot, p_ddot = (np.asarray(v, dtype=float) for v in self.path(t))
+        if not (np.isfinite(p).all() and np.isfinite(p_dot).all() and np.isfinite(p_ddot).all()):
+            raise TrajectoryError(non_finite_path(t, np.concatenate([p, p_dot, p_ddot])))
         q = ik_elbow(self.model, p, self.shoulder, self.elbow)
         if q is None:
             raise TrajectoryError(f"path point p({t:.3f} s) = {np.round(p, 4).tolist()} m is out of the arm's reach")
