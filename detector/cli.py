@@ -6,9 +6,9 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 import time
-import tomllib
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -19,9 +19,16 @@ from detector._atomic import replaced
 from detector.arm import ArmParams
 from detector.dynamics import AnalyticModel
 from detector.episode import ENGINES
-from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
+from detector.exceptions import ConfigError, InvalidParameterError, PhysicsError, TestbedError
 from detector.pushes import Push
-from detector.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, load_scenario, with_model_error
+from detector.scenario import (
+    DEFAULT_SCENARIO,
+    Scenario,
+    builtin_scenarios,
+    load_scenario,
+    read_toml,
+    with_model_error,
+)
 from detector.thresholds import calibrate_thresholds
 
 __all__ = ["main", "Progress"]
@@ -91,7 +98,9 @@ def _parse_push(text: str) -> Push:
     try:
         return Push(onset, duration, (fx, fy, fz))
     except InvalidParameterError as exc:
-        raise ConfigError(f"--push {text}: {exc}") from exc
+        part = {"onset_s": "ONSET", "duration_s": "DURATION"}.get(exc.field or "")
+        part = part or {f"force_world[{i}]": f"F{axis}" for i, axis in enumerate("XYZ")}.get(exc.field or "", "")
+        raise ConfigError(f"--push {text}: {part} {exc.problem}" if part else f"--push {text}: {exc}") from exc
 
 
 def _per_detector(text: str, names: list[str], flag: str) -> tuple[dict[str, float], set[str]]:
@@ -120,12 +129,7 @@ def _per_detector(text: str, names: list[str], flag: str) -> tuple[dict[str, flo
 def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, float, float]]:
     path = Path(text)
     if path.suffix == ".toml" or path.is_file():
-        try:
-            data = tomllib.loads(path.read_text())
-        except OSError as exc:
-            raise ConfigError(f"cannot read thresholds file {text!r}: {exc.strerror}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{text}: not valid TOML: {exc}") from exc
+        data = read_toml(path, "thresholds")
         table = data.get("thresholds")
         if not isinstance(table, dict) or set(data) - {"thresholds"}:
             raise ConfigError(f"{text}: expected a single [thresholds] table (as `calibrate` writes)")
@@ -145,6 +149,20 @@ def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, floa
         raise ConfigError(f"--thresholds needs a file, one number or three, got {text!r}")
     values3 = tuple(values * 3 if len(values) == 1 else values)
     return dict.fromkeys(names, values3)
+
+
+class _Flag:
+    """Names a flag in the errors of what it sets: ``--eta -5.0: must be > 0, got -5.0``, never the field."""
+
+    def __init__(self, flag: str, typed: str | None = None) -> None:
+        self.flag = flag if typed is None else f"{flag} {typed}"
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if isinstance(exc, InvalidParameterError):
+            raise ConfigError(f"{self.flag}: {exc.problem}") from exc
 
 
 def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
@@ -169,15 +187,17 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         elif args.push:
             episode = replace(episode, pushes=tuple(_parse_push(p) for p in args.push))
         if args.duration is not None:
-            # Pushes given on the command line must fit; the scenario's own are cut with a note.
-            if not args.push:
-                longer, episode = episode, episode.shortened(args.duration)
-                for note in longer.left_out_by(args.duration):
-                    print(f"collision-testbed: note: {note}", file=sys.stderr)
-            else:
-                episode = replace(episode, duration_s=args.duration)
+            with _Flag("--duration"):
+                # Pushes given on the command line must fit; the scenario's own are cut or left out, with a note.
+                if not args.push:
+                    longer, episode = episode, episode.shortened(args.duration)
+                    for note in longer.left_out_by(args.duration):
+                        print(f"collision-testbed: note: {note}", file=sys.stderr)
+                else:
+                    episode = replace(episode, duration_s=args.duration)
         if args.seed is not None:
-            episode = replace(episode, seed=args.seed)
+            with _Flag("--seed"):
+                episode = replace(episode, seed=args.seed)
         sensors = episode.sensors
         for flag, field_name in (
             ("noise_position", "position_noise_std"),
@@ -188,29 +208,36 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         ):
             value = getattr(args, flag)
             if value is not None:
-                sensors = replace(sensors, **{field_name: value})
+                with _Flag(f"--{flag.replace('_', '-')}"):
+                    sensors = replace(sensors, **{field_name: value})
         episode = replace(episode, sensors=sensors)
         if args.model_error is not None:
-            detectors = [replace(d, arm=with_model_error(episode.arm, args.model_error)) for d in detectors]
+            with _Flag("--model-error"):
+                detectors = [replace(d, arm=with_model_error(episode.arm, args.model_error)) for d in detectors]
         flags = {"k": "k", "lambda1": "lambda1", "lambda2": "lambda2", "gamma": "gamma", "gate_ratio": "eta"}
         gains = {
-            field_name: _per_detector(getattr(args, flag), names, f"--{flag}")
+            field_name: (flag, *_per_detector(getattr(args, flag), names, f"--{flag}"))
             for field_name, flag in flags.items()
             if getattr(args, flag)
         }
-        thresholds = _read_thresholds(args.thresholds, names) if args.thresholds else {}
+        thresholds = {}
+        if args.thresholds:
+            with _Flag("--thresholds"):
+                thresholds = _read_thresholds(args.thresholds, names)
         updated = []
         for d in detectors:
             config = d.config
-            for field_name, (per, explicit) in gains.items():
+            for field_name, (flag, per, explicit) in gains.items():
                 if d.name not in per:
                     continue
                 if not hasattr(config, field_name):
                     if d.name in explicit:
-                        raise ConfigError(f"detector {d.name!r} ({d.kind}) has no setting {field_name!r}")
+                        raise ConfigError(f"--{flag}: detector {d.name!r} ({d.kind}) has no setting {flag!r}")
                     continue  # a gain given for every detector applies where it exists
-                config = replace(config, **{field_name: per[d.name]})
-            updated.append(replace(d, config=config, thresholds=thresholds.get(d.name, d.thresholds)))
+                with _Flag(f"--{flag}", f"(detector {d.name!r})" if d.name in explicit else None):
+                    config = replace(config, **{field_name: per[d.name]})
+            with _Flag("--thresholds"):
+                updated.append(replace(d, config=config, thresholds=thresholds.get(d.name, d.thresholds)))
         detectors = updated
     except InvalidParameterError as exc:
         raise ConfigError(str(exc)) from exc
@@ -346,8 +373,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     summary["config"] = config.to_dict()
     with replaced(out / "summary.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=2, default=str) + "\n")
-    write_sweep_figures(table, summary, out / "figures")
     print(sweep_table(summary))
+    try:
+        write_sweep_figures(table, summary, out / "figures")
+    except OSError as exc:
+        raise TestbedError(
+            f"cannot write the sweep figures into {str(out / 'figures')!r}: {exc.strerror or exc}; the results are "
+            f"written (points/, results.parquet, summary.json in {out}/)"
+        ) from exc
     print(f"wrote {out}/ (points/, results.parquet, summary.json, figures/)")
     if facts["failed"]:
         errors = [e for e in table.column("error").to_pylist() if e]
@@ -484,6 +517,9 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="collision-testbed",
         description="MuJoCo testbed for model-based collision detection with an adaptive momentum residual.",
+        epilog="Exit status: 0 done; 1 a sweep whose every point failed; 2 a refused input (flag, file, key or "
+        "value) or an output that cannot be written; 3 the physics broke during an episode (a MuJoCo warning "
+        "such as BADQACC, or a non-finite state): no result is written.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -572,15 +608,63 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+_NEGATIVE = re.compile(r"-\.?\d")
+"""A value that begins like a negative number (``-1,0,0``, ``-0.2,0.2``, ``-.5``): never an option here."""
+
+
+def _value_flags(parser: argparse.ArgumentParser) -> set[str]:
+    """Every option string, of the parser and its subcommands, that takes a value."""
+    flags: set[str] = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                flags |= _value_flags(sub)
+        elif action.option_strings and action.nargs != 0:
+            flags.update(action.option_strings)
+    return flags
+
+
+def _join_negative_values(parser: argparse.ArgumentParser, argv: Sequence[str]) -> list[str]:
+    """``--flag -1,0,0`` as ``--flag=-1,0,0``: argparse takes a value that begins with ``-`` for an option
+    unless it is a single plain number, so comma lists and ranges of negative numbers would be refused."""
+    flags = _value_flags(parser)
+    out: list[str] = []
+    args = list(argv)
+    i = 0
+    while i < len(args):
+        arg = args[i]
+        if arg == "--":
+            out.extend(args[i:])
+            break
+        if arg in flags and i + 1 < len(args) and _NEGATIVE.match(args[i + 1]):
+            out.append(f"{arg}={args[i + 1]}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
+
+
+EXIT_BAD_INPUT = 2
+"""Exit code of a refused input: a bad flag, file, key or value, or a file that cannot be read or written."""
+EXIT_BROKEN_PHYSICS = 3
+"""Exit code of an episode whose physics broke (a MuJoCo warning or a non-finite state): no result."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``collision-testbed``; returns the exit code."""
-    args = _parser().parse_args(argv)
+    """Entry point of ``collision-testbed``; returns the exit code (0, 1 a sweep whose every point failed,
+    2 bad input, 3 broken physics, 130 interrupted)."""
+    parser = _parser()
+    args = parser.parse_args(_join_negative_values(parser, sys.argv[1:] if argv is None else argv))
     np.set_printoptions(precision=4, suppress=True)
     try:
         return int(args.func(args))
+    except PhysicsError as exc:
+        print(f"collision-testbed: error: {exc}", file=sys.stderr)
+        return EXIT_BROKEN_PHYSICS
     except TestbedError as exc:
         print(f"collision-testbed: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("collision-testbed: interrupted", file=sys.stderr)
         return 130

@@ -55,6 +55,7 @@ file.
 
 from __future__ import annotations
 
+import codecs
 import dataclasses
 import math
 import tomllib
@@ -69,11 +70,12 @@ from detector.arm import ArmParams
 from detector.changes import ArmChanges
 from detector.controller import ControllerGains
 from detector.detectors import DETECTOR_KINDS
-from detector.episode import DetectorSpec, EpisodeConfig
+from detector.episode import DetectorSpec, EpisodeConfig, check_schedule
 from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
+from detector.mjcf import TIMESTEP_S
 from detector.pushes import PAPER_PUSHES, Push
 from detector.sensors import SensorConfig
-from detector.thresholds import PAPER_THRESHOLDS
+from detector.thresholds import PAPER_THRESHOLDS, validate_thresholds
 from detector.trajectory import EllipsePath, HoldPath
 
 __all__ = [
@@ -85,6 +87,7 @@ __all__ = [
     "parse_scenario",
     "with_model_error",
     "default_detectors",
+    "read_toml",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "experiments" / "scenarios"
@@ -111,7 +114,8 @@ def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmPar
 
     def fraction(value: Any, where: str) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= -1.0:
-            raise InvalidParameterError(f"{where} must be a fraction > -1, got {value!r}")
+            problem = f"must be a fraction > -1, got {value!r}"
+            raise InvalidParameterError(f"{where} {problem}", field=where, problem=problem)
         return float(value)
 
     if isinstance(error, Mapping):
@@ -270,6 +274,27 @@ class _Reader:
 _BROADCAST = ("k", "thresholds", "viscous_friction_rate", "coulomb_friction")  # one number: the same per joint
 
 
+def _attribute(
+    reader: _Reader, exc: InvalidParameterError, fallback: str | None = None, rename: Mapping[str, str] | None = None
+) -> ConfigError:
+    """The error of a value a dataclass refused, naming the key of ``reader`` it came from.
+
+    The field the exception names (``force_world[0]``) is the key (``force_N[0]``, through ``rename``) when
+    the table has it; else ``fallback``; else the table itself with the full message.
+    """
+    field_name = exc.field or ""
+    base = field_name.split("[", 1)[0].split(".", 1)[0]
+    key = (rename or {}).get(base, base)
+    if base and reader.has(key):
+        rest = field_name[len(base) :]
+        if rest.startswith("[") and not isinstance(reader.table[key], list):
+            rest = rest.split("]", 1)[1]  # one number for every joint: its key, without an index
+        return reader.error(key + rest, exc.problem)
+    if fallback is not None:
+        return reader.error(fallback, str(exc))
+    return ConfigError(f"{reader.source}: [{reader.where or 'top level'}] {exc}")
+
+
 def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[str, ...] = ()) -> Any:
     """Build ``cls`` (a frozen dataclass) from the keys of ``reader`` matching its fields, over ``base``."""
     kwargs = {}
@@ -288,7 +313,7 @@ def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[st
     try:
         return replace(base, **kwargs) if base is not None else cls(**kwargs)
     except InvalidParameterError as exc:
-        raise ConfigError(f"{reader.source}: [{reader.where or 'top level'}] {exc}") from exc
+        raise _attribute(reader, exc) from exc
 
 
 def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str | None = None) -> Scenario:
@@ -298,6 +323,7 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
     description = top.string("description", "")
     default_error = _model_error(top)
     default_thresholds = top.numbers("thresholds", 3, allow_scalar=True) or PAPER_THRESHOLDS
+    _guard(top, "thresholds", lambda: validate_thresholds("thresholds", default_thresholds))
 
     arm_reader = top.table_("arm")
     arm = _dataclass_from(arm_reader, ArmParams) if arm_reader else ArmParams()
@@ -336,7 +362,9 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
             for key, value in (("onset_s", onset), ("duration_s", duration), ("force_N", force)):
                 if value is None:
                     raise r.error(key, "is required")
-            parsed.append(_guard(r, "duration_s", lambda o=onset, d=duration, f=force: Push(o, d, f)))
+            parsed.append(
+                _guard(r, "duration_s", lambda o=onset, d=duration, f=force: Push(o, d, f), {"force_world": "force_N"})
+            )
             r.finish()
         pushes = tuple(parsed)
 
@@ -374,6 +402,9 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
             **episode_kwargs,
         ),
     )
+
+    # What the episode schedules must fit in it (the same check as at run time, at the generated model's step).
+    _guard(top, "duration_s", lambda: check_schedule(episode, TIMESTEP_S))
 
     detectors_reader = top.table_("detectors")
     specs = []
@@ -422,25 +453,50 @@ def _model_error(reader: _Reader, default: float | dict = 0.0) -> float | dict:
     return float(value)
 
 
-def _guard(reader: _Reader, key: str, make: Any) -> Any:
+def _guard(reader: _Reader, key: str, make: Any, rename: Mapping[str, str] | None = None) -> Any:
+    """``make()``, its :class:`InvalidParameterError` named after the key it came from (``key`` if unknown)."""
     try:
         return make()
     except InvalidParameterError as exc:
-        raise reader.error(key, str(exc)) from exc
+        raise _attribute(reader, exc, key, rename) from exc
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """Parse the TOML file ``path``; one-line :class:`ConfigError` naming the file for anything else.
+
+    Refuses what cannot be read, binary files, text that is not UTF-8 (UTF-16 above all, as some editors
+    save) and invalid TOML. ``what`` names the kind of file in the message (``scenario``, ``sweep`` ...).
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {what} file {str(path)!r}: {exc.strerror}") from exc
+    if raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE, codecs.BOM_UTF32_LE, codecs.BOM_UTF32_BE)):
+        raise ConfigError(
+            f"{path}: the {what} file is UTF-16 or UTF-32 text; TOML files must be UTF-8: save it as UTF-8"
+        )
+    if b"\x00" in raw:
+        raise ConfigError(f"{path}: the {what} file is binary (it holds NUL bytes), not TOML text")
+    try:
+        text = raw.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            f"{path}: the {what} file is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line {line}, "
+            f"offset {exc.start}); "
+            "TOML files must be UTF-8"
+        ) from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read scenario file {str(path)!r}: {exc.strerror}") from exc
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
-    return parse_scenario(data, source=str(path), name=path.stem)
+    return parse_scenario(read_toml(path, "scenario"), source=str(path), name=path.stem)
 
 
 def builtin_scenarios() -> dict[str, Scenario]:

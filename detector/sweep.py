@@ -550,22 +550,20 @@ def load_sweep_config(path: str | Path | None = None, overrides: dict[str, Any] 
     ``directions`` (a set name, a ``"x,y,z;..."`` string or a list of [x, y, z]), ``duration_s``,
     ``detectors`` (list of names), ``sample`` and ``seed``. ``overrides`` take the same keys as strings.
     """
-    import tomllib
+    from detector.scenario import read_toml
 
     values: dict[str, Any] = {}
     source = "command line"
     if path is not None:
         source = str(path)
-        try:
-            data = tomllib.loads(Path(path).read_text())
-        except OSError as exc:
-            raise ConfigError(f"cannot read sweep file {source!r}: {exc.strerror}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{source}: not valid TOML: {exc}") from exc
+        data = read_toml(path, "sweep")
         unknown_top = set(data) - {"sweep"}
         if unknown_top:
             raise ConfigError(f"{source}: key {sorted(unknown_top)[0]!r}: unknown (the sweep goes in a [sweep] table)")
-        values = dict(data.get("sweep", {}))
+        table = data.get("sweep", {})
+        if not isinstance(table, dict):
+            raise ConfigError(f"{source}: key 'sweep': must be a table ([sweep] with the keys below it), got {table!r}")
+        values = dict(table)
     values.update({k: v for k, v in (overrides or {}).items() if v is not None})
     kwargs: dict[str, Any] = {}
     known = {f for f in SweepConfig.__dataclass_fields__}

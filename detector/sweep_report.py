@@ -19,18 +19,26 @@ SETTINGS = ("k", "gamma", "thresholds", "model_error")
 
 
 def _rows(table) -> list[dict]:
-    return [r for r in table.to_pylist() if r["error"] is None]
+    """The rows that are results: neither a failed point (broken physics, bad input ...) nor a detector that
+    diverged in its episode (what it reported after diverging is no detection and no false alarm)."""
+    return [r for r in table.to_pylist() if r["error"] is None and r["diverged_at_s"] is None]
 
 
 def summarize_sweep(table, facts: dict[str, Any]) -> dict[str, Any]:
     """Per detector: detection rate, median delay, smallest magnitude caught at every onset and duration
-    (per direction), false alarms per episode; per crossed setting the same by value; and run facts."""
-    rows = _rows(table)
+    (per direction), false alarms per episode; per crossed setting the same by value; and run facts.
+
+    Failed points (their episode raised: broken physics, an input refused) and episodes in which the
+    detector diverged count apart (``failed_episodes``, ``diverged_episodes``), never as missed pushes or
+    false alarms; ``episodes`` counts the rest, on which the rates are computed."""
     all_rows = table.to_pylist()
+    rows = _rows(table)
     failures = [{"index": r["index"], "error": r["error"]} for r in all_rows if r["error"] is not None]
+    n_failed = len({f["index"] for f in failures})
     detectors: dict[str, Any] = {}
-    for name in sorted({r["detector"] for r in rows}):
+    for name in sorted({r["detector"] for r in all_rows if r["detector"] is not None}):
         mine = [r for r in rows if r["detector"] == name]
+        diverged = sum(r["detector"] == name and r["diverged_at_s"] is not None for r in all_rows if r["error"] is None)
         pushed = [r for r in mine if r["magnitude_n"] > 0]
         caught = [r for r in pushed if r["detected"] and not r["alarm_at_onset"]]
         minimal = {}
@@ -64,7 +72,8 @@ def summarize_sweep(table, facts: dict[str, Any]) -> dict[str, Any]:
             "median_delay_ms": float(np.median(delays)) if delays else None,
             "minimal_magnitude_caught_everywhere_n": minimal,
             "false_alarms_per_episode": float(np.mean([r["false_alarms"] for r in mine])) if mine else None,
-            "diverged_episodes": sum(r["diverged_at_s"] is not None for r in mine),
+            "diverged_episodes": diverged,
+            "failed_episodes": n_failed,
             "by_setting": by_setting,
         }
     return {"facts": facts, "failures": failures, "detectors": detectors}
@@ -81,7 +90,8 @@ def sweep_table(summary: dict[str, Any]) -> str:
     directions = sorted(
         {d for det in summary["detectors"].values() for d in det["minimal_magnitude_caught_everywhere_n"]}
     )
-    columns = ["detector", "detection rate", "median delay [ms]", "false alarms / episode"]
+    columns = ["detector", "episodes", "detection rate", "median delay [ms]", "false alarms / episode"]
+    columns += ["diverged", "failed"]
     columns += [f"smallest push caught everywhere, {d} [N]" for d in directions]
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for name, det in summary["detectors"].items():
@@ -89,7 +99,9 @@ def sweep_table(summary: dict[str, Any]) -> str:
         delay = "-" if det["median_delay_ms"] is None else f"{det['median_delay_ms']:.0f}"
         minimal = [det["minimal_magnitude_caught_everywhere_n"].get(d) for d in directions]
         cells = ["none" if m is None else f"{m:g}" for m in minimal]
-        row = [name, rate, delay, f"{det['false_alarms_per_episode']:.2f}", *cells]
+        fa = det["false_alarms_per_episode"]
+        counts = [str(det["episodes"]), rate, delay, "-" if fa is None else f"{fa:.2f}"]
+        row = [name, *counts, str(det.get("diverged_episodes", 0)), str(det.get("failed_episodes", 0)), *cells]
         lines.append("| " + " | ".join(row) + " |")
     facts = summary["facts"]
     rate = facts.get("episodes_per_min")
@@ -228,7 +240,8 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
     else:
         ax = axes[0, 0]
         for name, det in summary["detectors"].items():
-            ax.plot(det["false_alarms_per_episode"], det["detection_rate"] or 0.0, "o", label=name)
+            if det["false_alarms_per_episode"] is not None:  # None: every episode of it diverged or failed
+                ax.plot(det["false_alarms_per_episode"], det["detection_rate"] or 0.0, "o", label=name)
         ax.set_xlabel("false alarms per episode")
         ax.set_ylabel("detection rate")
         ax.set_title("detection against false alarms (no detector setting crossed)")

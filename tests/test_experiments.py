@@ -251,10 +251,13 @@ def test_malformed_toml_is_a_clear_error(tmp_path: Path, capsys) -> None:
         ("duration_s = -1.0\n", ["duration_s", "must be > 0"]),
         ("duration_s = 'long'\n", ["key 'duration_s': must be a number"]),
         ("[arm]\nmasses = [15, 10]\n", ["key 'arm.masses': must be a list of 3 numbers"]),
-        ("[detectors.momentum]\nk = -5\n", ["MomentumConfig.k[0] must be > 0"]),
+        ("[detectors.momentum]\nk = -5\n", ["key 'detectors.momentum.k': must be > 0, got -5.0"]),
         ("[detectors.kalman]\n", ["key 'detectors.kalman.kind': unknown detector 'kalman'"]),
-        ("[[pushes]]\nonset_s = 1\nduration_s = -2\nforce_N = [1, 0, 0]\n", ["Push.duration_s must be > 0"]),
-        ("[sensors]\nvelocity_noise_std = -0.1\n", ["SensorConfig.velocity_noise_std must be >= 0"]),
+        (
+            "[[pushes]]\nonset_s = 1\nduration_s = -2\nforce_N = [1, 0, 0]\n",
+            ["key 'pushes[0].duration_s': must be > 0, got -2.0"],
+        ),
+        ("[sensors]\nvelocity_noise_std = -0.1\n", ["key 'sensors.velocity_noise_std': must be >= 0, got -0.1"]),
         ("[path]\ntype = 'circle'\n", ["key 'path.type': must be 'ellipse' or 'hold'"]),
         ("[detectors]\n", ["key 'detectors': is an empty table"]),
         ("seed = 1.5\n", ["key 'seed': must be a whole number"]),
@@ -270,10 +273,10 @@ def test_bad_scenario_files_name_key_and_file(tmp_path: Path, capsys, text: str,
 
 def test_bad_command_line_values(tmp_path: Path, capsys) -> None:
     out = str(tmp_path / "o")
-    _fails(["run", "--duration", "-3", "--out", out], capsys, "duration_s must be > 0")
+    _fails(["run", "--duration", "-3", "--out", out], capsys, "--duration: must be > 0, got -3.0")
     _fails(["run", "--push", "1,2,3", "--out", out], capsys, "--push needs ONSET,DURATION,FX,FY,FZ")
     _fails(["run", "--detectors", "kalman", "--out", out], capsys, "unknown detector 'kalman'")
-    _fails(["run", "--k", "paper=-1", "--out", out], capsys, "PaperConfig.k[0] must be > 0")
+    _fails(["run", "--k", "paper=-1", "--out", out], capsys, "--k (detector 'paper'): must be > 0, got -1.0")
     _fails(["run", "--lambda1", "momentum=3", "--out", out], capsys, "has no setting 'lambda1'")
     _fails(["run", "no-such-scenario", "--out", out], capsys, "unknown scenario 'no-such-scenario'")
     assert not Path(out).exists()

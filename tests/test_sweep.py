@@ -194,7 +194,7 @@ def test_sweep_command_writes_results_summary_and_figures(tmp_path: Path, capsys
     argv += ["--detectors", "momentum,adaptive", "--k", "20,50", "--workers", "1", "--out", str(out), "--record"]
     assert main(argv) == 0
     printed = capsys.readouterr().out
-    assert "| detector | detection rate |" in printed and "episodes per minute" in printed
+    assert "| detector | episodes | detection rate |" in printed and "episodes per minute" in printed
     summary = json.loads((out / "summary.json").read_text())
     assert summary["facts"]["points"] == 2 * 2 * 2
     momentum = summary["detectors"]["momentum"]
