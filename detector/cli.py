@@ -152,7 +152,7 @@ def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, floa
 
 
 class _Flag:
-    """Names a flag in the errors of what it sets: ``--eta -5.0: must be > 0, got -5.0``, never the field."""
+    """Names a flag in the errors of what it sets (``--eta: must be > 0, got -5.0``), never the field."""
 
     def __init__(self, flag: str, typed: str | None = None) -> None:
         self.flag = flag if typed is None else f"{flag} {typed}"
