@@ -64,7 +64,8 @@ def test_a_huge_push_breaks_the_physics_and_the_run_says_so(tmp_path: Path) -> N
 
 
 @pytest.mark.parametrize("engine", ["compiled", "reference"])
-def test_both_engines_stop_at_the_same_step(engine: str) -> None:
+def test_both_engines_stop_at_the_same_step(engine: str, tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
     cfg = EpisodeConfig(duration_s=1.0, pushes=(Push(0.5, 0.2, (1e9, 0.0, 0.0)),))
     with pytest.raises(PhysicsError) as info:
         run_episode(cfg, [DetectorSpec("momentum")], engine=engine)
@@ -108,7 +109,8 @@ def test_a_path_that_turns_nan_is_an_error_not_a_result(engine: str) -> None:
         run_episode(cfg, [DetectorSpec("momentum")], engine=engine)
 
 
-def test_a_sweep_point_with_broken_physics_is_failed_with_its_reason(tmp_path: Path) -> None:
+def test_a_sweep_point_with_broken_physics_is_failed_with_its_reason(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
     config = SweepConfig(
         magnitudes=(10.0, 1e9), onsets=(0.5,), durations=(0.2,), duration_s=1.0, detectors=("momentum",)
     )
