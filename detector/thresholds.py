@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from detector._validate import non_negative, positive, vector
-from detector.exceptions import InvalidParameterError
+from detector._validate import fail, non_negative, positive, show, vector
 
 __all__ = ["PAPER_THRESHOLDS", "THRESHOLD_FLOOR", "calibrate_thresholds", "validate_thresholds"]
 
@@ -28,7 +27,7 @@ def validate_thresholds(owner: str, value: object) -> tuple[float, float, float]
     thresholds = vector(owner, "thresholds", value, broadcast=True)
     for i, v in enumerate(thresholds):
         if v <= 0.0:
-            raise InvalidParameterError(f"{owner}.thresholds[{i}] must be > 0, got {v!r}")
+            raise fail(owner, f"thresholds[{i}]", f"must be > 0, got {show(v)}")
     return thresholds  # type: ignore[return-value]
 
 
@@ -49,5 +48,5 @@ def calibrate_thresholds(
     floor = positive("calibrate_thresholds", "floor", floor)
     m_r = np.asarray(vector("calibrate_thresholds", "max_abs_residual", list(np.ravel(max_abs_residual))))
     if np.any(m_r < 0.0):
-        raise InvalidParameterError(f"calibrate_thresholds: max_abs_residual must be >= 0, got {m_r.tolist()}")
+        raise fail("calibrate_thresholds", "max_abs_residual", f"must be >= 0, got {show(m_r)}")
     return tuple(max(float(v), floor) for v in 2.0 * m_r * (1.0 + margin))  # type: ignore[return-value]
