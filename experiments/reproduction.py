@@ -5,7 +5,9 @@ Run from the repository root:  ``.venv/bin/python experiments/reproduction.py``
 It runs the built-in scenarios ``paper-contact-free``, ``paper-collision`` (the paper's detector at the
 paper's gains), ``recommended`` (its gains raised as far as they stay stable, and this project's
 adaptive residual) and ``paper-code`` (what the paper's published code did), and prints a Markdown table.
-The README's reproduction table is this output (a test holds the two together).
+docs/reproduction.md quotes this output; ``tests/test_docs.py`` compares the two number by number, with
+physical tolerances. Numbers at round-off level (below ``ROUND_OFF``, e.g. a residual with an exact model)
+are printed as ``< 1e-12``: their digits depend on the CPU and the libraries, not on the physics.
 """
 
 from __future__ import annotations
@@ -18,12 +20,20 @@ from detector.episode import EpisodeResult, run_episode
 from detector.metrics import push_windows
 from detector.scenario import builtin_scenarios
 
+ROUND_OFF = 1e-12
+"""Below this a residual [N m] or a parameter change is round-off: printed as a bound, not as digits."""
+
 COLUMNS = (
     ("paper-collision", "paper", "paper's law, paper's gains"),
     ("recommended", "paper", "paper's law, gains k=20, λ1=150, λ2=110"),
     ("recommended", "adaptive", "adaptive (this project)"),
     ("paper-code", "paper", "paper's law as in its code"),
 )
+
+
+def _small(value: float) -> str:
+    """``value`` with two significant digits, or ``< 1e-12`` when it is round-off."""
+    return f"< {ROUND_OFF:.0e}" if abs(value) < ROUND_OFF else f"{value:.2g}"
 
 
 def _run(name: str) -> EpisodeResult:
@@ -83,18 +93,18 @@ def report() -> str:
     cells = []
     for scenario, det, _ in COLUMNS:
         if scenario == "paper-collision":
-            cells.append(f"max abs r {max(cf_paper):.2g} N m")
+            cells.append(f"max abs r {_small(max(cf_paper))} N m")
         elif det == "adaptive":
-            cells.append(f"max abs r {max(cf_adaptive):.2g} N m")
+            cells.append(f"max abs r {_small(max(cf_adaptive))} N m")
         else:
             m = runs[scenario].detectors[det].metrics.contact_free_max_abs_residual
-            cells.append(_diverged(runs[scenario], det) or f"max abs r {max(m):.2g} N m (outside push windows)")
+            cells.append(_diverged(runs[scenario], det) or f"max abs r {_small(max(m))} N m (outside push windows)")
     row("contact-free residual", "inside ±2 (Fig. 7)", cells, "exact model: every residual is near 0 without contact")
 
     # X_hat without contact (Figure 6).
     drift, _ = _x_motion(free, "paper")
     drift_ad, _ = _x_motion(free, "adaptive")
-    cells = [f"max abs ΔX̂ {drift:.2g}", "-", f"max abs ΔX̂ {drift_ad:.2g}", "-"]
+    cells = [f"max abs ΔX̂ {_small(drift)}", "-", f"max abs ΔX̂ {_small(drift_ad)}", "-"]
     row("X̂ without contact", "stable evolution (Fig. 6)", cells, "exact model, so no gradient: X̂ stays at X")
 
     # The pushes (section 5.2, Figure 11).

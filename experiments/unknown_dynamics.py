@@ -1,6 +1,7 @@
 """Unknown dynamics: when adaptation earns its keep and when it hurts, in numbers.
 
-Run from the repository root:  ``.venv/bin/python experiments/unknown_dynamics.py [--figures DIR]``
+Run from the repository root:  ``.venv/bin/python experiments/unknown_dynamics.py [--figures DIR]
+[--scenarios NAMES]``
 
 Runs the built-in scenarios of model error (fixed +30 % and random +-30 %), payload change, friction
 drift and sensor noise, each with and without the paper's pushes, and all of them at once, with four
@@ -8,7 +9,8 @@ detectors: the fixed momentum observer, the paper's law at its gains (``paper``)
 ``experiments/paper_gains.py`` recommends (``paper-tuned``), and this project's acceleration-free
 adaptive residual (``adaptive``). It prints the README's table, the noise comparison at equal bandwidth
 and how much of X the paper's path can identify, and writes one residual figure per scenario into
-``--figures`` (default ``runs/unknown-dynamics``).
+``--figures`` (default ``runs/unknown-dynamics``). ``--scenarios`` (a comma list) runs only those
+scenarios in the scenario table and the ablation (for a quick look; the tables then cover fewer rows).
 """
 
 from __future__ import annotations
@@ -72,14 +74,14 @@ def _row(name: str, det: str, result: EpisodeResult) -> str:
     return f"| {name} | {det} | {fa} | {delays} | {recovery} | {envelope} | {x_err} |"
 
 
-def scenario_table(figures: Path | None) -> str:
+def scenario_table(figures: Path | None, names: list[str] = SCENARIOS) -> str:
     lines = [
         "| scenario | detector | false alarms (time in alarm) | push delays [ms] | back under T/2 after the change"
         " | contact-free max abs r [N m] | max abs (X̂ − X) at the end |",
         "|---|---|---|---|---|---|---|",
     ]
     scenarios = builtin_scenarios()
-    for name in SCENARIOS:
+    for name in names:
         scenario = scenarios[name]
         result = run_episode(scenario.episode, scenario.detectors)
         for det in result.detectors:
@@ -122,7 +124,7 @@ def noise_comparison() -> str:
     return "\n".join(rows)
 
 
-def ablation() -> str:
+def ablation(names: list[str] = SCENARIOS) -> str:
     """The adaptive residual's dead zone and gate ratio over the scenarios: why the defaults are what they are."""
     variants = {
         "no dead zone, η 0.5": AdaptiveConfig(noise_sigmas=0.0, gate_ratio=0.5),
@@ -132,7 +134,7 @@ def ablation() -> str:
     }
     totals = {name: [0, 0.0, 0] for name in variants}
     scenarios = builtin_scenarios()
-    for name in SCENARIOS:
+    for name in names:
         scenario = scenarios[name]
         arm = next(d.arm for d in scenario.detectors if d.kind == "adaptive")
         specs = [DetectorSpec("adaptive", cfg, arm=arm, name=v) for v, cfg in variants.items()]
@@ -143,7 +145,7 @@ def ablation() -> str:
             totals[v][1] += m.false_alarms.total_time_s
             totals[v][2] += sum(not p.detected or p.alarm_at_onset for p in m.pushes)
     rows = [
-        f"| adaptive residual over the {len(SCENARIOS)} scenarios above | false alarms | time in alarm [s] "
+        f"| adaptive residual over the {len(names)} scenarios above | false alarms | time in alarm [s] "
         "| pushes missed or masked |",
         "|---|---|---|---|",
     ]
@@ -167,16 +169,23 @@ def excitation() -> str:
     )
 
 
-def report(figures: Path | None = None) -> str:
-    """Every table of this experiment, as the README quotes it (figures into ``figures`` if given)."""
-    return "\n\n".join([scenario_table(figures), noise_comparison(), ablation(), excitation()])
+def report(figures: Path | None = None, names: list[str] = SCENARIOS) -> str:
+    """Every table of this experiment, as docs/unknown-dynamics.md quotes it (figures into ``figures`` if given)."""
+    return "\n\n".join([scenario_table(figures, names), noise_comparison(), ablation(names), excitation()])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--figures", type=Path, default=Path("runs/unknown-dynamics"), help="figure directory")
+    parser.add_argument(
+        "--scenarios", metavar="NAMES", help=f"comma list of scenarios (default all: {', '.join(SCENARIOS)})"
+    )
     args = parser.parse_args()
-    print(report(args.figures))
+    names = SCENARIOS if args.scenarios is None else args.scenarios.split(",")
+    unknown = sorted(set(names) - set(SCENARIOS))
+    if unknown:
+        parser.error(f"unknown scenario(s) {', '.join(unknown)}; choose from {', '.join(SCENARIOS)}")
+    print(report(args.figures, names))
 
 
 if __name__ == "__main__":
