@@ -276,3 +276,24 @@ def test_doc_command_runs(command: str, repo_like: Path, tmp_path: Path) -> None
     assert _snapshot(REPO / "runs") == before, "a doc command wrote into the repository's runs/"
     if command not in SHORTENED:
         assert took < AS_IS_LIMIT_S, f"`{command}` took {took:.0f} s: give it a shortened form in SHORTENED"
+
+
+LINK = re.compile(r"\]\(([^)\s]+)\)")
+
+
+def _anchors(path: Path) -> set[str]:
+    """GitHub's anchors of a Markdown file's headings."""
+    heads = re.findall(r"^#+ (.+)$", FENCE.sub("", path.read_text()), re.M)
+    return {re.sub(r"[^\w\- ]", "", h.lower()).replace(" ", "-") for h in heads}
+
+
+def test_links_between_the_docs_resolve() -> None:
+    for path in DOCS:
+        for target in LINK.findall(path.read_text()):
+            if "://" in target:
+                continue
+            file, _, anchor = target.partition("#")
+            dest = (path.parent / file).resolve() if file else path
+            assert dest.exists(), f"{path.name}: link to missing {target}"
+            if anchor:
+                assert anchor in _anchors(dest), f"{path.name}: no heading for #{anchor} in {dest.name}"
