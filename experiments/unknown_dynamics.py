@@ -7,10 +7,11 @@ Runs the built-in scenarios of model error (fixed +30 % and random +-30 %), payl
 drift and sensor noise, each with and without the paper's pushes, and all of them at once, with four
 detectors: the fixed momentum observer, the paper's law at its gains (``paper``) and at the gains
 ``experiments/paper_gains.py`` recommends (``paper-tuned``), and this project's acceleration-free
-adaptive residual (``adaptive``). It prints the README's table, the noise comparison at equal bandwidth
-and how much of X the paper's path can identify, and writes one residual figure per scenario into
-``--figures`` (default ``runs/unknown-dynamics``). ``--scenarios`` (a comma list) runs only those
-scenarios in the scenario table and the ablation (for a quick look; the tables then cover fewer rows).
+adaptive residual (``adaptive``). It prints the table docs/unknown-dynamics.md quotes, the noise
+comparison at equal bandwidth and how much of X the paper's path can identify, and writes one residual
+figure per scenario into ``--figures`` (default ``runs/unknown-dynamics``). ``--scenarios`` (a comma
+list) runs only those scenarios in the scenario table and the ablation (for a quick look; the tables
+then cover fewer rows).
 """
 
 from __future__ import annotations
