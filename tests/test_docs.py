@@ -235,45 +235,60 @@ def test_every_listed_command_is_still_in_the_docs() -> None:
     assert stale == [], f"listed in test_docs.py but in no doc any more: {stale}"
 
 
-@pytest.fixture(scope="module")
-def repo_like(tmp_path_factory) -> Path:
-    """A directory laid out like the repository root after ``make run``, writing into its own runs/."""
-    if sys.prefix == sys.base_prefix or not (Path(sys.prefix) / "bin" / "collision-testbed").exists():
-        pytest.skip("the doc commands need the tests to run in the installed .venv (make test)")
-    root = tmp_path_factory.mktemp("repo")
+RUN = sorted(set(COMMANDS) - set(NOT_RUN))
+
+
+def _make_root(root: Path) -> Path:
+    """``root`` laid out like the repository root: symlinks to its files, ``.venv`` to this environment."""
+    root.mkdir(parents=True)
     for entry in REPO.iterdir():
-        if entry.name not in {".venv", "runs", ".git"} and not entry.name.startswith("."):
+        if entry.name not in {".venv", "runs"} and not entry.name.startswith("."):
             (root / entry.name).symlink_to(entry)
     (root / ".venv").symlink_to(Path(sys.prefix))
-    _shell(".venv/bin/collision-testbed run " + SHORTENED[".venv/bin/collision-testbed run"], root)
     return root
 
 
-def _shell(command: str, cwd: Path) -> subprocess.CompletedProcess:
+def _shell(command: str, cwd: Path) -> tuple[int, str, float]:
+    """Exit code, the end of the output, and the wall time of ``command`` run in ``cwd``."""
     env = {**os.environ, "MPLBACKEND": "Agg"}
+    start = time.perf_counter()
     done = subprocess.run(shlex.split(command), cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, f"`{command}` exited {done.returncode}:\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
-    return done
+    return done.returncode, f"{done.stdout[-2000:]}\n{done.stderr[-2000:]}", time.perf_counter() - start
 
 
 def _snapshot(path: Path) -> dict[str, int]:
     return {str(p): p.stat().st_mtime_ns for p in path.rglob("*")} if path.exists() else {}
 
 
-@pytest.mark.parametrize("command", sorted(set(COMMANDS) - set(NOT_RUN)))
-def test_doc_command_runs(command: str, repo_like: Path, tmp_path: Path) -> None:
-    cwd = tmp_path / "root"
-    cwd.mkdir()
-    for entry in repo_like.iterdir():
-        if entry.name == "runs":
-            shutil.copytree(entry, cwd / "runs", symlinks=True)
-        else:
-            (cwd / entry.name).symlink_to(os.readlink(entry))
+@pytest.fixture(scope="module")
+def ran(tmp_path_factory) -> dict[str, tuple[int, str, float]]:
+    """Every doc command run, two at a time, each in its own copy of the state after ``make run``."""
+    if sys.prefix == sys.base_prefix or not (Path(sys.prefix) / "bin" / "collision-testbed").exists():
+        pytest.skip("the doc commands need the tests to run in the installed .venv (make test)")
+    from concurrent.futures import ThreadPoolExecutor
+
+    base = _make_root(tmp_path_factory.mktemp("docs") / "after-make-run")
+    first = ".venv/bin/collision-testbed run"  # what make run leaves in runs/, shortened
+    code, output, _ = _shell(f"{first} {SHORTENED[first]}", base)
+    assert code == 0, f"`{first}` failed:\n{output}"
+
+    def one(item: tuple[int, str]) -> tuple[int, str, float]:
+        k, command = item
+        cwd = _make_root(base.parent / f"command-{k}")
+        shutil.copytree(base / "runs", cwd / "runs", symlinks=True)
+        return _shell(f"{command} {SHORTENED[command]}" if command in SHORTENED else command, cwd)
+
     before = _snapshot(REPO / "runs")
-    start = time.perf_counter()
-    _shell(f"{command} {SHORTENED[command]}" if command in SHORTENED else command, cwd)
-    took = time.perf_counter() - start
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = dict(zip(RUN, pool.map(one, enumerate(RUN)), strict=True))
     assert _snapshot(REPO / "runs") == before, "a doc command wrote into the repository's runs/"
+    return results
+
+
+@pytest.mark.parametrize("command", RUN)
+def test_doc_command_runs(command: str, ran: dict[str, tuple[int, str, float]]) -> None:
+    code, output, took = ran[command]
+    assert code == 0, f"`{command}` exited {code}:\n{output}"
     if command not in SHORTENED:
         assert took < AS_IS_LIMIT_S, f"`{command}` took {took:.0f} s: give it a shortened form in SHORTENED"
 
