@@ -172,7 +172,8 @@ def test_docs_cite_the_paper_not_a_path() -> None:
 
 # ---------------------------------------------------------------- every command runs
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
-INLINE = re.compile(r"`((?:\.venv/bin/|make )[^`]*\s[^`]*)`")
+SPAN = re.compile(r"`([^`]+)`")
+INLINE_COMMAND = re.compile(r"(?:\.venv/bin/\S+|make)\s+\S")
 
 
 def doc_commands() -> dict[str, list[str]]:
@@ -188,8 +189,9 @@ def doc_commands() -> dict[str, list[str]]:
                 words = shlex.split(line, comments=True)
                 if words:
                     found.setdefault(shlex.join(words), []).append(where)
-        for span in INLINE.findall(FENCE.sub("", text)):
-            found.setdefault(shlex.join(shlex.split(span)), []).append(where)
+        for span in SPAN.findall(FENCE.sub("", text)):
+            if INLINE_COMMAND.match(span):
+                found.setdefault(shlex.join(shlex.split(span)), []).append(where)
     return found
 
 
