@@ -157,13 +157,15 @@ def test_divergence_is_told_the_same_by_both_engines(spec: DetectorSpec) -> None
         with pytest.raises(DivergenceError) as info:
             run_episode(short, [spec], engine=engine)
         messages[engine] = str(info.value)
-    # When, which parameter and its value, and the gains to change. A runaway amplifies round-off, so the
-    # value may differ in its third digit between the engines; the rest of the message may not.
-    value = r"= (-?\d[\d.e+-]*), beyond"
+    # When, which parameter and its value, and the gains to change. A runaway amplifies round-off: the value
+    # it reached differs between the engines and between machines (1.35e4 and 1.11e4 on one, within 2 % on
+    # another), so only its being beyond the limit is compared; the rest of the message may not differ.
+    value = r"= (-?\d[\d.e+-]*), beyond the divergence limit (\d[\d.e+-]*)"
     pattern = r"diverged at t = \d\.\d{3} s: X_hat\[\d+\] \(\w+\) " + value
     assert all(re.search(pattern, m) for m in messages.values()), messages
-    values = [float(re.search(value, m).group(1)) for m in messages.values()]
-    assert values[0] == pytest.approx(values[1], rel=0.02)
+    for m in messages.values():
+        reached, limit = (float(v) for v in re.search(value, m).groups())
+        assert abs(reached) > limit, m
     assert re.sub(value, "", messages["compiled"]) == re.sub(value, "", messages["reference"])
     assert ("k = 20, lambda1 = 1.5" if spec.kind == "paper" else "gamma = 30 1/s, lambda0 = 1") in messages["compiled"]
     recorded = [
