@@ -144,6 +144,18 @@ def test_reproduction_prints_round_off_as_a_bound() -> None:
     assert module["_small"](9.2e-05) == "9.2e-05"
 
 
+@pytest.mark.parametrize("terminal", [False, True], ids=["pipe", "terminal"])
+def test_paper_gains_shows_progress_only_on_a_terminal(terminal: bool, capsys, monkeypatch) -> None:
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: terminal)
+    _script("paper_gains")["main"](["--k", "20", "--lambda1", "150", "--lambda2", "110"])
+    out, err = capsys.readouterr()
+    assert "2 settings: 0 diverged, 0 missed a push" in out
+    if terminal:  # one line, rewritten in place, ended once
+        assert err.count("\n") == 1 and err.endswith("\n") and err.count("\r") > 1 and "100%" in err
+    else:
+        assert err == ""
+
+
 def test_unknown_dynamics_tables_are_the_scripts_output() -> None:
     printed = _script("unknown_dynamics")["report"]().splitlines()
     assert _compare_text(_marked(REPO / "docs" / "unknown-dynamics.md", "unknown-dynamics"), printed) == []
