@@ -28,7 +28,7 @@ from detector.scenario import (
     Scenario,
     builtin_scenarios,
     load_scenario,
-    read_toml,
+    read_thresholds_file,
     with_model_error,
 )
 from detector.thresholds import THRESHOLD_FLOOR, calibrate_thresholds
@@ -131,17 +131,10 @@ def _per_detector(text: str, names: list[str], flag: str) -> tuple[dict[str, flo
 def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, float, float]]:
     path = Path(text)
     if path.suffix == ".toml" or path.is_file():
-        data = read_toml(path, "thresholds")
-        table = data.get("thresholds")
-        if not isinstance(table, dict) or set(data) - {"thresholds"}:
-            raise ConfigError(f"{text}: expected a single [thresholds] table (as `calibrate` writes)")
-        out = {}
-        for name, value in table.items():
-            if name not in names:
-                raise ConfigError(f"{text}: key 'thresholds.{name}': no such detector in this run")
-            if not isinstance(value, list) or len(value) != 3 or not all(isinstance(v, int | float) for v in value):
-                raise ConfigError(f"{text}: key 'thresholds.{name}': must be a list of 3 numbers, got {value!r}")
-            out[name] = tuple(float(v) for v in value)
+        out = read_thresholds_file(path)
+        unknown = sorted(set(out) - set(names))
+        if unknown:
+            raise ConfigError(f"{text}: key 'thresholds.{unknown[0]}': no such detector in this run")
         return out
     try:
         values = [float(v) for v in text.split(",")]

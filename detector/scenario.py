@@ -14,7 +14,8 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
                                     # mass and inertias of each link x 1.3); or a table: per-link
                                     # {mass = [..], com = [..], inertia = [..]} or {random = 0.3, seed = 1}
     log_every = 1                   # keep every N-th physics step in the logs (long runs)
-    thresholds = 2.0                # default thresholds of every detector [N m], one number or three
+    thresholds = 2.0                # default thresholds of every detector [N m], one number or three,
+                                    # or "FILE.toml" as `calibrate` writes (relative to this file)
 
     [arm]                           # the simulated arm: any ArmParams field (see detector/arm.py)
     viscous_friction = [2.0, 2.0, 2.0]
@@ -89,6 +90,7 @@ __all__ = [
     "with_model_error",
     "default_detectors",
     "read_toml",
+    "read_thresholds_file",
 ]
 
 SCENARIO_DIR = scenario_dir()
@@ -204,8 +206,8 @@ def _plain(obj: Any) -> Any:
 class _Reader:
     """Typed access to one TOML table, recording which keys were used."""
 
-    def __init__(self, table: Mapping[str, Any], where: str, source: str) -> None:
-        self.table, self.where, self.source = dict(table), where, source
+    def __init__(self, table: Mapping[str, Any], where: str, source: str, base_dir: Path | None = None) -> None:
+        self.table, self.where, self.source, self.base_dir = dict(table), where, source, base_dir
         self.used: set[str] = set()
 
     def _key(self, key: str) -> str:
@@ -258,13 +260,28 @@ class _Reader:
                 raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
         return tuple(float(v) for v in value)
 
+    def thresholds(self, key: str) -> tuple[float, ...] | dict[str, tuple[float, float, float]] | None:
+        """One number, three, or the path of a thresholds file (as ``calibrate`` writes; relative to the
+        scenario file's directory): its thresholds by detector name."""
+        value = self.table.get(key)
+        if not isinstance(value, str):
+            return self.numbers(key, 3, allow_scalar=True)
+        self.raw(key)
+        path = Path(value).expanduser()
+        if not path.is_absolute() and self.base_dir is not None:
+            path = self.base_dir / path
+        try:
+            return read_thresholds_file(path)
+        except ConfigError as exc:
+            raise self.error(key, str(exc)) from exc
+
     def table_(self, key: str) -> _Reader | None:
         if key not in self.table:
             return None
         value = self.raw(key)
         if not isinstance(value, dict):
             raise self.error(key, f"must be a table, got {value!r}")
-        return _Reader(value, self._key(key), self.source)
+        return _Reader(value, self._key(key), self.source, self.base_dir)
 
     def finish(self) -> None:
         unknown = sorted(set(self.table) - self.used)
@@ -317,13 +334,20 @@ def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[st
         raise _attribute(reader, exc) from exc
 
 
-def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str | None = None) -> Scenario:
-    """A :class:`Scenario` from parsed TOML ``data``; ``source`` names the file in errors."""
-    top = _Reader(data, "", source)
+def parse_scenario(
+    data: Mapping[str, Any], source: str = "<config>", name: str | None = None, base_dir: str | Path | None = None
+) -> Scenario:
+    """A :class:`Scenario` from parsed TOML ``data``; ``source`` names the file in errors, and relative
+    paths in it (a thresholds file) resolve against ``base_dir`` (the file's directory; default: the
+    working directory)."""
+    top = _Reader(data, "", source, None if base_dir is None else Path(base_dir))
     name = top.string("name", name or DEFAULT_SCENARIO)
     description = top.string("description", "")
     default_error = _model_error(top)
-    default_thresholds = top.numbers("thresholds", 3, allow_scalar=True) or PAPER_THRESHOLDS
+    given = top.thresholds("thresholds")
+    # A thresholds file gives each detector named in it its own; the others keep the paper's.
+    by_name = given if isinstance(given, dict) else {}
+    default_thresholds = (None if isinstance(given, dict) else given) or PAPER_THRESHOLDS
     _guard(top, "thresholds", lambda: validate_thresholds("thresholds", default_thresholds))
 
     arm_reader = top.table_("arm")
@@ -411,7 +435,10 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
     specs = []
     if detectors_reader is None:
         nominal = _guard(top, "model_error", lambda: with_model_error(arm, default_error))
-        specs = [replace(s, thresholds=default_thresholds) for s in default_detectors(nominal)]
+        specs = [replace(s, thresholds=by_name.get(s.name, default_thresholds)) for s in default_detectors(nominal)]
+        unknown = sorted(set(by_name) - {s.name for s in specs})
+        if unknown:
+            raise top.error("thresholds", f"the thresholds file names detector {unknown[0]!r}, not in this scenario")
     else:
         if not detectors_reader.table:
             raise top.error("detectors", "is an empty table: name at least one detector, or leave it out for all three")
@@ -423,7 +450,12 @@ def parse_scenario(data: Mapping[str, Any], source: str = "<config>", name: str 
                 raise r.error("kind", f"unknown detector {kind!r}; choose from {', '.join(DETECTOR_KINDS)}")
             config = _dataclass_from(r, DETECTOR_KINDS[kind][1], skip=("kind",))
             error = _model_error(r, default_error)
-            thresholds = r.numbers("thresholds", 3, allow_scalar=True) or default_thresholds
+            own = r.thresholds("thresholds")
+            if isinstance(own, dict):
+                if det_name not in own:
+                    raise r.error("thresholds", f"the thresholds file has no line for detector {det_name!r}")
+                own = own[det_name]
+            thresholds = own or by_name.get(det_name, default_thresholds)
             on_divergence = r.string("on_divergence", "stop")
             nominal = _guard(r, "model_error", lambda e=error: with_model_error(arm, e))
             specs.append(
@@ -497,7 +529,21 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file."""
     path = Path(path)
-    return parse_scenario(read_toml(path, "scenario"), source=str(path), name=path.stem)
+    return parse_scenario(read_toml(path, "scenario"), source=str(path), name=path.stem, base_dir=path.parent)
+
+
+def read_thresholds_file(path: str | Path) -> dict[str, tuple[float, float, float]]:
+    """The ``[thresholds]`` table of a file that ``calibrate`` writes: per detector name, three numbers [N m]."""
+    data = read_toml(path, "thresholds")
+    table = data.get("thresholds")
+    if not isinstance(table, dict) or set(data) - {"thresholds"}:
+        raise ConfigError(f"{path}: expected a single [thresholds] table (as `calibrate` writes)")
+    out = {}
+    for name, value in table.items():
+        if not isinstance(value, list) or len(value) != 3 or not all(isinstance(v, int | float) for v in value):
+            raise ConfigError(f"{path}: key 'thresholds.{name}': must be a list of 3 numbers, got {value!r}")
+        out[name] = tuple(float(v) for v in value)
+    return out  # type: ignore[return-value]
 
 
 def builtin_scenarios() -> dict[str, Scenario]:

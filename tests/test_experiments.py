@@ -13,6 +13,7 @@ import rerun as rr
 
 from detector.cli import main
 from detector.episode import run_episode
+from detector.exceptions import ConfigError
 from detector.recording import recording_entities
 from detector.scenario import SCENARIO_DIR, Scenario, builtin_scenarios, load_scenario
 from detector.summary import validate_summary
@@ -220,6 +221,29 @@ def test_calibration_survives_the_run_it_suggests_and_has_a_floor(tmp_path: Path
     summary = json.loads((Path("runs") / "paper-collision" / "summary.json").read_text())
     assert summary["detectors"]["paper"]["false_alarms"]["count"] == 0
     np.testing.assert_allclose(summary["detectors"]["momentum"]["thresholds"], written["momentum"], rtol=1e-5)
+
+
+def test_a_scenario_names_its_thresholds_file_relative_to_itself(tmp_path: Path, monkeypatch) -> None:
+    (tmp_path / "cal").mkdir()
+    (tmp_path / "cal" / "thr.toml").write_text('[thresholds]\n"paper" = [0.5, 0.6, 0.7]\nmomentum = [1, 2, 3]\n')
+    (tmp_path / "cal" / "top.toml").write_text('thresholds = "thr.toml"\nduration_s = 1.0\npushes = []\n')
+    (tmp_path / "cal" / "own.toml").write_text(
+        'duration_s = 1.0\npushes = []\n[detectors.paper]\nthresholds = "thr.toml"\n[detectors.adaptive]\n'
+    )
+    monkeypatch.chdir(tmp_path)  # not the scenario's directory: the path is the file's, not the cwd's
+    top = {d.name: d.thresholds for d in load_scenario("cal/top.toml").detectors}
+    assert top["paper"] == (0.5, 0.6, 0.7) and top["momentum"] == (1.0, 2.0, 3.0)
+    assert top["adaptive"] == (2.0, 2.0, 2.0)  # not in the file: the paper's
+    own = {d.name: d.thresholds for d in load_scenario("cal/own.toml").detectors}
+    assert own == {"paper": (0.5, 0.6, 0.7), "adaptive": (2.0, 2.0, 2.0)}
+    (tmp_path / "cal" / "missing.toml").write_text('duration_s = 1.0\npushes = []\nthresholds = "nowhere.toml"\n')
+    with pytest.raises(ConfigError, match=r"cal/missing.toml: key 'thresholds': cannot read thresholds file .*nowhere"):
+        load_scenario("cal/missing.toml")
+    (tmp_path / "cal" / "other.toml").write_text(
+        'duration_s = 1.0\npushes = []\n[detectors.adaptive]\nthresholds = "thr.toml"\n'
+    )
+    with pytest.raises(ConfigError, match=r"key 'detectors.adaptive.thresholds': the thresholds file has no line"):
+        load_scenario("cal/other.toml")
 
 
 def test_calibrated_thresholds_of_any_detector_name_read_back(tmp_path: Path) -> None:

@@ -1,5 +1,6 @@
-"""The wheel works from anywhere: built from the repository, installed into a fresh virtual environment and
-run from a directory outside the repository, every subcommand finds its models and scenarios.
+"""What a user installs: the lock agrees with the declared bounds, and the wheel works from anywhere:
+built from the repository, installed into a fresh virtual environment and run from a directory outside
+the repository, every subcommand finds its models and scenarios.
 
 Nothing is downloaded: the wheel is built without build isolation (setuptools comes with the test extra)
 and the fresh environment borrows this environment's already-installed dependencies through a ``.pth``
@@ -20,6 +21,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
 
 from detector.resources import scenario_dir
 
@@ -167,3 +170,31 @@ def test_installed_wheel_runs_every_subcommand_from_outside(installed: Path, tmp
     checked = _run([cli, "check", "--states", "5"], work)
     assert checked.returncode == 0, checked.stderr
     assert "pinocchio" in checked.stdout.lower()
+
+
+def _locked() -> dict[str, str]:
+    pins = {}
+    for line in (ROOT / "constraints.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, version = line.split("==")
+            pins[canonicalize_name(name)] = version.strip()
+    return pins
+
+
+def test_the_lock_pins_every_dependency_inside_its_declared_range() -> None:
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = [*project["dependencies"], *project["optional-dependencies"]["dev"]]
+    pins = _locked()
+    for text in declared:
+        requirement = Requirement(text)
+        name = canonicalize_name(requirement.name)
+        assert name in pins, f"constraints.txt does not pin {name}"
+        assert requirement.specifier.contains(pins[name]), f"the lock's {name}=={pins[name]} is outside {text!r}"
+        if name in CAPPED:
+            assert requirement.specifier.filter(["1000"]) == [], f"{text!r} has no upper bound"
+
+
+# Below the next major version (the rerun-sdk's recording format changes with its minor versions, so its
+# range is the tested minors). pyarrow (a new major every few months, Parquet reading stable), dask and
+# the tools are not capped.
+CAPPED = {"mujoco", "pin", "numpy", "numba", "rerun-sdk", "matplotlib"}
