@@ -1,15 +1,19 @@
 """Run a scenario into an output directory: summary, recording, time series and figures, all or nothing.
 
-Everything is written into a temporary directory beside the target and renamed into place at the end,
-so that a failed or interrupted run leaves no partial output (and an earlier run's directory is replaced
-only by a complete new one).
+Everything is written into a temporary directory ``.NAME.tmp-PID`` beside the target and renamed into
+place at the end, so that a failed or interrupted run leaves no partial output (and an earlier run's
+directory is replaced only by a complete new one). The target must be new, empty or an earlier run of
+this program (its marker, :mod:`detector._outdir`), is locked against a second writer for the whole run,
+and is checked before anything is simulated.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from detector._outdir import claim, write_marker
 from detector.episode import EpisodeResult, run_episode
 from detector.exceptions import TestbedError
 from detector.scenario import Scenario
@@ -53,24 +58,52 @@ def save_timeseries(result: EpisodeResult, path: Path) -> None:
 
 
 def _prepare(out_dir: Path) -> Path:
-    parent = out_dir.resolve().parent
+    """A fresh temporary directory ``.NAME.tmp-PID`` beside ``out_dir`` (absolute), with the run marker."""
+    tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
     try:
-        parent.mkdir(parents=True, exist_ok=True)
-        tmp = parent / f".{out_dir.name}.tmp-{os.getpid()}"
         if tmp.exists():
             shutil.rmtree(tmp)
         tmp.mkdir()
+        write_marker(tmp, "run")
     except OSError as exc:
         raise TestbedError(f"cannot write the output directory {str(out_dir)!r}: {exc.strerror}") from exc
     return tmp
 
 
+class _SwapFailedError(Exception):
+    """The finished run could not be put in place; ``kept`` is where its results are now."""
+
+    def __init__(self, kept: Path, reason: str) -> None:
+        super().__init__(reason)
+        self.kept = kept
+
+
 def _commit(tmp: Path, out_dir: Path) -> None:
+    """Put ``tmp`` in place of ``out_dir`` (absolute): rename the old one away, the new one in, drop the old.
+
+    If a rename fails, the old output stays (or is put back) and the new results are moved to
+    ``NAME.new-TIME`` beside it (or stay in ``tmp``): :class:`_SwapFailedError` says where.
+    """
     old = None
-    if out_dir.exists():
-        old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-        os.replace(out_dir, old)
-    os.replace(tmp, out_dir)
+    try:
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+            os.replace(out_dir, old)
+        os.replace(tmp, out_dir)
+    except OSError as exc:
+        if old is not None and not out_dir.exists():
+            with contextlib.suppress(OSError):
+                os.replace(old, out_dir)
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        kept = out_dir.with_name(f"{out_dir.name}.new-{stamp}-{os.getpid()}")
+        try:
+            os.replace(tmp, kept)
+        except OSError:
+            kept = tmp
+        moved = old is not None and old.exists()
+        before = f"the earlier output is in {str(old)!r}" if moved else "it is unchanged"
+        reason = f"{exc.strerror or exc}: {before}, and this run's results are in {str(kept)!r}"
+        raise _SwapFailedError(kept, reason) from exc
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
 
@@ -91,22 +124,29 @@ def run_scenario(
     streams to a viewer instead) and ``figures/*.png`` (unless ``figures`` is off).
     """
     out_dir = Path(out_dir)
-    tmp = _prepare(out_dir)
-    try:
-        result = run_episode(scenario.episode, scenario.detectors, progress=progress, engine=engine)
-        summary = summarize(scenario, result, result.engine)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        save_timeseries(result, tmp / "timeseries.npz")
-        if record or spawn:
-            from detector.recording import write_recording
+    # Checked before anything runs: out_dir must be new, empty or an earlier run; one writer at a time.
+    with claim(out_dir, "run") as target:
+        tmp = _prepare(target)
+        keep_tmp = False
+        try:
+            result = run_episode(scenario.episode, scenario.detectors, progress=progress, engine=engine)
+            summary = summarize(scenario, result, result.engine)
+            (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+            save_timeseries(result, tmp / "timeseries.npz")
+            if record or spawn:
+                from detector.recording import write_recording
 
-            write_recording(result, tmp / "recording.rrd", scenario.name, spawn=spawn)
-        if figures:
-            from detector.figures import write_figures
+                write_recording(result, tmp / "recording.rrd", scenario.name, spawn=spawn)
+            if figures:
+                from detector.figures import write_figures
 
-            write_figures(result, tmp / "figures", scenario.name)
-        _commit(tmp, out_dir)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+                write_figures(result, tmp / "figures", scenario.name)
+            try:
+                _commit(tmp, target)
+            except _SwapFailedError as exc:
+                keep_tmp = exc.kept == tmp
+                raise TestbedError(f"cannot replace the output directory {str(out_dir)!r}: {exc}") from exc
+        finally:
+            if tmp.exists() and not keep_tmp:
+                shutil.rmtree(tmp, ignore_errors=True)
     return RunOutput(out_dir=out_dir, summary=summary, result=result)

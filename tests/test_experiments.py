@@ -48,7 +48,8 @@ def short_run(tmp_path_factory):
 
 
 def test_run_writes_every_file(short_run: Path) -> None:
-    assert sorted(p.name for p in short_run.iterdir()) == ["figures", "recording.rrd", "summary.json", "timeseries.npz"]
+    names = sorted(p.name for p in short_run.iterdir())
+    assert names == [".collision-testbed.json", "figures", "recording.rrd", "summary.json", "timeseries.npz"]
     assert not list(short_run.parent.glob(".*tmp*")), "temporary files left behind"
 
 
@@ -313,7 +314,7 @@ def test_a_run_failing_halfway_through_writing_keeps_the_previous_output(tmp_pat
     # Summary, time series and recording are written by now; the figures fail.
     _fails(["run", "--duration", "2", "--out", str(out)], capsys, "the disk is full")
     assert (out / "summary.json").read_text() == before
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [".collision-testbed.json", "summary.json", "timeseries.npz"]
     assert not list(tmp_path.glob(".o.*"))
 
 

@@ -1,0 +1,307 @@
+"""Output directories that only ever replace their own kind, one writer at a time, nothing left behind.
+
+- A run or sweep directory carries a marker, ``.collision-testbed.json`` (program, kind ``run`` or
+  ``sweep``, version, creation time, host and process); ``--out`` may name a path that does not exist, an
+  empty directory or a directory with this program's marker of the same kind, and nothing else: a file, a
+  folder of other files, the current directory (or one above it), the home directory or ``/`` are refused
+  before any work, and left untouched.
+- One writer at a time: an advisory lock (``flock``) on ``.NAME.lock`` beside the output ``NAME`` (beside
+  it, not inside, because a run's directory is swapped whole). The lock file holds the writer's PID, so a
+  second writer can say who holds it; the writer removes it when it ends.
+- Temporary entries of processes that no longer exist (``.NAME.tmp-PID`` and ``.NAME.old-PID``, left by a
+  process killed with SIGKILL) are removed by the next writer into the same parent: only directories of
+  this program (with its marker, or empty) whose PID is dead, never anything else.
+"""
+
+from __future__ import annotations
+
+import datetime
+import errno
+import fcntl
+import json
+import os
+import re
+import shutil
+import socket
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from pathlib import Path
+from typing import Any
+
+from detector._atomic import replaced
+from detector.exceptions import TestbedError
+
+__all__ = [
+    "MARKER",
+    "OutputDirError",
+    "check_output",
+    "claim",
+    "output_lock",
+    "read_marker",
+    "remove_stale",
+    "remove_stale_files",
+    "write_marker",
+]
+
+MARKER = ".collision-testbed.json"
+"""The file that makes a directory an output of this program."""
+
+PROGRAM = "collision-testbed"
+
+_TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<what>tmp|old)-(?P<pid>[0-9]+)$")
+_TEMP_FILE = re.compile(r"^\..+\.tmp-(?P<pid>[0-9]+)$")
+
+
+class OutputDirError(TestbedError):
+    """``--out`` names something this program must not replace, or another process is writing it."""
+
+
+def _version() -> str:
+    try:
+        from importlib import metadata
+
+        return metadata.version(PROGRAM)
+    except Exception:  # not installed (a source checkout on sys.path)
+        return "unknown"
+
+
+def marker(kind: str) -> dict[str, Any]:
+    """The marker document of an output directory of ``kind`` (``"run"`` or ``"sweep"``)."""
+    return {
+        "program": PROGRAM,
+        "kind": kind,
+        "version": _version(),
+        "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+    }
+
+
+def write_marker(directory: Path, kind: str) -> None:
+    with replaced(directory / MARKER) as tmp:
+        tmp.write_text(json.dumps(marker(kind), indent=2) + "\n")
+
+
+def read_marker(directory: Path) -> dict[str, Any] | None:
+    """The marker of ``directory``, or None if it has none (or an unreadable one)."""
+    try:
+        data = json.loads((directory / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or data.get("program") != PROGRAM:
+        return None
+    return data
+
+
+def _normalized(out_dir: str | Path) -> Path:
+    """The absolute path (``..`` resolved by name, the last component not followed), or an error."""
+    text = str(out_dir)
+    if not text.strip():
+        raise OutputDirError("the output directory is an empty path: give a directory, e.g. --out runs/NAME")
+    path = Path(os.path.abspath(text))
+    if path.parent == path or not path.name:
+        raise OutputDirError(f"output directory {text!r} is the root directory: choose another --out, e.g. runs/NAME")
+    # The parent's symbolic links are fine (runs -> /scratch/runs); resolving them keeps the swap on one file system.
+    path = path.parent.resolve() / path.name
+    cwd = Path.cwd().resolve()
+    if path == cwd or path in cwd.parents:
+        what = "the current directory" if path == cwd else "a directory above the current one"
+        raise OutputDirError(
+            f"output directory {text!r} is {what}: it is left untouched; choose a new directory, e.g. --out runs/NAME"
+        )
+    home = Path.home().resolve()
+    if path == home or path in home.parents:
+        raise OutputDirError(
+            f"output directory {text!r} is the home directory (or above it): it is left untouched; "
+            "choose a new directory, e.g. --out runs/NAME"
+        )
+    return path
+
+
+def check_output(out_dir: str | Path, kind: str) -> Path:
+    """Refuse ``out_dir`` unless a ``kind`` output may go there; returns its absolute path.
+
+    Allowed: a path that does not exist, an empty directory, or a directory with this program's marker of
+    the same kind. Everything else is an :class:`OutputDirError` saying why, and is left untouched.
+    """
+    path = _normalized(out_dir)
+    text = str(out_dir)
+    advice = "it is left untouched; choose another --out (a new or empty directory)"
+    if path.is_symlink():
+        raise OutputDirError(f"output directory {text!r} is a symbolic link: {advice}")
+    if not path.exists():
+        return path
+    if not path.is_dir():
+        raise OutputDirError(f"output directory {text!r} is an existing file, not a directory: {advice}")
+    try:
+        entries = sorted(os.listdir(path))
+    except OSError as exc:
+        raise OutputDirError(f"cannot read the output directory {text!r}: {exc.strerror}") from exc
+    if not entries:
+        return path
+    found = read_marker(path)
+    if found is None:
+        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        raise OutputDirError(
+            f"output directory {text!r} holds other files ({shown}) and is not an output of {PROGRAM} "
+            f"(no {MARKER}): {advice}"
+        )
+    if found.get("kind") != kind:
+        raise OutputDirError(
+            f"output directory {text!r} holds a {found.get('kind')} of {PROGRAM}, not a {kind}: {advice}"
+        )
+    return path
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    except OverflowError:
+        return False
+    return True
+
+
+# ---------------------------------------------------------------- one writer at a time
+_held: dict[str, list[int]] = {}  # lock path -> [fd, depth]: a process may claim its own output again
+
+
+def _lock_path(path: Path) -> Path:
+    return path.parent / f".{path.name}.lock"
+
+
+def _holder(fd: int) -> str:
+    try:
+        text = os.pread(fd, 64, 0).decode(errors="replace").strip()
+    except OSError:
+        text = ""
+    return f"PID {text}" if text.isdigit() else "a process that has not written its PID yet"
+
+
+@contextmanager
+def output_lock(out_dir: str | Path) -> Iterator[Path]:
+    """Hold the lock of the output ``out_dir`` (absolute) for the block; a second writer is an error at once.
+
+    The lock file ``.NAME.lock`` beside the output holds the holder's PID and is removed when the block
+    ends (a SIGKILLed holder leaves it behind; the kernel has released its lock, so the next writer takes it).
+    """
+    path = Path(out_dir)
+    lock = _lock_path(path)
+    key = str(lock)
+    if key in _held:
+        _held[key][1] += 1
+        try:
+            yield path
+        finally:
+            _held[key][1] -= 1
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = _holder(fd)
+                os.close(fd)
+                raise OutputDirError(
+                    f"output directory {str(path)!r} is being written by another {PROGRAM} ({holder}, lock "
+                    f"{lock.name}): wait for it to end, or choose another --out"
+                ) from None
+            # The file may have been removed by its last holder between our open and our lock: then retry.
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(lock))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    except OSError as exc:
+        if exc.errno in (errno.ENOLCK, errno.EOPNOTSUPP):
+            raise OutputDirError(f"cannot lock the output directory {str(path)!r}: {exc.strerror}") from exc
+        raise OutputDirError(f"cannot write the output directory {str(path)!r}: {exc.strerror}") from exc
+    _held[key] = [fd, 1]
+    try:
+        yield path
+    finally:
+        del _held[key]
+        with suppress(OSError):
+            lock.unlink()
+        os.close(fd)
+
+
+@contextmanager
+def claim(out_dir: str | Path, kind: str) -> Iterator[Path]:
+    """Check ``out_dir`` (:func:`check_output`), lock it (:func:`output_lock`), check it again under the
+    lock and remove what dead processes left beside it; yields its absolute path."""
+    path = check_output(out_dir, kind)
+    with output_lock(path):
+        check_output(out_dir, kind)
+        remove_stale(path.parent)
+        yield path
+
+
+# ---------------------------------------------------------------- what killed processes leave behind
+def _ours(entry: Path) -> bool:
+    """A directory of this program made on this host (by its marker), or an empty one."""
+    try:
+        if not entry.is_dir() or entry.is_symlink():
+            return False
+        if not any(entry.iterdir()):
+            return True
+    except OSError:
+        return False
+    found = read_marker(entry)
+    return found is not None and found.get("host", socket.gethostname()) == socket.gethostname()
+
+
+def remove_stale(parent: Path) -> list[Path]:
+    """Remove ``.NAME.tmp-PID`` / ``.NAME.old-PID`` directories of this program whose process is dead, and
+    their stale lock files; a dead process's ``.NAME.old-PID`` whose ``NAME`` is missing is put back instead.
+    Returns what was removed or restored."""
+    done = []
+    try:
+        entries = list(parent.iterdir())
+    except OSError:
+        return done
+    for entry in entries:
+        m = _TEMP.match(entry.name)
+        if m is None or _pid_alive(int(m["pid"])) or not _ours(entry):
+            continue
+        target = parent / m["name"]
+        try:
+            if m["what"] == "old" and not target.exists() and not target.is_symlink():
+                os.replace(entry, target)  # killed between the two renames of a swap: the old output is back
+            else:
+                shutil.rmtree(entry)
+        except OSError:
+            continue
+        done.append(entry)
+    return done
+
+
+def remove_stale_files(directory: Path) -> list[Path]:
+    """Remove the half-written ``.NAME.tmp-PID`` files (of :func:`detector._atomic.replaced`) of dead
+    processes in ``directory``, an output directory of this program."""
+    done = []
+    try:
+        entries = list(directory.iterdir())
+    except OSError:
+        return done
+    for entry in entries:
+        m = _TEMP_FILE.match(entry.name)
+        if m is None or _pid_alive(int(m["pid"])) or not entry.is_file() or entry.is_symlink():
+            continue
+        try:
+            entry.unlink()
+        except OSError:
+            continue
+        done.append(entry)
+    return done
