@@ -6,6 +6,7 @@ controller and the detectors use (:mod:`detector.dynamics`, :mod:`detector.base_
 :mod:`detector.spatial`); and the independent references it is tested against (:mod:`detector.reference`).
 """
 
+from detector._mujoco_log import no_log_file
 from detector.arm import N_JOINTS, ArmParams, LinkInertia, link_inertias
 from detector.base_parameters import STANDARD_NAMES, BaseParameters, find_base_parameters
 from detector.dynamics import N_STANDARD, AnalyticModel
@@ -20,6 +21,8 @@ from detector.exceptions import (
 )
 from detector.mjcf import MODEL_PATH, to_mjcf
 from detector.simulator import ee_force_to_xfrc, load_model
+
+no_log_file()  # MuJoCo's MUJOCO_LOG.TXT would land in the user's working directory
 
 __all__ = [
     "MODEL_PATH",
