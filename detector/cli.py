@@ -6,7 +6,9 @@ import argparse
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import tomllib
 from collections.abc import Sequence
@@ -328,6 +330,21 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     n_points = len(sw.sweep_points(config))
     print(f"sweep of {n_points} points on {config.scenario} into {out}/", file=sys.stderr)
     _compile_notice("auto")
+    written: dict = {}
+
+    def report(facts: dict) -> None:  # while the sweep still holds its directory
+        table = sw.load_results(out, config)
+        import pyarrow.parquet as pq
+
+        with replaced(out / "results.parquet") as tmp:
+            pq.write_table(table, tmp)
+        summary = summarize_sweep(table, facts)
+        summary["config"] = config.to_dict()
+        with replaced(out / "summary.json") as tmp:
+            tmp.write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        write_sweep_figures(table, summary, out / "figures")
+        written.update(table=table, summary=summary)
+
     facts = sw.run_sweep(
         config,
         out,
@@ -336,17 +353,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         resume=args.resume,
         record=args.record,
         progress=SweepProgress(),
+        finish=report,
     )
-    table = sw.load_results(out)
-    import pyarrow.parquet as pq
-
-    with replaced(out / "results.parquet") as tmp:
-        pq.write_table(table, tmp)
-    summary = summarize_sweep(table, facts)
-    summary["config"] = config.to_dict()
-    with replaced(out / "summary.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=2, default=str) + "\n")
-    write_sweep_figures(table, summary, out / "figures")
+    table, summary = written["table"], written["summary"]
     print(sweep_table(summary))
     print(f"wrote {out}/ (points/, results.parquet, summary.json, figures/)")
     if facts["failed"]:
@@ -572,18 +581,48 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised like Ctrl-C so that the same cleanup runs."""
+
+
+def _terminate(signum: int, frame: object) -> None:
+    # Once: a second signal during the cleanup would cut it short (SIGKILL still ends the process).
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_IGN)
+    raise _Terminated(signum)
+
+
+def _handle_termination() -> dict[int, object]:
+    """Handle SIGTERM (what ``timeout`` and job schedulers send) and SIGHUP like Ctrl-C; the previous handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        previous[sig] = signal.signal(sig, _terminate)
+    return previous
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``collision-testbed``; returns the exit code."""
     args = _parser().parse_args(argv)
     np.set_printoptions(precision=4, suppress=True)
+    previous = _handle_termination()
     try:
         return int(args.func(args))
     except TestbedError as exc:
         print(f"collision-testbed: error: {exc}", file=sys.stderr)
         return 2
+    except _Terminated as exc:
+        signum = int(exc.args[0])
+        print(f"collision-testbed: terminated ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + signum
     except KeyboardInterrupt:
         print("collision-testbed: interrupted", file=sys.stderr)
         return 130
+    finally:
+        for sig, handler in previous.items():
+            if handler is not None:
+                signal.signal(sig, handler)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":  # pragma: no cover

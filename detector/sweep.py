@@ -11,17 +11,26 @@ side by side. Points run in parallel on local processes (one episode per task, n
 Dask distributed cluster (``scheduler="tcp://..."``): this module does no scheduling of its own.
 
 Results: one Parquet file per finished point under ``OUT/points/`` (written to a temporary name and
-renamed, so an interrupted sweep loses nothing and never leaves a half-written point); ``resume`` skips
-the points already there. At the end ``OUT/results.parquet`` holds one row per point and detector,
-sorted, with the point's parameters, the push metrics, false alarms, wall time and seed; a failed point
-is a row with its error (the sweep goes on).
+renamed, so an interrupted sweep loses nothing and never leaves a half-written point); each records its
+point and a hash of the grid (Parquet metadata), and ``resume`` skips the points already there that are
+this grid's (any other file there is reported and left out, a truncated one is run again). ``OUT`` must be
+new, empty or a sweep of this program (its marker, :mod:`detector._outdir`) and is locked for the whole
+sweep; a sweep of another grid there is refused, and so is the same grid without ``resume``. At the end
+``OUT/results.parquet`` holds one row per point and detector, sorted, with the point's parameters, the
+push metrics, false alarms, wall time and seed; a failed point is a row with its error (the sweep goes on).
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import itertools
 import json
 import math
+import os
+import re
+import sys
+import threading
 import time
 import zlib
 from collections.abc import Callable, Sequence
@@ -33,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from detector._atomic import replaced
+from detector._outdir import check_output, claim, remove_stale_files, write_marker
 from detector.exceptions import ConfigError, TestbedError
 from detector.pushes import PAPER_PUSHES, Push
 from detector.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, with_model_error
@@ -48,6 +58,8 @@ __all__ = [
     "run_point",
     "run_sweep",
     "load_results",
+    "scan_points",
+    "grid_hash",
 ]
 
 
@@ -344,12 +356,30 @@ def run_point(scenario: Scenario, config: SweepConfig, point: SweepPoint, record
     return rows
 
 
-def _write_point(points_dir: Path, index: int, rows: list[dict]) -> None:
+_POINT_FILE = re.compile(r"point-([0-9]{6})\.parquet")
+_META_KEY = b"collision_testbed"
+
+
+def grid_hash(config: SweepConfig) -> str:
+    """A hash of the whole grid (every field of :meth:`SweepConfig.to_dict`): what a point file belongs to."""
+    text = json.dumps(config.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
+def _point_record(point: SweepPoint) -> dict[str, Any]:
+    """The point's parameter values as plain JSON (what its file records)."""
+    record = {name: getattr(point, name) for name in _COMMON}
+    record.update(direction=list(point.direction), seed=point.seed)
+    return json.loads(json.dumps(record))
+
+
+def _write_point(points_dir: Path, point: SweepPoint, rows: list[dict], grid: str) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.Table.from_pylist(rows, schema=_schema())
-    with replaced(points_dir / f"point-{index:06d}.parquet") as tmp:
+    meta = json.dumps({"grid": grid, "index": point.index, "point": _point_record(point)})
+    table = pa.Table.from_pylist(rows, schema=_schema().with_metadata({_META_KEY: meta.encode()}))
+    with replaced(points_dir / f"point-{point.index:06d}.parquet") as tmp:
         pq.write_table(table, tmp)
 
 
@@ -389,42 +419,189 @@ def _schema():
     return pa.schema(fields)
 
 
-def done_points(out_dir: Path) -> set[int]:
-    """Indices of the points already written (for ``resume``)."""
-    points_dir = out_dir / "points"
-    if not points_dir.is_dir():
-        return set()
-    return {int(p.stem.split("-")[1]) for p in points_dir.glob("point-*.parquet")}
+def _warn_stderr(message: str) -> None:
+    print(f"collision-testbed: warning: {message}", file=sys.stderr)
 
 
-def load_results(out_dir: str | Path):
-    """All finished points' rows, sorted by point index and detector."""
+def _point_files(points_dir: Path) -> list[Path]:
+    """Every entry of ``points/`` but the hidden ones (temporary files being written)."""
+    try:
+        return sorted(p for p in points_dir.iterdir() if not p.name.startswith("."))
+    except OSError:
+        return []
+
+
+def scan_points(out_dir: str | Path, config: SweepConfig, warn: Callable[[str], None] | None = None) -> dict[int, Path]:
+    """The point files of ``out_dir`` that belong to ``config``'s grid, by point index.
+
+    A file counts if its name is ``point-NNNNNN.parquet`` and it records this grid's hash, the index of
+    its name and that point's parameter values. Every other file is left out, with one ``warn`` line each
+    (a truncated or unreadable one, or a foreign one under the name of one of this grid's points, is run
+    again by a resumed sweep and so overwritten).
+    """
+    import pyarrow.parquet as pq
+
+    say = warn or (lambda message: None)
+    points_dir = Path(out_dir) / "points"
+    grid = grid_hash(config)
+    by_index = {p.index: p for p in sweep_points(config)}
+    good: dict[int, Path] = {}
+    for path in _point_files(points_dir):
+        where = f"{points_dir.name}/{path.name}"
+        m = _POINT_FILE.fullmatch(path.name)
+        if m is None or not path.is_file():
+            say(f"{where} in {out_dir}: not a point file (point-NNNNNN.parquet); left out")
+            continue
+        index = int(m[1])
+        again = f"point {index} will be run again" if index in by_index else "left out"
+        try:
+            meta = pq.read_schema(path).metadata or {}
+            info = json.loads(meta[_META_KEY]) if _META_KEY in meta else None
+        except Exception as exc:  # pyarrow raises ArrowInvalid, OSError and more on a damaged file
+            say(f"{where} in {out_dir}: unreadable ({type(exc).__name__}: {exc}); {again}")
+            continue
+        if not isinstance(info, dict):
+            say(f"{where} in {out_dir}: records no sweep point (an older version's, or not this program's); {again}")
+        elif info.get("grid") != grid:
+            say(f"{where} in {out_dir}: a point of another grid; {again}")
+        elif info.get("index") != index:
+            say(f"{where} in {out_dir}: holds point {info.get('index')!r}, not the {index} of its name; {again}")
+        elif index not in by_index:
+            say(f"{where} in {out_dir}: point {index} is not in this grid; left out")
+        elif info.get("point") != _point_record(by_index[index]):
+            say(f"{where} in {out_dir}: its parameter values are not those of point {index}; {again}")
+        else:
+            good[index] = path
+    return good
+
+
+def done_points(out_dir: Path, config: SweepConfig | None = None) -> set[int]:
+    """Indices of the points already written (for ``resume``): with ``config``, only its grid's."""
+    if config is not None:
+        return set(scan_points(out_dir, config))
+    return {int(m[1]) for p in _point_files(Path(out_dir) / "points") if (m := _POINT_FILE.fullmatch(p.name))}
+
+
+def _config_from_dict(data: Any) -> SweepConfig | None:
+    """The :class:`SweepConfig` of a ``sweep.json`` document, or None if it is not one."""
+    if not isinstance(data, dict):
+        return None
+    try:
+        kwargs = {}
+        for name, value in data.items():
+            if name == "directions":
+                value = tuple((str(n), tuple(float(x) for x in v)) for n, v in value)
+            elif isinstance(value, list):
+                value = tuple(value)
+            kwargs[name] = value
+        config = SweepConfig(**kwargs)
+    except (TypeError, ValueError, TestbedError):
+        return None
+    return config if config.to_dict() == data else None
+
+
+def _stored(out_dir: Path) -> dict | None:
+    """``sweep.json`` of ``out_dir``, None if there is none; an error if it is not valid JSON."""
+    path = out_dir / "sweep.json"
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}") from exc
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: not valid JSON ({exc}): cannot tell which grid the points are") from exc
+
+
+def load_results(out_dir: str | Path, config: SweepConfig | None = None):
+    """All finished points' rows, sorted by point index and detector.
+
+    Only the points of ``config``'s grid (by default the grid of ``OUT/sweep.json``) are read; without
+    either, every ``point-NNNNNN.parquet`` file.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    files = sorted((Path(out_dir) / "points").glob("point-*.parquet"))
+    out_dir = Path(out_dir)
+    if config is None:
+        config = _config_from_dict(_stored(out_dir))
+    if config is not None:
+        files = sorted(scan_points(out_dir, config).values())
+    else:
+        files = sorted(p for p in _point_files(out_dir / "points") if _POINT_FILE.fullmatch(p.name))
     if not files:
         return pa.Table.from_pylist([], schema=_schema())
     table = pa.concat_tables([pq.read_table(f, schema=_schema()) for f in files])
     return table.sort_by([("index", "ascending"), ("detector", "ascending")])
 
 
-def _check_same_grid(out_dir: Path, config: SweepConfig) -> None:
-    """A resumed sweep must be the one on disk: point indices mean nothing across grids."""
-    path = out_dir / "sweep.json"
-    try:
-        stored = json.loads(path.read_text())
-    except OSError as exc:
-        raise ConfigError(f"{out_dir} holds sweep points but no sweep.json: cannot tell which grid they are") from exc
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: not valid JSON ({exc}): cannot tell which grid the points are") from exc
+def _check_existing(out_dir: Path, config: SweepConfig, resume: bool) -> None:
+    """A sweep directory takes only its own grid, and only with ``resume`` once it holds points."""
+    if not out_dir.is_dir():
+        return
+    stored = _stored(out_dir)
+    files = done_points(out_dir)
+    if stored is None:
+        if files:
+            raise ConfigError(f"{out_dir} holds sweep points but no sweep.json: cannot tell which grid they are")
+        return
     now = config.to_dict()
-    for key in sorted(set(stored) | set(now)):
-        if stored.get(key) != now.get(key):
+    for key in sorted(set(stored) | set(now) if isinstance(stored, dict) else ["grid"]):
+        was = stored.get(key) if isinstance(stored, dict) else stored
+        if was != now.get(key):
+            if resume:
+                raise ConfigError(
+                    f"--resume: {out_dir} is a sweep with {key} = {was!r}, this one has {now.get(key)!r}: "
+                    "resume with the same grid, or use another --out"
+                )
             raise ConfigError(
-                f"--resume: {out_dir} is a sweep with {key} = {stored.get(key)!r}, this one has {now.get(key)!r}: "
-                "resume with the same grid, or use another --out"
+                f"{out_dir} holds a sweep of another grid ({key} = {was!r}, this one has {now.get(key)!r}): "
+                "it is left untouched; choose another --out"
             )
+    if files and not resume:
+        raise ConfigError(
+            f"{out_dir} already holds {len(files)} points of a sweep: use --resume to continue it, or another --out"
+        )
+
+
+# ---------------------------------------------------------------- workers end with their parent
+PR_SET_PDEATHSIG = 1
+
+
+def _watch_parent(parent: int) -> None:
+    while True:
+        time.sleep(1.0)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _worker_init(parent: int) -> None:
+    """Initializer of the local pool's processes: end when the sweep's process ends, however it ends.
+
+    On Linux the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``); everywhere a
+    daemon thread checks the parent every second. With the workers gone the multiprocessing resource
+    tracker, whose pipe they held, ends too.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:  # the parent is already gone
+        os._exit(1)
+    threading.Thread(target=_watch_parent, args=(parent,), name="parent-watchdog", daemon=True).start()
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """End the pool's processes now (on an interrupt they would finish their episodes first)."""
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            process.terminate()
 
 
 def _connect(scheduler: str, timeout_s: float):  # returns a dask.distributed Client
@@ -449,90 +626,125 @@ def run_sweep(
     progress: Callable[[int, int, float], None] | None = None,
     on_point: Callable[[int], None] | None = None,
     scheduler_timeout_s: float = 10.0,
+    warn: Callable[[str], None] | None = _warn_stderr,
+    finish: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Run the sweep into ``out_dir``; returns run facts (points run, skipped, failed, wall time).
 
     Args:
         config: the grid.
-        out_dir: where ``points/`` and ``results.parquet`` go; with ``resume`` the points already there
-            are skipped, without it an existing sweep there is an error.
+        out_dir: where ``points/`` and ``results.parquet`` go: a new or empty directory, or a sweep of
+            this program. With ``resume`` the points of this grid already there are skipped; without it
+            a sweep there that holds points is an error, and so is a sweep of another grid either way.
         workers: local processes (1: in this process).
-        scheduler: address of a Dask distributed scheduler; the tasks go there instead.
+        scheduler: address of a Dask distributed scheduler; the tasks go there instead (reached before
+            anything is written).
         record: also write each point's run directory (summary, recording, timeseries) under ``runs/``.
         progress: called with (done, total, elapsed seconds) after each point.
         on_point: called with each finished point's index (after its rows are on disk).
         scheduler_timeout_s: how long to try to reach the scheduler before giving up [s].
+        warn: called with one line per point file left out or run again (default: printed on stderr).
+        finish: called with the facts while the sweep still holds ``out_dir``'s lock (to write reports).
     """
-    out_dir = Path(out_dir)
     if not isinstance(workers, int) or workers < 1:
         raise ConfigError(f"--workers must be a whole number >= 1, got {workers!r}")
     scenario = config.resolve_scenario()
     points = sweep_points(config)
-    points_dir = out_dir / "points"
-    existing = done_points(out_dir)
-    if existing and not resume:
-        raise ConfigError(f"{out_dir} already holds {len(existing)} points of a sweep: use --resume, or another --out")
-    if existing:
-        _check_same_grid(out_dir, config)
-    todo = [p for p in points if p.index not in existing]
-    try:
-        points_dir.mkdir(parents=True, exist_ok=True)
-        with replaced(out_dir / "sweep.json") as tmp:
-            tmp.write_text(json.dumps(config.to_dict(), indent=2) + "\n")
-    except OSError as exc:
-        raise TestbedError(f"cannot write the output directory {str(out_dir)!r}: {exc.strerror}") from exc
-    record_dir = str(out_dir / "runs") if record else None
+    # Everything that can refuse the sweep, before anything is written or run.
+    _check_existing(check_output(out_dir, "sweep"), config, resume)
     client = _connect(scheduler, scheduler_timeout_s) if scheduler else None
+    try:
+        with claim(out_dir, "sweep") as target:
+            _check_existing(target, config, resume)  # again: another process may have written it meanwhile
+            points_dir = target / "points"
+            try:
+                points_dir.mkdir(parents=True, exist_ok=True)
+                write_marker(target, "sweep")
+                with replaced(target / "sweep.json") as tmp:
+                    tmp.write_text(json.dumps(config.to_dict(), indent=2) + "\n")
+            except OSError as exc:
+                raise TestbedError(f"cannot write the output directory {str(out_dir)!r}: {exc.strerror}") from exc
+            for directory in (target, points_dir, target / "figures"):
+                remove_stale_files(directory)
+            existing = scan_points(target, config, warn)
+            todo = [p for p in points if p.index not in existing]
+            record_dir = str(target / "runs") if record else None
+            facts = _run_points(scenario, config, todo, points_dir, record_dir, workers, client, progress, on_point)
+            facts.update(points=len(points), skipped=len(points) - len(todo))
+            facts["workers"] = workers if client is None else f"dask {scheduler}"
+            facts = {
+                k: facts[k]
+                for k in ("points", "run", "skipped", "failed", "wall_time_s", "episodes_per_min", "workers")
+            }
+            if finish is not None:
+                finish(facts)
+            return facts
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run_points(
+    scenario: Scenario,
+    config: SweepConfig,
+    todo: list[SweepPoint],
+    points_dir: Path,
+    record_dir: str | None,
+    workers: int,
+    client: Any,
+    progress: Callable[[int, int, float], None] | None,
+    on_point: Callable[[int], None] | None,
+) -> dict[str, Any]:
+    grid = grid_hash(config)
     start = time.perf_counter()
     failed = 0
 
     def finish(point: SweepPoint, rows: list[dict], done: int) -> None:
         nonlocal failed
         failed += any(r["error"] for r in rows)
-        _write_point(points_dir, point.index, rows)
+        _write_point(points_dir, point, rows, grid)
         if on_point is not None:
             on_point(point.index)
         if progress is not None:
             progress(done, len(todo), time.perf_counter() - start)
 
-    try:
-        if client is not None:
-            from distributed import as_completed
+    if client is not None:
+        from distributed import as_completed
 
-            futures = {client.submit(run_point, scenario, config, p, record_dir, pure=False): p for p in todo}
-            for done, future in enumerate(as_completed(futures), 1):
-                finish(futures[future], future.result(), done)
-        elif workers == 1:
-            for done, point in enumerate(todo, 1):
-                finish(point, run_point(scenario, config, point, record_dir), done)
-        else:
-            import multiprocessing
+        futures = {client.submit(run_point, scenario, config, p, record_dir, pure=False): p for p in todo}
+        for done, future in enumerate(as_completed(futures), 1):
+            finish(futures[future], future.result(), done)
+    elif workers == 1:
+        for done, point in enumerate(todo, 1):
+            finish(point, run_point(scenario, config, point, record_dir), done)
+    else:
+        import multiprocessing
 
-            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                pending = {pool.submit(run_point, scenario, config, p, record_dir): p for p in todo}
-                done = 0
-                try:
-                    while pending:
-                        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                        for future in finished:
-                            done += 1
-                            finish(pending.pop(future), future.result(), done)
-                except BaseException:
-                    for future in pending:
-                        future.cancel()
-                    raise
-    finally:
-        if client is not None:
-            client.close()
+        with ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_worker_init,
+            initargs=(os.getpid(),),
+        ) as pool:
+            pending = {pool.submit(run_point, scenario, config, p, record_dir): p for p in todo}
+            done = 0
+            try:
+                while pending:
+                    finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                    for future in finished:
+                        done += 1
+                        finish(pending.pop(future), future.result(), done)
+            except BaseException:
+                for future in pending:
+                    future.cancel()
+                _stop_workers(pool)  # an interrupt or SIGTERM: do not wait for the episodes under way
+                raise
     wall = time.perf_counter() - start
     return {
-        "points": len(points),
         "run": len(todo),
-        "skipped": len(points) - len(todo),
         "failed": failed,
         "wall_time_s": wall,
         "episodes_per_min": len(todo) / wall * 60.0 if wall > 0 and todo else None,
-        "workers": workers if client is None else f"dask {scheduler}",
     }
 
 

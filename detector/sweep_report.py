@@ -12,10 +12,21 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from detector._atomic import replaced
+
 __all__ = ["summarize_sweep", "sweep_table", "write_sweep_figures", "SETTINGS"]
 
 SETTINGS = ("k", "gamma", "thresholds", "model_error")
 """The detector settings a sweep may cross with the push grid."""
+
+
+def _save(fig, path: Path) -> Path:
+    """Write ``fig`` as PNG whole or not at all (a kill while writing leaves no truncated image)."""
+    fig.tight_layout()
+    with replaced(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
+    plt.close(fig)
+    return path
 
 
 def _rows(table) -> list[dict]:
@@ -141,10 +152,7 @@ def _heatmap(
     ax.set_ylabel("push magnitude [N]")
     ax.set_title(title)
     fig.colorbar(image, ax=ax, label=label)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> list[Path]:
@@ -204,10 +212,7 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
     ax.set_ylabel("smallest push caught at every onset and duration [N]")
     ax.set_title("Minimal detected magnitude per direction (hatched: not caught everywhere up to the largest)")
     _legend(ax)
-    fig.tight_layout()
-    fig.savefig(out_dir / "minimal_magnitude.png", dpi=100)
-    plt.close(fig)
-    written.append(out_dir / "minimal_magnitude.png")
+    written.append(_save(fig, out_dir / "minimal_magnitude.png"))
     # The trade-off: false alarms against the detector setting.
     crossed = sorted({s for det in summary["detectors"].values() for s in det["by_setting"]})
     fig, axes = plt.subplots(1, max(1, len(crossed)), figsize=(6 * max(1, len(crossed)), 4.5), squeeze=False)
@@ -234,8 +239,5 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
         ax.set_title("detection against false alarms (no detector setting crossed)")
         _legend(ax)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out_dir / "tradeoff.png", dpi=100)
-    plt.close(fig)
-    written.append(out_dir / "tradeoff.png")
+    written.append(_save(fig, out_dir / "tradeoff.png"))
     return written
