@@ -7,7 +7,8 @@
   before any work, and left untouched.
 - One writer at a time: an advisory lock (``flock``) on ``.NAME.lock`` beside the output ``NAME`` (beside
   it, not inside, because a run's directory is swapped whole). The lock file holds the writer's PID, so a
-  second writer can say who holds it; the writer removes it when it ends.
+  second writer can say who holds it; the writer removes it when it ends (and the next writer into the
+  same parent removes one left by a SIGKILLed writer).
 - Temporary entries of processes that no longer exist (``.NAME.tmp-PID`` and ``.NAME.old-PID``, left by a
   process killed with SIGKILL) are removed by the next writer into the same parent: only directories of
   this program (with its marker, or empty) whose PID is dead, never anything else.
@@ -23,6 +24,7 @@ import os
 import re
 import shutil
 import socket
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -49,6 +51,7 @@ MARKER = ".collision-testbed.json"
 PROGRAM = "collision-testbed"
 
 _TEMP = re.compile(r"^\.(?P<name>.+)\.(?P<what>tmp|old)-(?P<pid>[0-9]+)$")
+_LOCK = re.compile(r"^\..+\.lock$")
 _TEMP_FILE = re.compile(r"^\..+\.tmp-(?P<pid>[0-9]+)$")
 
 
@@ -175,12 +178,44 @@ def _lock_path(path: Path) -> Path:
     return path.parent / f".{path.name}.lock"
 
 
-def _holder(fd: int) -> str:
+def _holder(fd: int) -> int | None:
+    """The PID written in a lock file, or None."""
     try:
         text = os.pread(fd, 64, 0).decode(errors="replace").strip()
     except OSError:
-        text = ""
-    return f"PID {text}" if text.isdigit() else "a process that has not written its PID yet"
+        return None
+    return int(text) if text.isdigit() else None
+
+
+def _lock(path: Path, lock: Path) -> int:
+    """Open and lock ``lock``; the descriptor. A live holder is an error at once."""
+    busy_since = None
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            pid = _holder(fd)
+            os.close(fd)
+            # A dead PID (or none yet) while the lock is held: a new holder about to write its own, or
+            # remove_stale() looking at it; both take a moment. A live one: refused at once.
+            busy_since = busy_since or time.monotonic()
+            if (pid is not None and _pid_alive(pid)) or time.monotonic() - busy_since > 2.0:
+                holder = f"PID {pid}" if pid is not None else "a process that has not written its PID"
+                raise OutputDirError(
+                    f"output directory {str(path)!r} is being written by another {PROGRAM} ({holder}, lock "
+                    f"{lock.name}): wait for it to end, or choose another --out"
+                ) from None
+            time.sleep(0.02)
+            continue
+        # The file may have been removed by its last holder between our open and our lock: then retry.
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
+            return fd
+        os.close(fd)
 
 
 @contextmanager
@@ -202,25 +237,7 @@ def output_lock(out_dir: str | Path) -> Iterator[Path]:
         return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        while True:
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                holder = _holder(fd)
-                os.close(fd)
-                raise OutputDirError(
-                    f"output directory {str(path)!r} is being written by another {PROGRAM} ({holder}, lock "
-                    f"{lock.name}): wait for it to end, or choose another --out"
-                ) from None
-            # The file may have been removed by its last holder between our open and our lock: then retry.
-            try:
-                same = os.path.samestat(os.fstat(fd), os.stat(lock))
-            except FileNotFoundError:
-                same = False
-            if same:
-                break
-            os.close(fd)
+        fd = _lock(path, lock)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
     except OSError as exc:
@@ -262,16 +279,43 @@ def _ours(entry: Path) -> bool:
     return found is not None and found.get("host", socket.gethostname()) == socket.gethostname()
 
 
+def _remove_stale_lock(lock: Path) -> bool:
+    """Remove a lock file nobody holds whose writer is dead (left by a SIGKILLed run or sweep)."""
+    if str(lock) in _held or lock.is_symlink():
+        return False
+    try:
+        fd = os.open(lock, os.O_RDWR | os.O_CLOEXEC | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:
+        pid = _holder(fd)
+        if pid is None or _pid_alive(pid):
+            return False
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        if not os.path.samestat(os.fstat(fd), os.stat(lock)):
+            return False
+        lock.unlink()
+        return True
+    except OSError:  # held (BlockingIOError), or gone meanwhile
+        return False
+    finally:
+        os.close(fd)
+
+
 def remove_stale(parent: Path) -> list[Path]:
-    """Remove ``.NAME.tmp-PID`` / ``.NAME.old-PID`` directories of this program whose process is dead, and
-    their stale lock files; a dead process's ``.NAME.old-PID`` whose ``NAME`` is missing is put back instead.
-    Returns what was removed or restored."""
+    """Remove what dead processes left in ``parent``: ``.NAME.tmp-PID`` and ``.NAME.old-PID`` directories
+    of this program, and lock files ``.NAME.lock`` nobody holds; a ``.NAME.old-PID`` whose ``NAME`` is
+    missing (a kill between the two renames of a swap) is put back instead. Returns what it touched."""
     done = []
     try:
         entries = list(parent.iterdir())
     except OSError:
         return done
     for entry in entries:
+        if _LOCK.match(entry.name):
+            if _remove_stale_lock(entry):
+                done.append(entry)
+            continue
         m = _TEMP.match(entry.name)
         if m is None or _pid_alive(int(m["pid"])) or not _ours(entry):
             continue

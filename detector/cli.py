@@ -328,6 +328,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{config.scenario}"
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     n_points = len(sw.sweep_points(config))
+    sw.check_sweep_output(out, config, args.resume)
     print(f"sweep of {n_points} points on {config.scenario} into {out}/", file=sys.stderr)
     _compile_notice("auto")
     written: dict = {}

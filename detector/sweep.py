@@ -59,6 +59,7 @@ __all__ = [
     "run_sweep",
     "load_results",
     "scan_points",
+    "check_sweep_output",
     "grid_hash",
 ]
 
@@ -566,6 +567,12 @@ def _check_existing(out_dir: Path, config: SweepConfig, resume: bool) -> None:
         )
 
 
+def check_sweep_output(out_dir: str | Path, config: SweepConfig, resume: bool) -> None:
+    """Refuse ``out_dir`` for this sweep unless it is new, empty, or a sweep of this grid (with ``resume``
+    once it holds points): a :class:`~detector.exceptions.TestbedError` saying why. Writes nothing."""
+    _check_existing(check_output(out_dir, "sweep"), config, resume)
+
+
 # ---------------------------------------------------------------- workers end with their parent
 PR_SET_PDEATHSIG = 1
 
@@ -650,8 +657,7 @@ def run_sweep(
         raise ConfigError(f"--workers must be a whole number >= 1, got {workers!r}")
     scenario = config.resolve_scenario()
     points = sweep_points(config)
-    # Everything that can refuse the sweep, before anything is written or run.
-    _check_existing(check_output(out_dir, "sweep"), config, resume)
+    check_sweep_output(out_dir, config, resume)  # everything that can refuse it, before anything is written
     client = _connect(scheduler, scheduler_timeout_s) if scheduler else None
     try:
         with claim(out_dir, "sweep") as target:
@@ -735,9 +741,10 @@ def _run_points(
                         done += 1
                         finish(pending.pop(future), future.result(), done)
             except BaseException:
-                for future in pending:
-                    future.cancel()
-                _stop_workers(pool)  # an interrupt or SIGTERM: do not wait for the episodes under way
+                # An interrupt, SIGTERM or a failed write: end the workers now instead of waiting for their
+                # episodes (the pool then fails the pending futures itself; cancelling them as well would
+                # make its manager thread raise InvalidStateError on Python 3.11).
+                _stop_workers(pool)
                 raise
     wall = time.perf_counter() - start
     return {

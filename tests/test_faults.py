@@ -1,0 +1,304 @@
+"""Faults done to the real command: hostile --out paths, kills, a second writer, foreign point files.
+
+Every case runs ``python -m detector.cli`` in a subprocess (in ``tmp_path``) and checks what is left on
+disk and in the process table afterwards. The waits below only guard against a hang; nothing here
+asserts how long anything takes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from detector import cli
+from detector._outdir import MARKER
+
+CLI = [sys.executable, "-m", "detector.cli"]
+QUICK_RUN = ["run", "--no-push", "--duration", "1", "--no-recording", "--no-figures"]
+# 16 points of 8 s, two workers: a sweep that is still running when its first point is on disk.
+GRID = ["--magnitudes", "0:60:8", "--onsets", "1", "--durations", "0.5", "--duration", "8"]
+SWEEP = ["sweep", *GRID, "--detectors", "momentum,adaptive", "--workers", "2"]
+HANG = 180.0  # [s] a guard against a hung subprocess, not a timing requirement
+
+
+def _cli(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([*CLI, *args], cwd=cwd, capture_output=True, text=True, timeout=HANG)
+
+
+def _start(cwd: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([*CLI, *args], cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for(condition: Callable[[], object], what: str, process: subprocess.Popen | None = None):
+    deadline = time.monotonic() + HANG
+    while time.monotonic() < deadline:
+        found = condition()
+        if found:
+            return found
+        if process is not None and process.poll() is not None:
+            pytest.fail(f"the process ended ({process.returncode}) before {what}: {process.stderr.read()}")
+        time.sleep(0.02)
+    pytest.fail(f"no {what}")
+
+
+def _error_line(result: subprocess.CompletedProcess) -> str:
+    """The one line a refused command prints."""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("collision-testbed: error: "), result.stderr
+    return lines[0]
+
+
+def _snapshot(path: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(path)): p.read_bytes() if p.is_file() else b"<dir>" for p in sorted(path.rglob("*"))}
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def _ended(pid: int) -> bool:
+    try:
+        return (Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[0] in ("Z", "X")
+    except OSError:
+        return True
+
+
+def _leftovers(directory: Path) -> list[str]:
+    """This program's temporary and lock entries in ``directory``."""
+    return sorted(p.name for p in directory.iterdir() if ".tmp-" in p.name or ".old-" in p.name or p.suffix == ".lock")
+
+
+# ---------------------------------------------------------------- --out that is not ours
+def test_out_refuses_a_folder_of_user_files(tmp_path: Path) -> None:
+    user = tmp_path / "thesis"
+    (user / "chapters").mkdir(parents=True)
+    (user / "thesis.txt").write_text("four years of work")
+    (user / "chapters" / "one.tex").write_text("\\chapter{One}")
+    before = _snapshot(user)
+    for command in (QUICK_RUN, [*SWEEP, "--workers", "1"]):
+        result = _cli(tmp_path, *command, "--out", "thesis")
+        assert result.returncode == 2
+        line = _error_line(result)
+        assert "holds other files" in line and "chapters" in line and "choose another --out" in line
+        assert _snapshot(user) == before
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["thesis"]
+
+
+def test_out_refuses_a_file(tmp_path: Path) -> None:
+    (tmp_path / "afile.txt").write_text("mine")
+    result = _cli(tmp_path, *QUICK_RUN, "--out", "afile.txt")
+    assert result.returncode == 2
+    assert "is an existing file" in _error_line(result)
+    assert (tmp_path / "afile.txt").read_text() == "mine"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile.txt"]
+
+
+@pytest.mark.parametrize("out", [".", "..", "/"])
+def test_out_refuses_the_current_directory_and_above(tmp_path: Path, out: str) -> None:
+    cwd = tmp_path / "work"
+    cwd.mkdir()
+    (cwd / "notes.txt").write_text("keep")
+    before = _snapshot(tmp_path)
+    result = _cli(cwd, *QUICK_RUN, "--out", out)
+    assert result.returncode == 2
+    assert "is the" in _error_line(result) or "above" in _error_line(result)
+    assert _snapshot(tmp_path) == before
+
+
+def test_out_replaces_an_earlier_run_but_not_a_sweep(tmp_path: Path) -> None:
+    assert _cli(tmp_path, *QUICK_RUN, "--out", "o").returncode == 0
+    marker = json.loads((tmp_path / "o" / MARKER).read_text())
+    assert marker["kind"] == "run" and marker["program"] == "collision-testbed" and marker["version"]
+    assert _cli(tmp_path, *QUICK_RUN, "--seed", "3", "--out", "o").returncode == 0
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["parameters"]["episode"]["seed"] == 3
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / MARKER).write_text(json.dumps({**marker, "kind": "sweep"}))
+    result = _cli(tmp_path, *QUICK_RUN, "--out", "s")
+    assert result.returncode == 2 and "holds a sweep of collision-testbed, not a run" in _error_line(result)
+    assert _leftovers(tmp_path) == []
+
+
+def test_a_failed_swap_keeps_the_new_results_and_says_where(tmp_path: Path, capsys, monkeypatch) -> None:
+    import detector.runner
+
+    out = tmp_path / "o"
+    assert cli.main([*QUICK_RUN, "--out", str(out)]) == 0
+    before = (out / "summary.json").read_text()
+    real = os.replace
+
+    def cannot_move_the_old_one(src, dst) -> None:
+        if Path(src).resolve() == out.resolve():
+            raise OSError(16, "Device or resource busy")
+        real(src, dst)
+
+    monkeypatch.setattr(detector.runner.os, "replace", cannot_move_the_old_one)
+    assert cli.main([*QUICK_RUN, "--seed", "5", "--out", str(out)]) == 2
+    message = capsys.readouterr().err
+    assert "cannot replace the output directory" in message and "it is unchanged" in message
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("o.new-")]
+    assert len(kept) == 1 and str(kept[0]) in message
+    assert json.loads((kept[0] / "summary.json").read_text())["parameters"]["episode"]["seed"] == 5
+    assert (out / "summary.json").read_text() == before
+    assert _leftovers(tmp_path) == []
+
+
+# ---------------------------------------------------------------- kills of a run, a second writer
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_a_killed_run_keeps_the_earlier_output_and_leaves_nothing(tmp_path: Path, sig: signal.Signals) -> None:
+    runs = tmp_path / "runs"
+    assert _cli(tmp_path, *QUICK_RUN, "--out", "runs/keep").returncode == 0
+    before = _snapshot(runs / "keep")
+    # A long run with recording and figures, killed while it works in its temporary directory.
+    run = _start(tmp_path, "run", "--duration", "120", "--out", "runs/keep")
+    _wait_for(lambda: list(runs.glob(f".keep.tmp-{run.pid}")), "temporary directory", run)
+    if sig == signal.SIGTERM:
+        # Meanwhile a second writer is refused at once, naming the first one.
+        second = _cli(tmp_path, *QUICK_RUN, "--out", "runs/keep")
+        assert second.returncode == 2
+        assert f"being written by another collision-testbed (PID {run.pid}" in _error_line(second)
+    run.send_signal(sig)
+    _, err = run.communicate(timeout=HANG)
+    assert _snapshot(runs / "keep") == before
+    if sig == signal.SIGTERM:
+        assert run.returncode == 143 and "collision-testbed: terminated (SIGTERM)" in err
+        assert _leftovers(runs) == []
+    else:
+        assert run.returncode == -signal.SIGKILL
+        assert f".keep.tmp-{run.pid}" in _leftovers(runs)
+        # The next run into the same parent removes what the killed one left.
+        assert _cli(tmp_path, *QUICK_RUN, "--out", "runs/other").returncode == 0
+        assert _leftovers(runs) == []
+        assert _snapshot(runs / "keep") == before
+
+
+def test_mujoco_log_does_not_land_in_the_working_directory(tmp_path: Path) -> None:
+    import mujoco
+
+    if hasattr(mujoco, "MjLogConfig"):
+        assert not mujoco.MjLogConfig.get().logto_file  # turned off by importing detector
+    # A push far beyond anything physical: MuJoCo warns (unstable simulation) during the episode.
+    _cli(tmp_path, "run", "--duration", "2", "--push", "0.5,0.2,1e12,0,0", "--no-recording", "--out", "o")
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+# ---------------------------------------------------------------- sweeps
+def _sweep_killed(tmp_path: Path, sig: signal.Signals, extra: tuple[str, ...] = ()) -> tuple[Path, str]:
+    """Start the sweep into ``tmp_path/s``, kill it after its first point, check its processes are gone."""
+    out = tmp_path / "s"
+    sweep = _start(tmp_path, *SWEEP, *extra, "--out", "s")
+    _wait_for(lambda: list((out / "points").glob("point-*.parquet")), "point file", sweep)
+    # The resource tracker and both workers are up by now (the workers are started with the first tasks).
+    family = _wait_for(lambda: k if len(k := _children(sweep.pid)) >= 3 else None, "worker processes", sweep)
+    sweep.send_signal(sig)
+    _, err = sweep.communicate(timeout=HANG)
+    assert sweep.returncode == (143 if sig == signal.SIGTERM else -signal.SIGKILL), err
+    _wait_for(lambda: all(_ended(pid) for pid in family), f"end of the sweep's processes {family}")
+    return out, err
+
+
+def _points(out: Path) -> list[str]:
+    return sorted(p.name for p in (out / "points").iterdir())
+
+
+def test_a_sigtermed_sweep_ends_its_workers_and_leaves_no_temporary_file(tmp_path: Path) -> None:
+    out, err = _sweep_killed(tmp_path, signal.SIGTERM)
+    assert "collision-testbed: terminated (SIGTERM)" in err
+    assert _leftovers(tmp_path) == [] and _leftovers(out) == [] and _leftovers(out / "points") == []
+    import pyarrow.parquet as pq
+
+    for name in _points(out):
+        assert pq.read_table(out / "points" / name).num_rows == 2  # whole files only: two detectors
+
+
+def test_a_sigkilled_sweep_resumes_with_its_own_points_only(tmp_path: Path) -> None:
+    out, _ = _sweep_killed(tmp_path, signal.SIGKILL)
+    done = _points(out)
+    assert done and all(n.startswith("point-") for n in done)
+    # The lock file of the killed sweep is stale: the next writers are not refused because of it.
+    before = _snapshot(out)
+    # Another grid on the same directory: refused, with or without --resume, and nothing changes.
+    for resume in ((), ("--resume",)):
+        other = _cli(tmp_path, *SWEEP, "--magnitudes", "5,25", *resume, "--out", "s")
+        assert other.returncode == 2 and "magnitudes" in _error_line(other)
+        assert _snapshot(out) == before
+    # The same grid without --resume: refused too (it would mix two sweeps' points otherwise).
+    again = _cli(tmp_path, *SWEEP, "--out", "s")
+    assert again.returncode == 2 and "use --resume" in _error_line(again)
+    # Plant a copy of a finished point under another index, a truncated point and a stray file.
+    first = out / "points" / done[0]
+    shutil.copy(first, out / "points" / "point-000015.parquet")
+    (out / "points" / "point-000014.parquet").write_bytes(first.read_bytes()[:200])
+    shutil.copy(first, out / "points" / "copy of point.parquet")
+    resumed = _cli(tmp_path, *SWEEP, "--resume", "--out", "s")
+    assert resumed.returncode == 0, resumed.stderr
+    warnings = [line for line in resumed.stderr.splitlines() if line.startswith("collision-testbed: warning:")]
+    assert len(warnings) == 3, resumed.stderr
+    assert any("point-000015.parquet" in w and "not the 15 of its name" in w for w in warnings)
+    assert any("point-000014.parquet" in w and "unreadable" in w and "run again" in w for w in warnings)
+    assert any("copy of point.parquet" in w and "not a point file" in w for w in warnings)
+    import pyarrow.parquet as pq
+
+    rows = pq.read_table(out / "results.parquet").to_pylist()
+    assert sorted({r["index"] for r in rows}) == list(range(16)) and len(rows) == 16 * 2
+    summary = json.loads((out / "summary.json").read_text())
+    resumable = set(done) - {"point-000014.parquet", "point-000015.parquet"}
+    assert summary["facts"]["points"] == 16 and summary["facts"]["skipped"] == len(resumable)
+    assert sorted({r["magnitude_n"] for r in rows}) == pytest.approx([60.0 * i / 7 for i in range(8)])
+    assert all(p.stat().st_size > 0 for p in (out / "figures").iterdir())
+    assert _leftovers(tmp_path) == [] and _leftovers(out) == [] and _leftovers(out / "points") == []
+    assert _leftovers(out / "figures") == []
+
+
+def test_sweep_figures_are_written_whole_or_not_at_all(tmp_path: Path, monkeypatch) -> None:
+    from matplotlib.figure import Figure
+
+    from detector.sweep import SweepConfig, load_results, run_sweep
+    from detector.sweep_report import summarize_sweep, write_sweep_figures
+
+    config = SweepConfig(magnitudes=(60.0,), onsets=(1.0,), durations=(0.5,), duration_s=3.0, detectors=("momentum",))
+    facts = run_sweep(config, tmp_path / "s", workers=1)
+    table = load_results(tmp_path / "s")
+    real = Figure.savefig
+    calls = []
+
+    def killed_while_writing(self, fname, *args, **kwargs) -> None:
+        calls.append(fname)
+        if len(calls) == 2:
+            Path(fname).write_bytes(b"")  # the half-written second figure
+            raise KeyboardInterrupt
+        real(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", killed_while_writing)
+    with pytest.raises(KeyboardInterrupt):
+        write_sweep_figures(table, summarize_sweep(table, facts), tmp_path / "s" / "figures")
+    written = sorted((tmp_path / "s" / "figures").iterdir())
+    assert len(written) == 1 and written[0].stat().st_size > 0 and not written[0].name.startswith(".")
+
+
+def test_an_unreachable_scheduler_creates_nothing(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    from detector import ConfigError
+    from detector.sweep import SweepConfig, run_sweep
+
+    config = SweepConfig(magnitudes=(60.0,), onsets=(1.0,), durations=(0.5,), duration_s=3.0)
+    with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
+        run_sweep(config, tmp_path / "runs" / "d", scheduler="tcp://127.0.0.1:9", scheduler_timeout_s=1.0)
+    assert list(tmp_path.iterdir()) == []
