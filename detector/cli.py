@@ -599,7 +599,8 @@ def _handle_termination() -> dict[int, object]:
         return {}
     previous = {}
     for sig in (signal.SIGTERM, signal.SIGHUP):
-        previous[sig] = signal.signal(sig, _terminate)
+        if signal.getsignal(sig) is not signal.SIG_IGN:  # nohup's ignored SIGHUP stays ignored
+            previous[sig] = signal.signal(sig, _terminate)
     return previous
 
 

@@ -24,8 +24,8 @@ from detector._outdir import MARKER
 
 CLI = [sys.executable, "-m", "detector.cli"]
 QUICK_RUN = ["run", "--no-push", "--duration", "1", "--no-recording", "--no-figures"]
-# 16 points of 8 s, two workers: a sweep that is still running when its first point is on disk.
-GRID = ["--magnitudes", "0:60:8", "--onsets", "1", "--durations", "0.5", "--duration", "8"]
+# 12 points of 4 s, two workers: a sweep that is still running when its first point is on disk.
+GRID = ["--magnitudes", "0:60:6", "--onsets", "1", "--durations", "0.5", "--duration", "4"]
 SWEEP = ["sweep", *GRID, "--detectors", "momentum,adaptive", "--workers", "2"]
 HANG = 180.0  # [s] a guard against a hung subprocess, not a timing requirement
 
@@ -111,28 +111,37 @@ def test_out_refuses_a_file(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile.txt"]
 
 
-@pytest.mark.parametrize("out", [".", "..", "/"])
-def test_out_refuses_the_current_directory_and_above(tmp_path: Path, out: str) -> None:
-    cwd = tmp_path / "work"
-    cwd.mkdir()
-    (cwd / "notes.txt").write_text("keep")
-    before = _snapshot(tmp_path)
-    result = _cli(cwd, *QUICK_RUN, "--out", out)
+def test_out_refuses_the_current_directory(tmp_path: Path) -> None:
+    (tmp_path / "notes.txt").write_text("keep")
+    result = _cli(tmp_path, *QUICK_RUN, "--out", ".")
     assert result.returncode == 2
-    assert "is the" in _error_line(result) or "above" in _error_line(result)
+    assert "is the current directory" in _error_line(result)
+    assert _snapshot(tmp_path) == {"notes.txt": b"keep"}
+
+
+@pytest.mark.parametrize("out", ["..", "/", "~"])
+def test_out_refuses_what_holds_the_current_directory(tmp_path: Path, out: str, capsys, monkeypatch) -> None:
+    (tmp_path / "work").mkdir()
+    monkeypatch.chdir(tmp_path / "work")
+    monkeypatch.setenv("HOME", str(tmp_path))
+    before = _snapshot(tmp_path)
+    assert cli.main([*QUICK_RUN, "--out", str(Path(out).expanduser())]) == 2
+    assert "choose" in capsys.readouterr().err
     assert _snapshot(tmp_path) == before
 
 
-def test_out_replaces_an_earlier_run_but_not_a_sweep(tmp_path: Path) -> None:
-    assert _cli(tmp_path, *QUICK_RUN, "--out", "o").returncode == 0
-    marker = json.loads((tmp_path / "o" / MARKER).read_text())
+def test_out_replaces_an_earlier_run_but_not_a_sweep(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "o"
+    assert cli.main([*QUICK_RUN, "--out", str(out)]) == 0
+    marker = json.loads((out / MARKER).read_text())
     assert marker["kind"] == "run" and marker["program"] == "collision-testbed" and marker["version"]
-    assert _cli(tmp_path, *QUICK_RUN, "--seed", "3", "--out", "o").returncode == 0
-    assert json.loads((tmp_path / "o" / "summary.json").read_text())["parameters"]["episode"]["seed"] == 3
+    assert cli.main([*QUICK_RUN, "--seed", "3", "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["parameters"]["episode"]["seed"] == 3
     (tmp_path / "s").mkdir()
     (tmp_path / "s" / MARKER).write_text(json.dumps({**marker, "kind": "sweep"}))
-    result = _cli(tmp_path, *QUICK_RUN, "--out", "s")
-    assert result.returncode == 2 and "holds a sweep of collision-testbed, not a run" in _error_line(result)
+    capsys.readouterr()
+    assert cli.main([*QUICK_RUN, "--out", str(tmp_path / "s")]) == 2
+    assert "holds a sweep of collision-testbed, not a run" in capsys.readouterr().err
     assert _leftovers(tmp_path) == []
 
 
@@ -164,7 +173,7 @@ def test_a_failed_swap_keeps_the_new_results_and_says_where(tmp_path: Path, caps
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 def test_a_killed_run_keeps_the_earlier_output_and_leaves_nothing(tmp_path: Path, sig: signal.Signals) -> None:
     runs = tmp_path / "runs"
-    assert _cli(tmp_path, *QUICK_RUN, "--out", "runs/keep").returncode == 0
+    assert cli.main([*QUICK_RUN, "--out", str(runs / "keep")]) == 0
     before = _snapshot(runs / "keep")
     # A long run with recording and figures, killed while it works in its temporary directory.
     run = _start(tmp_path, "run", "--duration", "120", "--out", "runs/keep")
@@ -228,40 +237,42 @@ def test_a_sigtermed_sweep_ends_its_workers_and_leaves_no_temporary_file(tmp_pat
         assert pq.read_table(out / "points" / name).num_rows == 2  # whole files only: two detectors
 
 
-def test_a_sigkilled_sweep_resumes_with_its_own_points_only(tmp_path: Path) -> None:
+def test_a_sigkilled_sweep_resumes_with_its_own_points_only(tmp_path: Path, capsys) -> None:
     out, _ = _sweep_killed(tmp_path, signal.SIGKILL)
     done = _points(out)
     assert done and all(n.startswith("point-") for n in done)
     # The lock file of the killed sweep is stale: the next writers are not refused because of it.
     before = _snapshot(out)
-    # Another grid on the same directory: refused, with or without --resume, and nothing changes.
-    for resume in ((), ("--resume",)):
-        other = _cli(tmp_path, *SWEEP, "--magnitudes", "5,25", *resume, "--out", "s")
-        assert other.returncode == 2 and "magnitudes" in _error_line(other)
-        assert _snapshot(out) == before
-    # The same grid without --resume: refused too (it would mix two sweeps' points otherwise).
-    again = _cli(tmp_path, *SWEEP, "--out", "s")
-    assert again.returncode == 2 and "use --resume" in _error_line(again)
+    # Another grid on the same directory: refused, and nothing changes.
+    other = _cli(tmp_path, *SWEEP, "--magnitudes", "5,25", "--out", "s")
+    assert other.returncode == 2 and "holds a sweep of another grid (magnitudes" in _error_line(other)
+    assert _snapshot(out) == before
+    # Likewise with --resume, and the same grid without --resume (in this process: quicker).
+    assert cli.main([*SWEEP, "--magnitudes", "5,25", "--resume", "--out", str(out)]) == 2
+    assert cli.main([*SWEEP, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--resume: " in err and "is a sweep with magnitudes" in err and "use --resume to continue it" in err
+    assert _snapshot(out) == before
     # Plant a copy of a finished point under another index, a truncated point and a stray file.
     first = out / "points" / done[0]
-    shutil.copy(first, out / "points" / "point-000015.parquet")
-    (out / "points" / "point-000014.parquet").write_bytes(first.read_bytes()[:200])
+    shutil.copy(first, out / "points" / "point-000011.parquet")
+    (out / "points" / "point-000010.parquet").write_bytes(first.read_bytes()[:200])
     shutil.copy(first, out / "points" / "copy of point.parquet")
-    resumed = _cli(tmp_path, *SWEEP, "--resume", "--out", "s")
+    resumed = _cli(tmp_path, *SWEEP, "--resume", "--workers", "1", "--out", "s")
     assert resumed.returncode == 0, resumed.stderr
     warnings = [line for line in resumed.stderr.splitlines() if line.startswith("collision-testbed: warning:")]
     assert len(warnings) == 3, resumed.stderr
-    assert any("point-000015.parquet" in w and "not the 15 of its name" in w for w in warnings)
-    assert any("point-000014.parquet" in w and "unreadable" in w and "run again" in w for w in warnings)
+    assert any("point-000011.parquet" in w and "not the 11 of its name" in w for w in warnings)
+    assert any("point-000010.parquet" in w and "unreadable" in w and "run again" in w for w in warnings)
     assert any("copy of point.parquet" in w and "not a point file" in w for w in warnings)
     import pyarrow.parquet as pq
 
     rows = pq.read_table(out / "results.parquet").to_pylist()
-    assert sorted({r["index"] for r in rows}) == list(range(16)) and len(rows) == 16 * 2
+    assert sorted({r["index"] for r in rows}) == list(range(12)) and len(rows) == 12 * 2
     summary = json.loads((out / "summary.json").read_text())
-    resumable = set(done) - {"point-000014.parquet", "point-000015.parquet"}
-    assert summary["facts"]["points"] == 16 and summary["facts"]["skipped"] == len(resumable)
-    assert sorted({r["magnitude_n"] for r in rows}) == pytest.approx([60.0 * i / 7 for i in range(8)])
+    resumable = set(done) - {"point-000010.parquet", "point-000011.parquet"}
+    assert summary["facts"]["points"] == 12 and summary["facts"]["skipped"] == len(resumable)
+    assert sorted({r["magnitude_n"] for r in rows}) == pytest.approx([12.0 * i for i in range(6)])
     assert all(p.stat().st_size > 0 for p in (out / "figures").iterdir())
     assert _leftovers(tmp_path) == [] and _leftovers(out) == [] and _leftovers(out / "points") == []
     assert _leftovers(out / "figures") == []
