@@ -313,3 +313,22 @@ def test_an_unreachable_scheduler_creates_nothing(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
         run_sweep(config, tmp_path / "runs" / "d", scheduler="tcp://127.0.0.1:9", scheduler_timeout_s=1.0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_only_this_programs_leftovers_of_dead_processes_are_removed(tmp_path: Path) -> None:
+    from detector._outdir import remove_stale, write_marker
+
+    done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead, alive = int(done.stdout), os.getppid()
+    user = tmp_path / f".thesis.tmp-{dead}"  # the pattern, but a user's folder: not ours
+    user.mkdir()
+    (user / "chapter.txt").write_text("mine")
+    for name in (f".a.tmp-{dead}", f".b.tmp-{alive}", f".c.old-{dead}", f".d.old-{dead}"):
+        (tmp_path / name).mkdir()
+        write_marker(tmp_path / name, "run")
+    (tmp_path / "d").mkdir()  # d exists: its old copy goes; c is missing: its old copy comes back
+    (tmp_path / ".e.lock").write_text(f"{dead}\n")
+    (tmp_path / ".f.lock").write_text(f"{alive}\n")
+    remove_stale(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f".b.tmp-{alive}", ".f.lock", f".thesis.tmp-{dead}", "c", "d"]
+    assert (user / "chapter.txt").read_text() == "mine"
