@@ -257,7 +257,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     result = run_episode(
         episode, scenario.detectors, progress=Progress(f"calibrate {scenario.name}"), engine=args.engine
     )
-    out = Path(args.out) if args.out else Path("runs") / scenario.name / "thresholds.toml"
+    # Beside the run directory, not in it: a run replaces its directory whole.
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}.thresholds.toml"
     lines = [
         f"# collision-testbed calibrate: scenario {scenario.name!r} without pushes, {episode.duration_s:g} s;",
         f"# T = 2 m_r + {args.margin:g} * 2 m_r (paper section 5), m_r the largest |r| of each joint.",
@@ -518,7 +519,7 @@ def _parser() -> argparse.ArgumentParser:
         "per detector and joint (paper section 5) to a TOML file for `run --thresholds FILE`.",
     )
     _add_scenario_args(cal)
-    cal.add_argument("--out", metavar="FILE", help="thresholds file (default: runs/<scenario>/thresholds.toml)")
+    cal.add_argument("--out", metavar="FILE", help="thresholds file (default: runs/<scenario>.thresholds.toml)")
     cal.add_argument("--margin", type=float, default=0.1, help="safety margin as a fraction of 2 m_r (default 0.1)")
     cal.set_defaults(func=_cmd_calibrate)
 

@@ -664,8 +664,9 @@ def run_sweep(
             _check_existing(target, config, resume)  # again: another process may have written it meanwhile
             points_dir = target / "points"
             try:
-                points_dir.mkdir(parents=True, exist_ok=True)
-                write_marker(target, "sweep")
+                target.mkdir(parents=True, exist_ok=True)
+                write_marker(target, "sweep")  # first: a directory with anything in it must say whose it is
+                points_dir.mkdir(exist_ok=True)
                 with replaced(target / "sweep.json") as tmp:
                     tmp.write_text(json.dumps(config.to_dict(), indent=2) + "\n")
             except OSError as exc:
