@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from detector._atomic import replaced
-from detector._outdir import check_output, claim, remove_stale_files, write_marker
+from detector._outdir import check_output, claim, read_marker, remove_stale_files, write_marker
 from detector.exceptions import ConfigError, TestbedError
 from detector.pushes import PAPER_PUSHES, Push
 from detector.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, with_model_error
@@ -665,7 +665,8 @@ def run_sweep(
             points_dir = target / "points"
             try:
                 target.mkdir(parents=True, exist_ok=True)
-                write_marker(target, "sweep")  # first: a directory with anything in it must say whose it is
+                if read_marker(target) is None:  # first: a directory with anything in it must say whose it is
+                    write_marker(target, "sweep")
                 points_dir.mkdir(exist_ok=True)
                 with replaced(target / "sweep.json") as tmp:
                     tmp.write_text(json.dumps(config.to_dict(), indent=2) + "\n")
