@@ -112,8 +112,11 @@ def _normalized(out_dir: str | Path) -> Path:
         raise OutputDirError(
             f"output directory {text!r} is {what}: it is left untouched; choose a new directory, e.g. --out runs/NAME"
         )
-    home = Path.home().resolve()
-    if path == home or path in home.parents:
+    try:
+        home = Path.home().resolve()
+    except (RuntimeError, KeyError, OSError):  # no HOME and no password entry
+        home = None
+    if home is not None and (path == home or path in home.parents):
         raise OutputDirError(
             f"output directory {text!r} is the home directory (or above it): it is left untouched; "
             "choose a new directory, e.g. --out runs/NAME"

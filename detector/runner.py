@@ -13,8 +13,9 @@ import contextlib
 import json
 import os
 import shutil
+import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -70,6 +71,21 @@ def _prepare(out_dir: Path) -> Path:
     return tmp
 
 
+@contextlib.contextmanager
+def _signals_deferred() -> Iterator[None]:
+    """Ctrl-C, SIGTERM and SIGHUP wait until the block has run (they are delivered right after it)."""
+    signals = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    try:
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    except (AttributeError, OSError, ValueError):  # no pthread_sigmask on this platform
+        previous = None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 class _SwapFailedError(Exception):
     """The finished run could not be put in place; ``kept`` is where its results are now."""
 
@@ -84,28 +100,30 @@ def _commit(tmp: Path, out_dir: Path) -> None:
     If a rename fails, the old output stays (or is put back) and the new results are moved to
     ``NAME.new-TIME`` beside it (or stay in ``tmp``): :class:`_SwapFailedError` says where.
     """
-    old = None
-    try:
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
-            os.replace(out_dir, old)
-        os.replace(tmp, out_dir)
-    except OSError as exc:
-        if old is not None and not out_dir.exists():
-            with contextlib.suppress(OSError):
-                os.replace(old, out_dir)
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        kept = out_dir.with_name(f"{out_dir.name}.new-{stamp}-{os.getpid()}")
+    # Ctrl-C or SIGTERM now would leave the old output renamed away and the new one not yet in place.
+    with _signals_deferred():
+        old = None
         try:
-            os.replace(tmp, kept)
-        except OSError:
-            kept = tmp
-        moved = old is not None and old.exists()
-        before = f"the earlier output is in {str(old)!r}" if moved else "it is unchanged"
-        reason = f"{exc.strerror or exc}: {before}, and this run's results are in {str(kept)!r}"
-        raise _SwapFailedError(kept, reason) from exc
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+            if out_dir.exists():
+                old = out_dir.with_name(f".{out_dir.name}.old-{os.getpid()}")
+                os.replace(out_dir, old)
+            os.replace(tmp, out_dir)
+        except OSError as exc:
+            if old is not None and not out_dir.exists():
+                with contextlib.suppress(OSError):
+                    os.replace(old, out_dir)
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            kept = out_dir.with_name(f"{out_dir.name}.new-{stamp}-{os.getpid()}")
+            try:
+                os.replace(tmp, kept)
+            except OSError:
+                kept = tmp
+            moved = old is not None and old.exists()
+            before = f"the earlier output is in {str(old)!r}" if moved else "it is unchanged"
+            reason = f"{exc.strerror or exc}: {before}, and this run's results are in {str(kept)!r}"
+            raise _SwapFailedError(kept, reason) from exc
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def run_scenario(
