@@ -548,9 +548,11 @@ def _check_existing(out_dir: Path, config: SweepConfig, resume: bool) -> None:
         if files:
             raise ConfigError(f"{out_dir} holds sweep points but no sweep.json: cannot tell which grid they are")
         return
+    if not isinstance(stored, dict):
+        raise ConfigError(f"{out_dir / 'sweep.json'} is not a sweep's grid: cannot tell which grid the points are")
     now = config.to_dict()
-    for key in sorted(set(stored) | set(now) if isinstance(stored, dict) else ["grid"]):
-        was = stored.get(key) if isinstance(stored, dict) else stored
+    for key in sorted(set(stored) | set(now)):
+        was = stored.get(key)
         if was != now.get(key):
             if resume:
                 raise ConfigError(
