@@ -209,13 +209,17 @@ def test_mujoco_log_does_not_land_in_the_working_directory(tmp_path: Path) -> No
 
 
 # ---------------------------------------------------------------- sweeps
-def _sweep_killed(tmp_path: Path, sig: signal.Signals, extra: tuple[str, ...] = ()) -> tuple[Path, str]:
+def _sweep_killed(
+    tmp_path: Path, sig: signal.Signals, meanwhile: Callable[[int], None] | None = None
+) -> tuple[Path, str]:
     """Start the sweep into ``tmp_path/s``, kill it after its first point, check its processes are gone."""
     out = tmp_path / "s"
-    sweep = _start(tmp_path, *SWEEP, *extra, "--out", "s")
+    sweep = _start(tmp_path, *SWEEP, "--out", "s")
     _wait_for(lambda: list((out / "points").glob("point-*.parquet")), "point file", sweep)
     # The resource tracker and both workers are up by now (the workers are started with the first tasks).
     family = _wait_for(lambda: k if len(k := _children(sweep.pid)) >= 3 else None, "worker processes", sweep)
+    if meanwhile is not None:
+        meanwhile(sweep.pid)
     sweep.send_signal(sig)
     _, err = sweep.communicate(timeout=HANG)
     assert sweep.returncode == (143 if sig == signal.SIGTERM else -signal.SIGKILL), err
@@ -227,8 +231,12 @@ def _points(out: Path) -> list[str]:
     return sorted(p.name for p in (out / "points").iterdir())
 
 
-def test_a_sigtermed_sweep_ends_its_workers_and_leaves_no_temporary_file(tmp_path: Path) -> None:
-    out, err = _sweep_killed(tmp_path, signal.SIGTERM)
+def test_a_sigtermed_sweep_ends_its_workers_and_leaves_no_temporary_file(tmp_path: Path, capsys) -> None:
+    def second_writer(pid: int) -> None:  # in this process: quicker, and the sweep is still running
+        assert cli.main([*SWEEP, "--resume", "--out", str(tmp_path / "s")]) == 2
+        assert f"being written by another collision-testbed (PID {pid}" in capsys.readouterr().err
+
+    out, err = _sweep_killed(tmp_path, signal.SIGTERM, second_writer)
     assert "collision-testbed: terminated (SIGTERM)" in err
     assert _leftovers(tmp_path) == [] and _leftovers(out) == [] and _leftovers(out / "points") == []
     import pyarrow.parquet as pq
