@@ -124,11 +124,13 @@ def _normalized(out_dir: str | Path) -> Path:
     return path
 
 
-def check_output(out_dir: str | Path, kind: str) -> Path:
+def check_output(out_dir: str | Path, kind: str, known: frozenset[str] | None = None) -> Path:
     """Refuse ``out_dir`` unless a ``kind`` output may go there; returns its absolute path.
 
     Allowed: a path that does not exist, an empty directory, or a directory with this program's marker of
-    the same kind. Everything else is an :class:`OutputDirError` saying why, and is left untouched.
+    the same kind (and, if ``known`` is given, nothing else at its top than those names: a directory that
+    is replaced whole must not hold a file someone put there since). Everything else is an
+    :class:`OutputDirError` saying why, and is left untouched.
     """
     path = _normalized(out_dir)
     text = str(out_dir)
@@ -155,6 +157,13 @@ def check_output(out_dir: str | Path, kind: str) -> Path:
     if found.get("kind") != kind:
         raise OutputDirError(
             f"output directory {text!r} holds a {found.get('kind')} of {PROGRAM}, not a {kind}: {advice}"
+        )
+    foreign = [e for e in entries if known is not None and e not in known]
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+        raise OutputDirError(
+            f"output directory {text!r} is a {kind} of {PROGRAM} but also holds files it did not write ({shown}), "
+            f"which replacing it would delete: {advice}"
         )
     return path
 
@@ -258,12 +267,12 @@ def output_lock(out_dir: str | Path) -> Iterator[Path]:
 
 
 @contextmanager
-def claim(out_dir: str | Path, kind: str) -> Iterator[Path]:
+def claim(out_dir: str | Path, kind: str, known: frozenset[str] | None = None) -> Iterator[Path]:
     """Check ``out_dir`` (:func:`check_output`), lock it (:func:`output_lock`), check it again under the
     lock and remove what dead processes left beside it; yields its absolute path."""
-    path = check_output(out_dir, kind)
+    path = check_output(out_dir, kind, known)
     with output_lock(path):
-        check_output(out_dir, kind)
+        check_output(out_dir, kind, known)
         remove_stale(path.parent)
         yield path
 

@@ -22,13 +22,17 @@ from typing import Any
 
 import numpy as np
 
-from detector._outdir import claim, write_marker
+from detector._outdir import MARKER, claim, write_marker
 from detector.episode import EpisodeResult, run_episode
 from detector.exceptions import TestbedError
 from detector.scenario import Scenario
 from detector.summary import summarize
 
 __all__ = ["RunOutput", "run_scenario", "save_timeseries"]
+
+
+RUN_FILES = frozenset({MARKER, "summary.json", "timeseries.npz", "recording.rrd", "figures"})
+"""What a run directory holds: one holding anything else is not replaced (it would be deleted)."""
 
 
 @dataclass
@@ -143,7 +147,7 @@ def run_scenario(
     """
     out_dir = Path(out_dir)
     # Checked before anything runs: out_dir must be new, empty or an earlier run; one writer at a time.
-    with claim(out_dir, "run") as target:
+    with claim(out_dir, "run", RUN_FILES) as target:
         tmp = _prepare(target)
         keep_tmp = False
         try:

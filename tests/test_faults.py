@@ -137,6 +137,11 @@ def test_out_replaces_an_earlier_run_but_not_a_sweep(tmp_path: Path, capsys) -> 
     assert marker["kind"] == "run" and marker["program"] == "collision-testbed" and marker["version"]
     assert cli.main([*QUICK_RUN, "--seed", "3", "--out", str(out)]) == 0
     assert json.loads((out / "summary.json").read_text())["parameters"]["episode"]["seed"] == 3
+    (out / "notes.txt").write_text("what I saw")  # put into a run directory by hand: it is not replaced
+    capsys.readouterr()
+    assert cli.main([*QUICK_RUN, "--out", str(out)]) == 2
+    assert "also holds files it did not write (notes.txt)" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "what I saw"
     (tmp_path / "s").mkdir()
     (tmp_path / "s" / MARKER).write_text(json.dumps({**marker, "kind": "sweep"}))
     capsys.readouterr()
