@@ -1,7 +1,8 @@
 """Faults done to the real command: hostile --out paths, kills, a second writer, foreign point files.
 
-Every case runs ``python -m detector.cli`` in a subprocess (in ``tmp_path``) and checks what is left on
-disk and in the process table afterwards. The waits below only guard against a hang; nothing here
+Each fault is done to a real ``python -m detector.cli`` process (in ``tmp_path``), and the test checks
+what is left on disk and in the process table afterwards; quick checks around a fault (a baseline run, a
+second refusal) call ``main`` in this process. The waits below only guard against a hang; nothing here
 asserts how long anything takes.
 """
 
@@ -28,6 +29,7 @@ QUICK_RUN = ["run", "--no-push", "--duration", "1", "--no-recording", "--no-figu
 GRID = ["--magnitudes", "0:60:6", "--onsets", "1", "--durations", "0.5", "--duration", "4"]
 SWEEP = ["sweep", *GRID, "--detectors", "momentum,adaptive", "--workers", "2"]
 HANG = 180.0  # [s] a guard against a hung subprocess, not a timing requirement
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads the process table in /proc")
 
 
 def _cli(cwd: Path, *args: str) -> subprocess.CompletedProcess:
@@ -236,6 +238,7 @@ def _points(out: Path) -> list[str]:
     return sorted(p.name for p in (out / "points").iterdir())
 
 
+@needs_proc
 def test_a_sigtermed_sweep_ends_its_workers_and_leaves_no_temporary_file(tmp_path: Path, capsys) -> None:
     def second_writer(pid: int) -> None:  # in this process: quicker, and the sweep is still running
         assert cli.main([*SWEEP, "--resume", "--out", str(tmp_path / "s")]) == 2
@@ -250,6 +253,7 @@ def test_a_sigtermed_sweep_ends_its_workers_and_leaves_no_temporary_file(tmp_pat
         assert pq.read_table(out / "points" / name).num_rows == 2  # whole files only: two detectors
 
 
+@needs_proc
 def test_a_sigkilled_sweep_resumes_with_its_own_points_only(tmp_path: Path, capsys) -> None:
     out, _ = _sweep_killed(tmp_path, signal.SIGKILL)
     done = _points(out)
