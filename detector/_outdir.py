@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import datetime
 import errno
-import fcntl
 import json
 import os
 import re
@@ -32,6 +31,11 @@ from typing import Any
 
 from detector._atomic import replaced
 from detector.exceptions import TestbedError
+
+try:
+    import fcntl
+except ImportError:  # not POSIX (Windows): outputs are checked and swapped, but not locked
+    fcntl = None  # type: ignore[assignment]
 
 __all__ = [
     "MARKER",
@@ -169,7 +173,8 @@ def check_output(out_dir: str | Path, kind: str, known: frozenset[str] | None = 
 
 
 def _pid_alive(pid: int) -> bool:
-    if pid == os.getpid():
+    """Whether process ``pid`` exists (``kill(pid, 0)``); on Windows, where that would end it, always yes."""
+    if pid == os.getpid() or pid <= 0 or os.name == "nt":
         return True
     try:
         os.kill(pid, 0)
@@ -247,6 +252,9 @@ def output_lock(out_dir: str | Path) -> Iterator[Path]:
         finally:
             _held[key][1] -= 1
         return
+    if fcntl is None:
+        yield path
+        return
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd = _lock(path, lock)
@@ -293,10 +301,10 @@ def _ours(entry: Path) -> bool:
 
 def _remove_stale_lock(lock: Path) -> bool:
     """Remove a lock file nobody holds whose writer is dead (left by a SIGKILLed run or sweep)."""
-    if str(lock) in _held or lock.is_symlink():
+    if fcntl is None or str(lock) in _held or lock.is_symlink():
         return False
     try:
-        fd = os.open(lock, os.O_RDWR | os.O_CLOEXEC | os.O_NOFOLLOW)
+        fd = os.open(lock, os.O_RDWR | os.O_CLOEXEC | getattr(os, "O_NOFOLLOW", 0))
     except OSError:
         return False
     try:

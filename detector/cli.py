@@ -587,9 +587,12 @@ class _Terminated(KeyboardInterrupt):
     """SIGTERM or SIGHUP, raised like Ctrl-C so that the same cleanup runs."""
 
 
+_TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
+
+
 def _terminate(signum: int, frame: object) -> None:
     # Once: a second signal during the cleanup would cut it short (SIGKILL still ends the process).
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+    for sig in _TERMINATING:
         signal.signal(sig, signal.SIG_IGN)
     raise _Terminated(signum)
 
@@ -599,7 +602,7 @@ def _handle_termination() -> dict[int, object]:
     if threading.current_thread() is not threading.main_thread():
         return {}
     previous = {}
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+    for sig in _TERMINATING:
         if signal.getsignal(sig) is not signal.SIG_IGN:  # nohup's ignored SIGHUP stays ignored
             previous[sig] = signal.signal(sig, _terminate)
     return previous

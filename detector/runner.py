@@ -78,7 +78,7 @@ def _prepare(out_dir: Path) -> Path:
 @contextlib.contextmanager
 def _signals_deferred() -> Iterator[None]:
     """Ctrl-C, SIGTERM and SIGHUP wait until the block has run (they are delivered right after it)."""
-    signals = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    signals = {getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)}
     try:
         previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
     except (AttributeError, OSError, ValueError):  # no pthread_sigmask on this platform
