@@ -506,7 +506,11 @@ def _parser() -> argparse.ArgumentParser:
         "--out (default runs/SCENARIO/).",
     )
     _add_scenario_args(run)
-    run.add_argument("--out", metavar="DIR", help="output directory (default: runs/<scenario>/)")
+    run.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output directory: new, empty or an earlier run's, which is replaced whole (default: runs/<scenario>/)",
+    )
     run.add_argument("--no-recording", action="store_true", help="skip the Rerun recording")
     run.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
     run.add_argument("--spawn", action="store_true", help="stream to a Rerun viewer instead of recording.rrd")
@@ -535,7 +539,9 @@ def _parser() -> argparse.ArgumentParser:
         "finished point), results.parquet, summary.json and figures/ into --out.",
     )
     sweep.add_argument("--config", metavar="SWEEP.toml", help="a sweep file: a [sweep] table with these keys")
-    sweep.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweep-<scenario>/)")
+    sweep.add_argument(
+        "--out", metavar="DIR", help="output directory: new, empty or this sweep's (default: runs/sweep-<scenario>/)"
+    )
     sweep.add_argument("--scenario", metavar="NAME", help="base scenario (default: paper-collision)")
     sweep.add_argument("--magnitudes", metavar="RANGE", help="push magnitudes [N] (default 5:50:10)")
     sweep.add_argument("--onsets", metavar="RANGE", help="push onsets [s] (default 2:36:10)")
@@ -557,7 +563,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler (tcp://host:8786) instead")
-    sweep.add_argument("--resume", action="store_true", help="continue a sweep in --out, running only missing points")
+    sweep.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep of this grid in --out, running only its missing points",
+    )
     sweep.add_argument("--record", action="store_true", help="also write each episode's run directory (large)")
     sweep.set_defaults(func=_cmd_sweep)
 
