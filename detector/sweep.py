@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from detector._atomic import replaced
-from detector._outdir import check_output, claim, read_marker, remove_stale_files, write_marker
+from detector._outdir import check_output, claim, read_marker, remove_stale, remove_stale_files, write_marker
 from detector.exceptions import ConfigError, TestbedError
 from detector.pushes import PAPER_PUSHES, Push
 from detector.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, with_model_error
@@ -676,6 +676,7 @@ def run_sweep(
                 raise TestbedError(f"cannot write the output directory {str(out_dir)!r}: {exc.strerror}") from exc
             for directory in (target, points_dir, target / "figures"):
                 remove_stale_files(directory)
+            remove_stale(target / "runs")  # --record: point runs of a killed sweep
             existing = scan_points(target, config, warn)
             todo = [p for p in points if p.index not in existing]
             record_dir = str(target / "runs") if record else None
