@@ -8,7 +8,9 @@ import math
 import os
 import re
 import shlex
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import replace
@@ -388,8 +390,24 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{config.scenario}"
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     n_points = len(sw.sweep_points(config))
+    sw.check_sweep_output(out, config, args.resume)
     print(f"sweep of {n_points} points on {config.scenario} into {out}/", file=sys.stderr)
     _compile_notice("auto")
+    written: dict = {}
+
+    def report(facts: dict) -> None:  # while the sweep still holds its directory
+        table = sw.load_results(out, config)
+        import pyarrow.parquet as pq
+
+        with replaced(out / "results.parquet") as tmp:
+            pq.write_table(table, tmp)
+        summary = summarize_sweep(table, facts)
+        summary["config"] = config.to_dict()
+        with replaced(out / "summary.json") as tmp:
+            tmp.write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        write_sweep_figures(table, summary, out / "figures")
+        written.update(table=table, summary=summary)
+
     facts = sw.run_sweep(
         config,
         out,
@@ -398,16 +416,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         resume=args.resume,
         record=args.record,
         progress=SweepProgress(),
+        finish=report,
     )
-    table = sw.load_results(out)
-    import pyarrow.parquet as pq
-
-    with replaced(out / "results.parquet") as tmp:
-        pq.write_table(table, tmp)
-    summary = summarize_sweep(table, facts)
-    summary["config"] = config.to_dict()
-    with replaced(out / "summary.json") as tmp:
-        tmp.write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    table, summary = written["table"], written["summary"]
     print(sweep_table(summary))
     try:
         write_sweep_figures(table, summary, out / "figures")
@@ -570,7 +581,11 @@ def _parser() -> argparse.ArgumentParser:
         "--out (default runs/SCENARIO/).",
     )
     _add_scenario_args(run)
-    run.add_argument("--out", metavar="DIR", help="output directory (default: runs/<scenario>/)")
+    run.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output directory: new, empty or an earlier run's, which is replaced whole (default: runs/<scenario>/)",
+    )
     run.add_argument("--no-recording", action="store_true", help="skip the Rerun recording")
     run.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
     run.add_argument("--spawn", action="store_true", help="stream to a Rerun viewer instead of recording.rrd")
@@ -612,7 +627,9 @@ def _parser() -> argparse.ArgumentParser:
         "finished point), results.parquet, summary.json and figures/ into --out.",
     )
     sweep.add_argument("--config", metavar="SWEEP.toml", help="a sweep file: a [sweep] table with these keys")
-    sweep.add_argument("--out", metavar="DIR", help="output directory (default: runs/sweep-<scenario>/)")
+    sweep.add_argument(
+        "--out", metavar="DIR", help="output directory: new, empty or this sweep's (default: runs/sweep-<scenario>/)"
+    )
     sweep.add_argument("--scenario", metavar="NAME", help="base scenario (default: paper-collision)")
     sweep.add_argument("--magnitudes", metavar="RANGE", help="push magnitudes [N] (default 5:50:10)")
     sweep.add_argument("--onsets", metavar="RANGE", help="push onsets [s] (default 2:36:10)")
@@ -634,7 +651,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler (tcp://host:8786) instead")
-    sweep.add_argument("--resume", action="store_true", help="continue a sweep in --out, running only missing points")
+    sweep.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep of this grid in --out, running only its missing points",
+    )
     sweep.add_argument("--record", action="store_true", help="also write each episode's run directory (large)")
     sweep.set_defaults(func=_cmd_sweep)
 
@@ -714,14 +735,40 @@ EXIT_BROKEN_PHYSICS = 3
 """Exit code of an episode whose physics broke (a MuJoCo warning or a non-finite state): no result."""
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised like Ctrl-C so that the same cleanup runs."""
+
+
+_TERMINATING = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
+
+
+def _terminate(signum: int, frame: object) -> None:
+    # Once: a second signal during the cleanup would cut it short (SIGKILL still ends the process).
+    for sig in _TERMINATING:
+        signal.signal(sig, signal.SIG_IGN)
+    raise _Terminated(signum)
+
+
+def _handle_termination() -> dict[int, object]:
+    """Handle SIGTERM (what ``timeout`` and job schedulers send) and SIGHUP like Ctrl-C; the previous handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    previous = {}
+    for sig in _TERMINATING:
+        if signal.getsignal(sig) is not signal.SIG_IGN:  # nohup's ignored SIGHUP stays ignored
+            previous[sig] = signal.signal(sig, _terminate)
+    return previous
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``collision-testbed``; returns the exit code (0, 1 a sweep whose every point failed,
-    2 bad input, 3 broken physics, 130 interrupted)."""
+    2 bad input, 3 broken physics, 130 interrupted, 143 terminated (SIGTERM), 129 hung up (SIGHUP))."""
     parser = _parser()
     argv = _join_negative_values(parser, sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = argv
     np.set_printoptions(precision=4, suppress=True)
+    previous = _handle_termination()
     try:
         return int(args.func(args))
     except PhysicsError as exc:
@@ -730,9 +777,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except TestbedError as exc:
         print(f"collision-testbed: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except _Terminated as exc:
+        signum = int(exc.args[0])
+        print(f"collision-testbed: terminated ({signal.Signals(signum).name})", file=sys.stderr)
+        return 128 + signum
     except KeyboardInterrupt:
         print("collision-testbed: interrupted", file=sys.stderr)
         return 130
+    finally:
+        for sig, handler in previous.items():
+            if handler is not None:
+                signal.signal(sig, handler)  # type: ignore[arg-type]
 
 
 if __name__ == "__main__":  # pragma: no cover
