@@ -405,8 +405,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         summary["config"] = config.to_dict()
         with replaced(out / "summary.json") as tmp:
             tmp.write_text(json.dumps(summary, indent=2, default=str) + "\n")
-        write_sweep_figures(table, summary, out / "figures")
         written.update(table=table, summary=summary)
+        try:
+            write_sweep_figures(table, summary, out / "figures")
+        except OSError as exc:  # told after the table: the results above are written
+            written["figures_error"] = exc
 
     facts = sw.run_sweep(
         config,
@@ -420,9 +423,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     )
     table, summary = written["table"], written["summary"]
     print(sweep_table(summary))
-    try:
-        write_sweep_figures(table, summary, out / "figures")
-    except OSError as exc:
+    if "figures_error" in written:
+        exc = written["figures_error"]
         raise TestbedError(
             f"cannot write the sweep figures into {str(out / 'figures')!r}: {exc.strerror or exc}; the results are "
             f"written (points/, results.parquet, summary.json in {out}/)"

@@ -331,15 +331,22 @@ def test_an_absurd_duration_is_refused_by_the_real_command(tmp_path: Path) -> No
 
 
 # ---------------------------------------------------------------- the end of a sweep
-def test_a_failed_figure_write_ends_a_sweep_with_one_line_and_keeps_the_results(tmp_path: Path, capsys) -> None:
+def test_a_failed_figure_write_ends_a_sweep_with_one_line_and_keeps_the_results(
+    tmp_path: Path, capsys, monkeypatch
+) -> None:
     out = tmp_path / "w"
-    out.mkdir()
-    (out / "figures").write_text("a file where the figures directory should go")
+    import detector.sweep_report
+
+    def no_room(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(detector.sweep_report, "write_sweep_figures", no_room)
     argv = ["sweep", "--magnitudes", "10", "--onsets", "0.5", "--durations", "0.2", "--duration", "1"]
     _fails(
         [*argv, "--detectors", "momentum", "--workers", "1", "--out", str(out)],
         capsys,
         "cannot write the sweep figures",
+        "No space left on device",
     )
     assert (out / "results.parquet").is_file() and (out / "summary.json").is_file()
     assert len(list((out / "points").glob("point-*.parquet"))) == 2
