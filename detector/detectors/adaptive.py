@@ -41,7 +41,7 @@ class AdaptiveConfig:
             line (below). The regressor and the residual carry the same velocity noise, so their product has
             a mean and a noisy adaptation learns a bias. Over the unknown-dynamics scenarios the dead zone
             takes the false alarms from 23 to 14 at eta 0.8 (``experiments/unknown_dynamics.py``, the
-            ablation table in the README). A fixed zone wide enough for that noise stops the refinement a
+            ablation table in docs/unknown-dynamics.md). A fixed zone wide enough for that noise stops the refinement a
             payload or friction drift needs, so the zone follows the measured noise and this floor is 0.
         noise_sigmas: width of the dead zone in residual noise standard deviations.
         noise_window_s: time constant [s] of the running estimate ``sigma_j^2 = mean((r_k - r_k-1)^2) / 2``;
