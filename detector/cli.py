@@ -579,8 +579,8 @@ def _parser() -> argparse.ArgumentParser:
         "run",
         help="run one episode and write summary, recording and figures",
         description="Run one episode with all chosen detectors side by side. Writes summary.json, "
-        "recording.rrd (open it with the `rerun` viewer installed beside this command, the same rerun-sdk version), timeseries.npz and figures/ into "
-        "--out (default runs/SCENARIO/).",
+        "recording.rrd (open it with the `rerun` viewer installed beside this command), timeseries.npz and "
+        "figures/ into --out (default runs/SCENARIO/).",
     )
     _add_scenario_args(run)
     run.add_argument(
