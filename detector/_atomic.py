@@ -7,6 +7,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from detector.exceptions import TestbedError
+
 __all__ = ["replaced"]
 
 
@@ -15,11 +17,18 @@ def replaced(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; it replaces ``path`` if the block succeeds, else it is removed.
 
     The rename is atomic on one file system, so a reader (or a resumed sweep) never sees a half-written file.
+    A ``path`` that is a directory, or a rename that fails, is a :class:`TestbedError` naming it.
     """
     path = Path(path)
+    if not path.name or path.is_dir():
+        # Never a directory: os.replace would fail after the work, or (an empty one) remove it.
+        raise TestbedError(f"cannot write {str(path)!r}: it is a directory, not a file")
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         yield tmp
-        os.replace(tmp, path)
+        try:
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise TestbedError(f"cannot write {str(path)!r}: {exc.strerror}") from exc
     finally:
         tmp.unlink(missing_ok=True)

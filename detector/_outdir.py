@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import datetime
 import errno
+import fnmatch
 import json
 import os
 import re
@@ -41,6 +42,7 @@ __all__ = [
     "MARKER",
     "OutputDirError",
     "check_output",
+    "check_output_file",
     "claim",
     "output_lock",
     "read_marker",
@@ -132,8 +134,8 @@ def check_output(out_dir: str | Path, kind: str, known: frozenset[str] | None = 
     """Refuse ``out_dir`` unless a ``kind`` output may go there; returns its absolute path.
 
     Allowed: a path that does not exist, an empty directory, or a directory with this program's marker of
-    the same kind (and, if ``known`` is given, nothing else at its top than those names: a directory that
-    is replaced whole must not hold a file someone put there since). Everything else is an
+    the same kind (and, if ``known`` is given, nothing in it that matches none of those patterns: a
+    directory that is replaced whole must not hold a file someone put there since, at any depth). Everything else is an
     :class:`OutputDirError` saying why, and is left untouched.
     """
     path = _normalized(out_dir)
@@ -162,7 +164,7 @@ def check_output(out_dir: str | Path, kind: str, known: frozenset[str] | None = 
         raise OutputDirError(
             f"output directory {text!r} holds a {found.get('kind')} of {PROGRAM}, not a {kind}: {advice}"
         )
-    foreign = [e for e in entries if known is not None and e not in known]
+    foreign = _foreign(path, known) if known is not None else []
     if foreign:
         shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
         raise OutputDirError(
@@ -170,6 +172,56 @@ def check_output(out_dir: str | Path, kind: str, known: frozenset[str] | None = 
             f"which replacing it would delete: {advice}"
         )
     return path
+
+
+def check_output_file(out_file: str | Path, header: str, flag: str = "--out") -> Path:
+    """Refuse ``out_file`` unless this program may write it: a new file, or one that it wrote before (its
+    first line starts with ``header``), and not inside a run or sweep directory (which is replaced whole,
+    so the file would be deleted by the next run). Returns the path; checked before any work."""
+    path = Path(out_file)
+    text = str(out_file)
+    if not text.strip():
+        raise OutputDirError(f"{flag} is an empty path: give a file name")
+    if path.is_symlink() or (path.exists() and not path.is_file()):
+        what = "a symbolic link" if path.is_symlink() else "a directory" if path.is_dir() else "not a regular file"
+        raise OutputDirError(f"{flag} {text!r} is {what}: it is left untouched; choose a new file name")
+    if path.exists():
+        try:
+            with open(path, encoding="utf-8", errors="replace") as f:
+                first = f.readline(len(header) + 1)
+        except OSError as exc:
+            raise OutputDirError(f"cannot read {flag} {text!r}: {exc.strerror}") from exc
+        if not first.startswith(header):
+            raise OutputDirError(
+                f"{flag} {text!r} is an existing file that {PROGRAM} did not write: it is left untouched; "
+                "choose a new file name"
+            )
+    for parent in Path(os.path.abspath(text)).parents:
+        found = read_marker(parent) if (parent / MARKER).exists() else None
+        if found is not None:
+            raise OutputDirError(
+                f"{flag} {text!r} is inside the {found.get('kind', 'output')} directory {str(parent)!r}, which "
+                f"the next {found.get('kind', 'run')} into it replaces whole: write it beside that directory"
+            )
+    return path
+
+
+def _foreign(directory: Path, known: frozenset[str]) -> list[str]:
+    """The paths below ``directory`` (relative, ``/``-separated) that match none of the ``known`` patterns
+    (:func:`fnmatch.fnmatchcase`, e.g. ``figures/fig*.png``): what replacing it would delete that this
+    program did not write. Symbolic links are not followed (replacing removes the link, not its target)."""
+    out = []
+    for root, dirs, files in os.walk(directory):
+        base = Path(root).relative_to(directory)
+        known_dirs = []
+        for name in sorted(dirs) + sorted(files):
+            relative = (base / name).as_posix()
+            if not any(fnmatch.fnmatchcase(relative, pattern) for pattern in known):
+                out.append(relative)
+            elif name in dirs:
+                known_dirs.append(name)
+        dirs[:] = known_dirs  # a foreign directory is named once, not file by file
+    return sorted(out)
 
 
 def _pid_alive(pid: int) -> bool:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from detector._atomic import replaced
+from detector._outdir import check_output_file
 from detector._validate import non_negative, positive
 from detector.arm import ArmParams
 from detector.dynamics import AnalyticModel
@@ -243,13 +245,20 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
     return replace(scenario, episode=episode, detectors=tuple(detectors))
 
 
+def _out_flag(text: str) -> str:
+    # Path("") is ".", which would be refused as the current directory: say what was typed instead.
+    if not text.strip():
+        raise ConfigError("--out is an empty path: give a directory, e.g. --out runs/NAME")
+    return text
+
+
 # ---------------------------------------------------------------- commands
 def _cmd_run(args: argparse.Namespace) -> int:
     from detector.runner import run_scenario
     from detector.summary import push_table
 
     scenario = _apply_overrides(_scenario(args), args)
-    out_dir = Path(args.out) if args.out else Path("runs") / scenario.name
+    out_dir = Path(_out_flag(args.out)) if args.out is not None else Path("runs") / scenario.name
     _compile_notice(args.engine)
     progress = Progress(f"{scenario.name}")
     output = run_scenario(
@@ -294,6 +303,10 @@ def _run_command(argv: Sequence[str], thresholds: Path) -> str:
     return shlex.join([*words, "--thresholds", str(thresholds)])
 
 
+CALIBRATION_HEADER = "# collision-testbed calibrate:"
+"""The first line of a thresholds file that ``calibrate`` writes: the only kind of file it replaces."""
+
+
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from detector.episode import run_episode
 
@@ -306,13 +319,15 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     with _Flag("--margin"):
         margin = non_negative("calibrate", "margin", args.margin)
     # Not inside runs/<scenario>/: the run that uses the file replaces that directory.
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-thresholds.toml"
+    out = check_output_file(
+        args.out if args.out is not None else Path("runs") / f"{scenario.name}-thresholds.toml", CALIBRATION_HEADER
+    )
     _compile_notice(args.engine)
     result = run_episode(
         episode, scenario.detectors, progress=Progress(f"calibrate {scenario.name}"), engine=args.engine
     )
     lines = [
-        f"# collision-testbed calibrate: scenario {scenario.name!r} without pushes, {episode.duration_s:g} s;",
+        f"{CALIBRATION_HEADER} scenario {scenario.name!r} without pushes, {episode.duration_s:g} s;",
         f"# T = max(2 m_r + {margin:g} * 2 m_r, {floor:g}) (paper section 5, and a floor), m_r the largest |r|",
         "# of each joint.",
         "[thresholds]",
@@ -387,9 +402,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         "seed": args.seed,
     }
     config = sw.load_sweep_config(args.config, overrides)
-    out = Path(args.out) if args.out else Path("runs") / f"sweep-{config.scenario}"
+    out = Path(_out_flag(args.out)) if args.out is not None else Path("runs") / f"sweep-{config.scenario}"
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     n_points = len(sw.sweep_points(config))
+    sw.check_first_point(config)
     sw.check_sweep_output(out, config, args.resume)
     print(f"sweep of {n_points} points on {config.scenario} into {out}/", file=sys.stderr)
     _compile_notice("auto")
@@ -762,6 +778,33 @@ def _handle_termination() -> dict[int, object]:
     return previous
 
 
+class _StdoutError(OSError):
+    """Writing to standard output failed (a closed pipe, a full disk): told in one line, not a traceback."""
+
+
+class _Stdout:
+    """Standard output whose write errors are :class:`_StdoutError`, so they are told apart from the
+    errors of the files a command writes."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except OSError as exc:
+            raise _StdoutError(exc.errno, exc.strerror) from exc
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except OSError as exc:
+            raise _StdoutError(exc.errno, exc.strerror) from exc
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``collision-testbed``; returns the exit code (0, 1 a sweep whose every point failed,
     2 bad input, 3 broken physics, 130 interrupted, 143 terminated (SIGTERM), 129 hung up (SIGHUP))."""
@@ -771,8 +814,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.argv = argv
     np.set_printoptions(precision=4, suppress=True)
     previous = _handle_termination()
+    stdout, sys.stdout = sys.stdout, _Stdout(sys.stdout)
     try:
-        return int(args.func(args))
+        code = int(args.func(args))
+        sys.stdout.flush()  # here, so that a closed or full stdout is told below, not at exit
+        return code
+    except _StdoutError as exc:
+        with contextlib.suppress(OSError):  # nothing more goes to it, not even at exit
+            os.dup2(os.open(os.devnull, os.O_WRONLY), stdout.fileno())
+        if isinstance(exc.__cause__, BrokenPipeError):  # `... | head`: stop quietly, as a shell tool does
+            return 128 + signal.SIGPIPE
+        print(f"collision-testbed: error: cannot write to standard output: {exc.strerror}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except PhysicsError as exc:
         print(f"collision-testbed: error: {exc}", file=sys.stderr)
         return EXIT_BROKEN_PHYSICS
@@ -787,6 +840,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("collision-testbed: interrupted", file=sys.stderr)
         return 130
     finally:
+        sys.stdout = stdout
         for sig, handler in previous.items():
             if handler is not None:
                 signal.signal(sig, handler)  # type: ignore[arg-type]

@@ -36,6 +36,7 @@ __all__ = [
     "DetectorTrace",
     "EpisodeResult",
     "run_episode",
+    "validate_episode",
     "build_detector",
     "check_schedule",
     "ENGINES",
@@ -418,6 +419,12 @@ def available_memory_bytes() -> int | None:
 
 def _gib(n_bytes: int) -> str:
     return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
+
+
+def validate_episode(config: EpisodeConfig, detectors: Sequence[DetectorSpec]) -> None:
+    """Everything :func:`run_episode` checks before it simulates (the schedule, the path in reach, each
+    detector's settings, the memory its logs need), without simulating: raises what it would raise."""
+    _Plan(config, detectors)
 
 
 def run_episode(

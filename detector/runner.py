@@ -31,8 +31,9 @@ from detector.summary import summarize
 __all__ = ["RunOutput", "run_scenario", "save_timeseries"]
 
 
-RUN_FILES = frozenset({MARKER, "summary.json", "timeseries.npz", "recording.rrd", "figures"})
-"""What a run directory holds: one holding anything else is not replaced (it would be deleted)."""
+RUN_FILES = frozenset({MARKER, "summary.json", "timeseries.npz", "recording.rrd", "figures", "figures/fig*.png"})
+"""What a run directory holds (patterns of paths in it): one holding anything else, at any depth, is not
+replaced (it would be deleted)."""
 
 
 @dataclass

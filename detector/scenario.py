@@ -494,6 +494,9 @@ def _guard(reader: _Reader, key: str, make: Any, rename: Mapping[str, str] | Non
         raise _attribute(reader, exc, key, rename) from exc
 
 
+_TOML_LIMIT = 16 * 2**20  # [bytes]; the built-in scenario files are under 1 kB
+
+
 def read_toml(path: str | Path, what: str) -> dict[str, Any]:
     """Parse the TOML file ``path``; one-line :class:`ConfigError` naming the file for anything else.
 
@@ -501,10 +504,15 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
     save) and invalid TOML. ``what`` names the kind of file in the message (``scenario``, ``sweep`` ...).
     """
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: the {what} file is a directory")
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as f:
+            raw = f.read(_TOML_LIMIT + 1)  # bounded: a device or a huge file is not read whole
     except OSError as exc:
         raise ConfigError(f"cannot read {what} file {str(path)!r}: {exc.strerror}") from exc
+    if len(raw) > _TOML_LIMIT:
+        raise ConfigError(f"{path}: the {what} file is larger than {_TOML_LIMIT // 2**20} MiB: not a {what} file")
     if raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE, codecs.BOM_UTF32_LE, codecs.BOM_UTF32_BE)):
         raise ConfigError(
             f"{path}: the {what} file is UTF-16 or UTF-32 text; TOML files must be UTF-8: save it as UTF-8"

@@ -361,6 +361,21 @@ _POINT_FILE = re.compile(r"point-([0-9]{6})\.parquet")
 _META_KEY = b"collision_testbed"
 
 
+def check_first_point(config: SweepConfig) -> None:
+    """What every point's episode would refuse (its logs too large for memory, a path out of reach, a
+    detector setting), found before any work rather than as every point failing: the first point's
+    episode without its push (the push alone differs between points), checked as it would run."""
+    from detector.episode import validate_episode
+
+    points = sweep_points(config)
+    if points:
+        scenario = _point_scenario(config.resolve_scenario(), config, points[0])
+        try:
+            validate_episode(replace(scenario.episode, pushes=()), scenario.detectors)
+        except TestbedError as exc:
+            raise ConfigError(f"sweep: every point would fail: {exc}") from exc
+
+
 def grid_hash(config: SweepConfig) -> str:
     """A hash of the whole grid (every field of :meth:`SweepConfig.to_dict`): what a point file belongs to."""
     text = json.dumps(config.to_dict(), sort_keys=True, separators=(",", ":"))
@@ -505,11 +520,15 @@ def _stored(out_dir: Path) -> dict | None:
     """``sweep.json`` of ``out_dir``, None if there is none; an error if it is not valid JSON."""
     path = out_dir / "sweep.json"
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         return None
     except OSError as exc:
         raise ConfigError(f"cannot read {path}: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{path}: not UTF-8 text, so not a sweep.json: cannot tell which grid the points are"
+        ) from exc
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:

@@ -349,3 +349,59 @@ def test_only_this_programs_leftovers_of_dead_processes_are_removed(tmp_path: Pa
     remove_stale(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == [f".b.tmp-{alive}", ".f.lock", f".thesis.tmp-{dead}", "c", "d"]
     assert (user / "chapter.txt").read_text() == "mine"
+
+
+# ---------------------------------------------------------------- found by a hostile user's second pass
+def test_a_run_directory_with_a_user_file_below_its_top_is_not_replaced(tmp_path: Path) -> None:
+    assert _cli(tmp_path, "run", "--no-push", "--duration", "1", "--no-recording", "--out", "r").returncode == 0
+    (tmp_path / "r" / "figures" / "notes.txt").write_text("mine")
+    result = _cli(tmp_path, *QUICK_RUN, "--out", "r")
+    assert result.returncode == 2
+    assert "figures/notes.txt" in _error_line(result)
+    assert (tmp_path / "r" / "figures" / "notes.txt").read_text() == "mine"
+
+
+def test_calibrate_replaces_only_its_own_thresholds_files(tmp_path: Path) -> None:
+    calibrate = ["calibrate", "--duration", "1", "--detectors", "momentum"]
+    (tmp_path / "notes.toml").write_text("my notes\n")
+    result = _cli(tmp_path, *calibrate, "--out", "notes.toml")
+    assert result.returncode == 2 and "did not write" in _error_line(result)
+    assert (tmp_path / "notes.toml").read_text() == "my notes\n"
+    for where in (".", "r/thr.toml"):  # a directory; inside a run directory, which the next run replaces
+        if where != ".":
+            assert _cli(tmp_path, *QUICK_RUN, "--out", "r").returncode == 0
+        result = _cli(tmp_path, *calibrate, "--out", where)
+        assert result.returncode == 2, where
+        assert ("is a directory" if where == "." else "replaces whole") in _error_line(result)
+    assert _cli(tmp_path, *calibrate, "--out", "thr.toml").returncode == 0
+    assert _cli(tmp_path, *calibrate, "--out", "thr.toml").returncode == 0, "its own file is replaced"
+
+
+def test_odd_inputs_and_outputs_get_one_line(tmp_path: Path) -> None:
+    empty = _cli(tmp_path, *QUICK_RUN, "--out", "")
+    assert empty.returncode == 2 and "--out is an empty path" in _error_line(empty)
+    endless = _cli(tmp_path, "run", "--config", "/dev/zero")
+    assert endless.returncode == 2 and "larger than 16 MiB" in _error_line(endless)
+    huge = _cli(tmp_path, "sweep", "--magnitudes", "10", "--onsets", "0.5", "--durations", "0.2", "--duration", "1e5")
+    assert huge.returncode == 2 and "every point would fail" in _error_line(huge)
+    assert list(tmp_path.iterdir()) == [], "refused before anything was created"
+    with open("/dev/full", "w") as full:
+        result = subprocess.run(
+            [*CLI, *QUICK_RUN, "--out", "o"], cwd=tmp_path, stdout=full, stderr=subprocess.PIPE, text=True, timeout=HANG
+        )
+    assert result.returncode == 2
+    assert result.stderr.strip().endswith("cannot write to standard output: No space left on device")
+    assert "Traceback" not in result.stderr
+
+
+def test_a_resume_over_damaged_sweep_files_gets_one_line(tmp_path: Path) -> None:
+    grid = ["sweep", "--magnitudes", "10", "--onsets", "0.5", "--durations", "0.2", "--duration", "1"]
+    sweep = [*grid, "--detectors", "momentum", "--workers", "1", "--out", "s"]
+    assert _cli(tmp_path, *sweep).returncode == 0
+    (tmp_path / "s" / "results.parquet").unlink()
+    (tmp_path / "s" / "results.parquet").mkdir()
+    result = _cli(tmp_path, *sweep, "--resume")
+    assert result.returncode == 2 and "results.parquet': it is a directory" in result.stderr.splitlines()[-1]
+    (tmp_path / "s" / "sweep.json").write_bytes(b"\xff\xfe\x00")
+    result = _cli(tmp_path, *sweep, "--resume")
+    assert result.returncode == 2 and "sweep.json: not UTF-8 text" in _error_line(result)
