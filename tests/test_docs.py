@@ -232,6 +232,7 @@ SHORTENED = {
 NOT_RUN = {
     "make run": "it creates the environment this test runs in",
     "make test": "it runs this test",
+    "make lock": "it rewrites the repository's constraints.txt from the environment installed now",
     ".venv/bin/rerun runs/paper-collision/recording.rrd": "it opens a window; `rerun rrd verify` on the file runs",
 }
 

@@ -125,10 +125,9 @@ def test_wheel_holds_every_subpackage_the_data_and_the_licence(wheel: Path) -> N
     text = zipfile.ZipFile(wheel).read(metadata).decode()
     assert "# collision-testbed" in text, "the README is the long description"
     declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
-    for requirement in declared:
-        assert f"Requires-Dist: {requirement.split(';')[0].replace(' ', '')}" in text.replace(" ", "").replace(
-            "Requires-Dist:", "Requires-Dist: "
-        )
+    shipped = [Requirement(line.split(":", 1)[1]) for line in text.splitlines() if line.startswith("Requires-Dist:")]
+    shipped_plain = {canonicalize_name(r.name): r.specifier for r in shipped if r.marker is None}
+    assert shipped_plain == {canonicalize_name(Requirement(d).name): Requirement(d).specifier for d in declared}
 
 
 def test_installed_wheel_runs_every_subcommand_from_outside(installed: Path, tmp_path: Path) -> None:
@@ -191,7 +190,7 @@ def test_the_lock_pins_every_dependency_inside_its_declared_range() -> None:
         assert name in pins, f"constraints.txt does not pin {name}"
         assert requirement.specifier.contains(pins[name]), f"the lock's {name}=={pins[name]} is outside {text!r}"
         if name in CAPPED:
-            assert requirement.specifier.filter(["1000"]) == [], f"{text!r} has no upper bound"
+            assert list(requirement.specifier.filter(["1000"])) == [], f"{text!r} has no upper bound"
 
 
 # Below the next major version (the rerun-sdk's recording format changes with its minor versions, so its
