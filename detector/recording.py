@@ -11,13 +11,15 @@ What is in it (entity paths; ``time`` is the one timeline, in seconds):
 - ``events/<detector>``: a text entry at the onset of each collision event.
 
 A recording is written to a temporary file and renamed at the end, so a crash never leaves a truncated
-one. ``spawn=True`` streams to a Rerun viewer instead (``rerun`` must be on the PATH).
+one. ``spawn=True`` streams to a Rerun viewer instead: the ``rerun`` installed beside the interpreter, else
+the one on the PATH.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -192,12 +194,17 @@ def write_recording(
     rec = rr.RecordingStream("collision-testbed", recording_id=f"{name}-{os.getpid()}")
     rec.send_recording_name(name)
     if spawn:
+        # The viewer installed beside this interpreter (.venv/bin/rerun), found without an activated venv.
+        beside = Path(sys.executable).with_name("rerun")
         try:
-            rec.spawn()
-        except Exception as exc:  # rerun raises plain exceptions when no viewer can be started
-            raise TestbedError(f"cannot spawn a Rerun viewer ({exc}); write a recording and open it later") from exc
-        _log(rec, result, scene_hz)
-        rec.flush()
+            rr.spawn(recording=rec, executable_path=str(beside) if beside.is_file() else None)
+            _log(rec, result, scene_hz)
+            rec.flush()
+        except Exception as exc:  # rerun raises plain exceptions when no viewer starts (no display, say)
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise TestbedError(
+                f"cannot stream to a Rerun viewer ({message}); run without --spawn and open recording.rrd later"
+            ) from exc
         return None
     path = Path(path)
     with replaced(path) as tmp:
