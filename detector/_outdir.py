@@ -141,6 +141,7 @@ def check_output(out_dir: str | Path, kind: str, known: frozenset[str] | None = 
     path = _normalized(out_dir)
     text = str(out_dir)
     advice = "it is left untouched; choose another --out (a new or empty directory)"
+    _refuse_nested(path, text, kind)
     if path.is_symlink():
         raise OutputDirError(f"output directory {text!r} is a symbolic link: {advice}")
     if not path.exists():
@@ -172,6 +173,21 @@ def check_output(out_dir: str | Path, kind: str, known: frozenset[str] | None = 
             f"which replacing it would delete: {advice}"
         )
     return path
+
+
+def _refuse_nested(path: Path, text: str, kind: str) -> None:
+    """An output inside another output of this program would be deleted when that one is replaced, and
+    would stop it from being replaced; only a sweep's recorded point runs (``SWEEP/runs/point-N``) nest."""
+    for parent in path.parents:
+        if not (parent / MARKER).exists():
+            continue
+        found = read_marker(parent) or {}
+        if kind == "run" and found.get("kind") == "sweep" and path.parent == parent / "runs":
+            return
+        raise OutputDirError(
+            f"output directory {text!r} is inside the {found.get('kind', 'output')} directory {str(parent)!r} "
+            f"of {PROGRAM}: choose a directory outside it"
+        )
 
 
 def check_output_file(out_file: str | Path, header: str, flag: str = "--out") -> Path:

@@ -405,3 +405,11 @@ def test_a_resume_over_damaged_sweep_files_gets_one_line(tmp_path: Path) -> None
     (tmp_path / "s" / "sweep.json").write_bytes(b"\xff\xfe\x00")
     result = _cli(tmp_path, *sweep, "--resume")
     assert result.returncode == 2 and "sweep.json: not UTF-8 text" in _error_line(result)
+
+
+def test_an_output_inside_another_output_is_refused(tmp_path: Path) -> None:
+    assert _cli(tmp_path, *QUICK_RUN, "--out", "r").returncode == 0
+    nested = _cli(tmp_path, *QUICK_RUN, "--out", "r/sub")
+    assert nested.returncode == 2 and "is inside the run directory" in _error_line(nested)
+    assert not (tmp_path / "r" / "sub").exists()
+    assert _cli(tmp_path, *QUICK_RUN, "--out", "r").returncode == 0, "r can still be replaced"
