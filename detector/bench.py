@@ -6,7 +6,10 @@ the first, compiling run is reported apart. What is timed:
 (a) ``mujoco_only_s``: 40 000 ``mj_step`` calls from Python on the same model with a constant control;
 (b) ``episode_s``: the full paper episode (40 s at 1 kHz, all three detectors, in-memory logging, metrics),
     through :func:`detector.run_episode` with the compiled engine;
-(c) ``ratio`` = (b) / (a);
+(c) ``ratio``: the median over the repetitions of (b) / (a), each pair timed back to back (a, b, a, b,
+    ...), so that a slow spell of a shared machine lands on both sides of a pair; ``ratio_spread`` is the
+    smallest and largest pair ratio, and ``ratio_trusted`` false when they lie more than
+    :data:`SPREAD_LIMIT` of the median apart;
 (d) ``detector_update_us`` and ``controller_us``: the median cost of one update, replaying the sensed
     samples of that episode through each detector's compiled kernels alone (each including the kinematics
     and regressors it needs), and through the controller (kinematics + eq. 4.1), plus the desired-motion
@@ -35,10 +38,42 @@ from detector.dynamics import AnalyticModel
 from detector.episode import DetectorSpec, EpisodeConfig, EpisodeResult, run_episode
 from detector.simulator import load_model
 
-__all__ = ["mujoco_only", "replay_costs", "median_time", "PAPER_DETECTORS", "machine", "sweep_throughput", "run_bench"]
+__all__ = [
+    "mujoco_only",
+    "replay_costs",
+    "median_time",
+    "paired_ratio",
+    "SPREAD_LIMIT",
+    "PAPER_DETECTORS",
+    "machine",
+    "sweep_throughput",
+    "run_bench",
+]
 
 PAPER_DETECTORS = (DetectorSpec("momentum"), DetectorSpec("paper"), DetectorSpec("adaptive"))
 """The three detectors at their defaults, as in the paper episode of the benchmark."""
+
+
+SPREAD_LIMIT = 0.25
+"""Pair ratios spread wider than this fraction of their median say that the machine was busy."""
+
+
+def paired_ratio(a: Callable[[], object], b: Callable[[], object], repeats: int) -> dict:
+    """Time ``a`` and ``b`` back to back ``repeats`` times: their medians [s], the median of the per-pair
+    ratios b / a, its spread (smallest, largest) and whether that spread is narrow enough to trust."""
+    pairs = []
+    for _ in range(repeats):
+        pairs.append((median_time(a, 1)[0], median_time(b, 1)[0]))
+    ratios = [tb / ta for ta, tb in pairs]
+    ratio = statistics.median(ratios)
+    spread = (min(ratios), max(ratios))
+    return {
+        "a_s": statistics.median(ta for ta, _ in pairs),
+        "b_s": statistics.median(tb for _, tb in pairs),
+        "ratio": ratio,
+        "spread": spread,
+        "trusted": (spread[1] - spread[0]) <= SPREAD_LIMIT * ratio,
+    }
 
 
 def median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[float]]:
@@ -259,11 +294,21 @@ def run_bench(repeats: int = 5, workers: tuple[int, ...] | None = None, out: Cal
     result = run_episode(config, PAPER_DETECTORS, engine="compiled")
     first = time.perf_counter() - start
     say(f"first episode (loading{'' if compiled_before else ' and compiling'} the step loop): {first:.2f} s")
-    mujoco_s, _ = median_time(mujoco_only, repeats)
+    paired = paired_ratio(mujoco_only, lambda: run_episode(config, PAPER_DETECTORS, engine="compiled"), repeats)
+    mujoco_s, episode_s = paired["a_s"], paired["b_s"]
     say(f"(a) MuJoCo only, 40000 mj_step from Python: {mujoco_s:.3f} s")
-    episode_s, _ = median_time(lambda: run_episode(config, PAPER_DETECTORS, engine="compiled"), repeats)
     say(f"(b) full paper episode, three detectors: {episode_s:.3f} s")
-    say(f"(c) ratio: {episode_s / mujoco_s:.2f}")
+    low, high = paired["spread"]
+    say(
+        f"(c) ratio: {paired['ratio']:.2f} (median of {repeats} pairs (a, b) timed back to back; "
+        f"spread {low:.2f} to {high:.2f})"
+        + (
+            ""
+            if paired["trusted"]
+            else f"; the spread is wider than {SPREAD_LIMIT:.0%} of the median: the "
+            "machine was busy, do not trust this ratio"
+        )
+    )
     costs = replay_costs(result, repeats)
     say("(d) per update, each alone: " + ", ".join(f"{k} {v:.2f} us" for k, v in costs.items()))
     with tempfile.TemporaryDirectory() as tmp:
@@ -282,7 +327,9 @@ def run_bench(repeats: int = 5, workers: tuple[int, ...] | None = None, out: Cal
         "first_episode_s": first,
         "mujoco_only_s": mujoco_s,
         "episode_s": episode_s,
-        "ratio": episode_s / mujoco_s,
+        "ratio": paired["ratio"],
+        "ratio_spread": list(paired["spread"]),
+        "ratio_trusted": paired["trusted"],
         "detector_update_us": {k: costs[k] for k in ("momentum", "paper", "adaptive")},
         "controller_us": costs["controller"],
         "trajectory_us": costs["trajectory"],
