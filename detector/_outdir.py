@@ -19,6 +19,7 @@ from __future__ import annotations
 import datetime
 import errno
 import fnmatch
+import itertools
 import json
 import os
 import re
@@ -157,9 +158,9 @@ def check_output(out_dir: str | Path, kind: str, known: frozenset[str] | None = 
     found = read_marker(path)
     if found is None:
         shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        why = f"its {MARKER} is not one this program wrote" if MARKER in entries else f"no {MARKER}"
         raise OutputDirError(
-            f"output directory {text!r} holds other files ({shown}) and is not an output of {PROGRAM} "
-            f"(no {MARKER}): {advice}"
+            f"output directory {text!r} holds other files ({shown}) and is not an output of {PROGRAM} ({why}): {advice}"
         )
     if found.get("kind") != kind:
         raise OutputDirError(
@@ -345,12 +346,23 @@ def output_lock(out_dir: str | Path) -> Iterator[Path]:
 @contextmanager
 def claim(out_dir: str | Path, kind: str, known: frozenset[str] | None = None) -> Iterator[Path]:
     """Check ``out_dir`` (:func:`check_output`), lock it (:func:`output_lock`), check it again under the
-    lock and remove what dead processes left beside it; yields its absolute path."""
+    lock and remove what dead processes left beside it; yields its absolute path. Directories made for
+    it are removed again if the block leaves no output."""
     path = check_output(out_dir, kind, known)
-    with output_lock(path):
-        check_output(out_dir, kind, known)
-        remove_stale(path.parent)
-        yield path
+    # The directories the lock makes on the way (runs/ of a first run): gone again if nothing is written.
+    created = list(itertools.takewhile(lambda p: not p.exists(), [path.parent, *path.parent.parents]))
+    try:
+        with output_lock(path):
+            check_output(out_dir, kind, known)
+            remove_stale(path.parent)
+            yield path
+    finally:
+        if not path.exists():
+            for directory in created:  # deepest first; one that holds anything stays, and so do those above
+                try:
+                    directory.rmdir()
+                except OSError:
+                    break
 
 
 # ---------------------------------------------------------------- what killed processes leave behind

@@ -413,3 +413,15 @@ def test_an_output_inside_another_output_is_refused(tmp_path: Path) -> None:
     assert nested.returncode == 2 and "is inside the run directory" in _error_line(nested)
     assert not (tmp_path / "r" / "sub").exists()
     assert _cli(tmp_path, *QUICK_RUN, "--out", "r").returncode == 0, "r can still be replaced"
+
+
+def test_a_failed_run_leaves_no_directory_it_made_and_a_corrupt_marker_is_named(tmp_path: Path) -> None:
+    (tmp_path / "keep").mkdir()
+    broken = ["run", "--duration", "1", "--push", "0.5,0.2,1e9,0,0", "--no-recording", "--no-figures"]
+    result = _cli(tmp_path, *broken, "--out", "keep/a/b")
+    assert result.returncode == 3 and "BADQACC" in result.stderr.strip().splitlines()[-1]  # after MuJoCo's lines
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["keep"]
+    assert _cli(tmp_path, *QUICK_RUN, "--out", "r").returncode == 0
+    (tmp_path / "r" / MARKER).write_text("not json")
+    result = _cli(tmp_path, *QUICK_RUN, "--out", "r")
+    assert result.returncode == 2 and f"its {MARKER} is not one this program wrote" in _error_line(result)
