@@ -424,7 +424,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         written.update(table=table, summary=summary)
         try:
             write_sweep_figures(table, summary, out / "figures")
-        except OSError as exc:  # told after the table: the results above are written
+        except (OSError, TestbedError) as exc:  # told after the table: the results above are written
             written["figures_error"] = exc
 
     facts = sw.run_sweep(
@@ -441,9 +441,10 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     print(sweep_table(summary))
     if "figures_error" in written:
         exc = written["figures_error"]
+        reason = getattr(exc, "strerror", None) or exc
         raise TestbedError(
-            f"cannot write the sweep figures into {str(out / 'figures')!r}: {exc.strerror or exc}; the results are "
-            f"written (points/, results.parquet, summary.json in {out}/)"
+            f"cannot write the sweep figures into {str(out / 'figures')!r}: {reason}; the results are written "
+            f"(points/, results.parquet, summary.json in {out}/)"
         ) from exc
     print(f"wrote {out}/ (points/, results.parquet, summary.json, figures/)")
     if facts["failed"]:
