@@ -9,7 +9,13 @@ from pathlib import Path
 
 from detector.exceptions import TestbedError
 
-__all__ = ["replaced"]
+__all__ = ["replaced", "temporary_path"]
+
+
+def temporary_path(path: Path) -> Path:
+    """``.NAME.tmp-PID`` beside ``path``: where this process writes what becomes ``path`` (a file here, a run
+    directory in :mod:`detector.runner`); :mod:`detector._outdir` removes those of dead processes."""
+    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
 
 
 @contextmanager
@@ -23,7 +29,7 @@ def replaced(path: str | Path) -> Iterator[Path]:
     if not path.name or path.is_dir():
         # Never a directory: os.replace would fail after the work, or (an empty one) remove it.
         raise TestbedError(f"cannot write {str(path)!r}: it is a directory, not a file")
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = temporary_path(path)
     try:
         yield tmp
         try:

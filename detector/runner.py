@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from detector._atomic import temporary_path
 from detector._outdir import MARKER, claim, write_marker
 from detector.episode import EpisodeResult, run_episode
 from detector.exceptions import TestbedError
@@ -65,7 +66,7 @@ def save_timeseries(result: EpisodeResult, path: Path) -> None:
 
 def _prepare(out_dir: Path) -> Path:
     """A fresh temporary directory ``.NAME.tmp-PID`` beside ``out_dir`` (absolute), with the run marker."""
-    tmp = out_dir.parent / f".{out_dir.name}.tmp-{os.getpid()}"
+    tmp = temporary_path(out_dir)
     try:
         if tmp.exists():
             shutil.rmtree(tmp)
