@@ -1,15 +1,17 @@
-"""Model-based collision detection with an adaptive momentum residual, on a MuJoCo 3R arm.
+"""Model-based collision detection with an adaptive momentum residual, on a MuJoCo serial arm.
 
-The library's layers, in the direction data flows: the arm description (:mod:`detector.arm`) and its
-MJCF (:mod:`detector.mjcf`); the simulator side (:mod:`detector.simulator`); the analytic model the
-controller and the detectors use (:mod:`detector.dynamics`, :mod:`detector.base_parameters`,
-:mod:`detector.spatial`); and the independent references it is tested against (:mod:`detector.reference`).
+The subpackages, in the direction data flows:
+
+- :mod:`detector.robot`: the arm descriptions and the MJCF generated from them;
+- :mod:`detector.sim`: MuJoCo, the sensors, the pushes and the changes nobody announces;
+- :mod:`detector.model`: the analytic model (kinematics, M, C, G, regressors, base parameters), compiled;
+- :mod:`detector.control`: the desired motion and the computed-torque controller;
+- :mod:`detector.detectors`: the collision detectors, one module each;
+- :mod:`detector.episode`: one episode, the step loop that composes the stages;
+- :mod:`detector.evaluation`: events, metrics, thresholds and the MuJoCo and Pinocchio checks;
+- :mod:`detector.io`, :mod:`detector.sweep`, :mod:`detector.cli`: scenarios and results, sweeps, the command.
 """
 
-from detector._mujoco_log import no_log_file
-from detector.arm import N_JOINTS, ArmParams, LinkInertia, link_inertias
-from detector.base_parameters import STANDARD_NAMES, BaseParameters, find_base_parameters
-from detector.dynamics import N_STANDARD, AnalyticModel
 from detector.exceptions import (
     ConfigError,
     DivergenceError,
@@ -19,8 +21,12 @@ from detector.exceptions import (
     TestbedError,
     TrajectoryError,
 )
-from detector.mjcf import MODEL_PATH, to_mjcf
-from detector.simulator import ee_force_to_xfrc, load_model
+from detector.model.base_parameters import STANDARD_NAMES, BaseParameters, find_base_parameters
+from detector.model.dynamics import N_STANDARD, AnalyticModel
+from detector.robot.arm import N_JOINTS, ArmParams, LinkInertia, link_inertias
+from detector.robot.mjcf import MODEL_PATH, to_mjcf
+from detector.sim._mujoco_log import no_log_file
+from detector.sim.simulator import ee_force_to_xfrc, load_model
 
 no_log_file()  # MuJoCo's MUJOCO_LOG.TXT would land in the user's working directory
 

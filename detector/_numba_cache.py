@@ -19,7 +19,7 @@ from numba.core import caching, config
 __all__ = ["SOURCES", "REGISTERED", "register"]
 
 _HERE = Path(__file__).resolve().parent
-SOURCES = (_HERE / "kernels.py", _HERE / "fast_episode.py", _HERE / "bench.py")
+SOURCES = (_HERE / "model" / "kernels.py", _HERE / "episode" / "loop.py", _HERE / "cli" / "bench.py")
 
 
 class _PackageCacheLocator(caching.InTreeCacheLocator):

@@ -3,7 +3,7 @@
 Run from the repository root:  ``.venv/bin/python experiments/long_run.py [--hours 1]``
 
 The paper's path repeated for ``--hours`` of simulated time without contact, every detector's model
-+30 % off (``--model-error``) and the default sensor noise (``detector.sensors.DEFAULT_NOISE``). For each
++30 % off (``--model-error``) and the default sensor noise (``detector.sim.sensors.DEFAULT_NOISE``). For each
 detector it reports the false alarms in all, when the last one began, and how many began after the first
 minute (the adaptive residual identifies the model over its first laps: the first part of the path does
 not excite every direction); then the same conditions with the paper's pushes, to show that the
@@ -18,11 +18,11 @@ import sys
 import time
 from dataclasses import replace
 
-from detector.arm import ArmParams
 from detector.detectors import PaperConfig
-from detector.episode import DetectorSpec, EpisodeConfig, run_episode
-from detector.scenario import with_model_error
-from detector.sensors import DEFAULT_NOISE
+from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
+from detector.io.scenario import with_model_error
+from detector.robot.arm import ArmParams
+from detector.sim.sensors import DEFAULT_NOISE
 
 
 def detectors(model_error: float) -> list[DetectorSpec]:

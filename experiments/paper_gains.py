@@ -18,12 +18,12 @@ import itertools
 from collections.abc import Callable
 from dataclasses import replace
 
-from detector.arm import ArmParams
-from detector.cli import Progress
+from detector.cli.commands import Progress
 from detector.detectors import PaperConfig
-from detector.episode import DetectorSpec, EpisodeConfig, run_episode
+from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.exceptions import DivergenceError
-from detector.scenario import builtin_scenarios, with_model_error
+from detector.io.scenario import builtin_scenarios, with_model_error
+from detector.robot.arm import ArmParams
 
 KS = (0.2, 2.0, 5.0, 10.0, 20.0)
 LAMBDA1 = (1.5, 15.0, 150.0)

@@ -16,9 +16,9 @@ import re
 
 import numpy as np
 
-from detector.episode import EpisodeResult, run_episode
-from detector.metrics import push_windows
-from detector.scenario import builtin_scenarios
+from detector.episode.run import EpisodeResult, run_episode
+from detector.evaluation.metrics import push_windows
+from detector.io.scenario import builtin_scenarios
 
 ROUND_OFF = 1e-12
 """Below this a residual [N m] or a parameter change is round-off: printed as a bound, not as digits."""

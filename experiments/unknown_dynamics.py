@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
+from detector.control.trajectory import EllipsePath, JointTrajectory
 from detector.detectors import AdaptiveConfig, MomentumConfig, PaperConfig
-from detector.dynamics import AnalyticModel
-from detector.episode import DetectorSpec, EpisodeResult, run_episode
-from detector.figures import residuals_figure
-from detector.metrics import recovery_time
-from detector.scenario import builtin_scenarios
-from detector.trajectory import EllipsePath, JointTrajectory
+from detector.episode.run import DetectorSpec, EpisodeResult, run_episode
+from detector.evaluation.metrics import recovery_time
+from detector.io.figures import residuals_figure
+from detector.io.scenario import builtin_scenarios
+from detector.model.dynamics import AnalyticModel
 
 SCENARIOS = [
     f"{base}{variant}"

@@ -15,14 +15,14 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from detector import cli
-from detector.cli import main
-from detector.episode import DetectorSpec, EpisodeConfig, run_episode
+from detector.cli import commands as cli
+from detector.cli.commands import main
+from detector.control.trajectory import HoldPath
+from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.exceptions import PhysicsError, TrajectoryError
-from detector.pushes import Push
-from detector.sweep import SweepConfig, _schema, load_results, load_sweep_config, run_sweep
-from detector.sweep_report import summarize_sweep, sweep_table
-from detector.trajectory import HoldPath
+from detector.sim.pushes import Push
+from detector.sweep.report import summarize_sweep, sweep_table
+from detector.sweep.run import SweepConfig, _schema, load_results, load_sweep_config, run_sweep
 
 QUIET = ["--no-recording", "--no-figures"]
 BROKEN_PUSH = "0.5,0.2,1e9,0,0"  # MuJoCo: BADQACC, and it resets the state
@@ -74,12 +74,12 @@ def test_both_engines_stop_at_the_same_step(engine: str, tmp_path: Path, monkeyp
 
 
 def test_calibrate_with_broken_physics_exits_3_too(tmp_path: Path, capsys, monkeypatch) -> None:
-    import detector.episode
+    import detector.episode.run
 
     def broken(*args, **kwargs):
         raise PhysicsError("the physics broke at step 7 (t = 0.007 s): MuJoCo warned BADCTRL")
 
-    monkeypatch.setattr(detector.episode, "run_episode", broken)
+    monkeypatch.setattr(detector.episode.run, "run_episode", broken)
     _fails(["calibrate", "--duration", "1", "--out", str(tmp_path / "t.toml")], capsys, "BADCTRL", code=3)
     assert not (tmp_path / "t.toml").exists()
 
@@ -194,7 +194,7 @@ def test_thresholds_and_sweep_files_that_are_not_utf8_are_one_line(tmp_path: Pat
 
 
 def test_a_utf8_byte_order_mark_is_fine(tmp_path: Path) -> None:
-    from detector.scenario import load_scenario
+    from detector.io.scenario import load_scenario
 
     path = tmp_path / "bom.toml"
     path.write_bytes(b"\xef\xbb\xbfduration_s = 5.0\npushes = []\n")
@@ -309,18 +309,18 @@ def test_duration_cuts_a_push_that_would_run_past_the_new_end_and_says_so(capsys
 
 
 def test_an_episode_too_long_for_memory_is_refused_before_any_work(tmp_path: Path, capsys, monkeypatch) -> None:
-    import detector.episode
+    import detector.episode.run
 
-    monkeypatch.setattr(detector.episode, "available_memory_bytes", lambda: 2**30)
+    monkeypatch.setattr(detector.episode.run, "available_memory_bytes", lambda: 2**30)
     line = _fails(["run", "--duration", "1e5", *QUIET, "--out", str(tmp_path / "o")], capsys, "a 100000 s episode")
     assert "GiB of logs in memory, more than the 1.0 GiB available" in line and "shorten the episode" in line
     assert not (tmp_path / "o").exists()
 
 
 def test_the_refusal_suggests_log_every_when_it_would_fit(tmp_path: Path, capsys, monkeypatch) -> None:
-    import detector.episode
+    import detector.episode.run
 
-    monkeypatch.setattr(detector.episode, "available_memory_bytes", lambda: 20 * 2**30)
+    monkeypatch.setattr(detector.episode.run, "available_memory_bytes", lambda: 20 * 2**30)
     _fails(["run", "--duration", "1e5", *QUIET, "--out", str(tmp_path / "o")], capsys, "log_every = 10 needs about")
 
 
@@ -335,12 +335,12 @@ def test_a_failed_figure_write_ends_a_sweep_with_one_line_and_keeps_the_results(
     tmp_path: Path, capsys, monkeypatch
 ) -> None:
     out = tmp_path / "w"
-    import detector.sweep_report
+    import detector.sweep.report
 
     def no_room(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(detector.sweep_report, "write_sweep_figures", no_room)
+    monkeypatch.setattr(detector.sweep.report, "write_sweep_figures", no_room)
     argv = ["sweep", "--magnitudes", "10", "--onsets", "0.5", "--durations", "0.2", "--duration", "1"]
     _fails(
         [*argv, "--detectors", "momentum", "--workers", "1", "--out", str(out)],

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from detector import AnalyticModel, ArmParams, InvalidParameterError, TrajectoryError
-from detector.controller import ComputedTorqueController, ControllerGains
-from detector.trajectory import EllipsePath, HoldPath, JointTrajectory, ik_elbow
+from detector.control.controller import ComputedTorqueController, ControllerGains
+from detector.control.trajectory import EllipsePath, HoldPath, JointTrajectory, ik_elbow
 
 Q_HOME = np.array(ArmParams().q_home)
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import pytest
 
-from detector.cli import main
+from detector.cli.commands import main
 
 REPO = Path(__file__).resolve().parent.parent
 DOCS = [REPO / "README.md", REPO / "experiments" / "README.md", *sorted((REPO / "docs").glob("*.md"))]

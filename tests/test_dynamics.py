@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from detector import AnalyticModel, ArmParams
-from detector.reference import MujocoReference, PinocchioReference, random_states
+from detector.evaluation.reference import MujocoReference, PinocchioReference, random_states
 
 TORQUE_ATOL = 1e-9  # N m
 N_STATES = 25
@@ -197,7 +197,7 @@ def test_ee_force_through_xfrc_is_jacobian_transpose(setup) -> None:
 
 
 def test_agreement_summary_is_tight() -> None:
-    from detector.reference import agreement
+    from detector.evaluation.reference import agreement
 
     result = agreement(ArmParams(), n_states=20, seed=0)
     for name in ("inverse_dynamics_mujoco", "inverse_dynamics_pinocchio", "regressor_times_x_mujoco", "bias_mujoco"):

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from detector.cli import main
-from detector.episode import run_episode
+from detector.cli.commands import main
+from detector.episode.run import run_episode
+from detector.evaluation.thresholds import THRESHOLD_FLOOR
 from detector.exceptions import ConfigError
-from detector.recording import recording_entities
-from detector.scenario import SCENARIO_DIR, Scenario, builtin_scenarios, load_scenario
-from detector.summary import validate_summary
-from detector.thresholds import THRESHOLD_FLOOR
+from detector.io.recording import recording_entities
+from detector.io.scenario import SCENARIO_DIR, Scenario, builtin_scenarios, load_scenario
+from detector.io.summary import validate_summary
 
 SHORT = ["--duration", "5", "--push", "2,0.5,-25,5,0"]
 
@@ -88,7 +88,7 @@ def test_recording_loads_back_with_every_entity(short_run: Path) -> None:
 
 
 def test_recording_entities_match_the_writer(tmp_path: Path) -> None:
-    from detector.recording import write_recording
+    from detector.io.recording import write_recording
 
     scenario = builtin_scenarios()["paper-collision"]
 
@@ -348,7 +348,7 @@ def test_a_failing_run_keeps_the_previous_output(tmp_path: Path, capsys) -> None
 
 
 def test_a_run_failing_halfway_through_writing_keeps_the_previous_output(tmp_path: Path, capsys, monkeypatch) -> None:
-    import detector.figures
+    import detector.io.figures
     from detector.exceptions import TestbedError
 
     out = tmp_path / "o"
@@ -360,7 +360,7 @@ def test_a_run_failing_halfway_through_writing_keeps_the_previous_output(tmp_pat
         (directory / "fig01_desired_ee.png").write_bytes(b"half")
         raise TestbedError("the disk is full")
 
-    monkeypatch.setattr(detector.figures, "write_figures", fail_after_one_figure)
+    monkeypatch.setattr(detector.io.figures, "write_figures", fail_after_one_figure)
     # Summary, time series and recording are written by now; the figures fail.
     _fails(["run", "--duration", "2", "--out", str(out)], capsys, "the disk is full")
     assert (out / "summary.json").read_text() == before
@@ -390,7 +390,7 @@ def test_help_explains_options(command: str, capsys) -> None:
 
 
 def test_a_file_is_replaced_whole_or_not_at_all(tmp_path) -> None:
-    from detector._atomic import replaced
+    from detector.io._atomic import replaced
 
     target = tmp_path / "summary.json"
     target.write_text("old")

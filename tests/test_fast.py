@@ -8,16 +8,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from detector import AnalyticModel, ArmParams, DivergenceError, InvalidParameterError, TrajectoryError, kernels
+from detector import AnalyticModel, ArmParams, DivergenceError, InvalidParameterError, TrajectoryError
 from detector._numba_cache import REGISTERED, SOURCES, _PackageCacheLocator
-from detector.changes import ArmChanges
+from detector.control.trajectory import EllipsePath
 from detector.detectors import AdaptiveConfig, PaperConfig
-from detector.episode import ENGINE_VARIABLE, DetectorSpec, EpisodeConfig, run_episode
-from detector.fast_episode import _kinematics
-from detector.pushes import PAPER_PUSHES
-from detector.reference import random_states
-from detector.sensors import SensorConfig
-from detector.trajectory import EllipsePath
+from detector.episode.loop import _kinematics
+from detector.episode.run import ENGINE_VARIABLE, DetectorSpec, EpisodeConfig, run_episode
+from detector.evaluation.reference import random_states
+from detector.model import kernels
+from detector.sim.changes import ArmChanges
+from detector.sim.pushes import PAPER_PUSHES
+from detector.sim.sensors import SensorConfig
 
 WRONG = ArmParams(mass_scale=(1.3,) * 3, com_scale=(1.3,) * 3, inertia_scale=(1.3,) * 3)
 
@@ -226,7 +227,7 @@ def test_bench_prints_every_figure_as_json(capsys) -> None:
     """The benchmark's figures exist and are sane (no timing is asserted: the machine is shared)."""
     import json
 
-    from detector.cli import main
+    from detector.cli.commands import main
 
     assert main(["bench", "--json", "--repeats", "1", "--workers", "1"]) == 0
     figures = json.loads(capsys.readouterr().out)
@@ -240,7 +241,7 @@ def test_bench_prints_every_figure_as_json(capsys) -> None:
 
 
 def test_paired_ratio_is_the_median_of_pairs_and_knows_a_wide_spread(monkeypatch) -> None:
-    import detector.bench as bench
+    import detector.cli.bench as bench
 
     # Times of a, b, a, b, a, b [s]: the b of the second pair hit a slow spell of the machine.
     clock = iter([1.0, 2.0, 1.0, 4.0, 1.0, 2.2])

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import pytest
 
-from detector import cli
-from detector._outdir import MARKER
+from detector.cli import commands as cli
+from detector.io._outdir import MARKER
 
 CLI = [sys.executable, "-m", "detector.cli"]
 QUICK_RUN = ["run", "--no-push", "--duration", "1", "--no-recording", "--no-figures"]
@@ -153,7 +153,7 @@ def test_out_replaces_an_earlier_run_but_not_a_sweep(tmp_path: Path, capsys) -> 
 
 
 def test_a_failed_swap_keeps_the_new_results_and_says_where(tmp_path: Path, capsys, monkeypatch) -> None:
-    import detector.runner
+    import detector.io.runner
 
     out = tmp_path / "o"
     assert cli.main([*QUICK_RUN, "--out", str(out)]) == 0
@@ -165,7 +165,7 @@ def test_a_failed_swap_keeps_the_new_results_and_says_where(tmp_path: Path, caps
             raise OSError(16, "Device or resource busy")
         real(src, dst)
 
-    monkeypatch.setattr(detector.runner.os, "replace", cannot_move_the_old_one)
+    monkeypatch.setattr(detector.io.runner.os, "replace", cannot_move_the_old_one)
     assert cli.main([*QUICK_RUN, "--seed", "5", "--out", str(out)]) == 2
     message = capsys.readouterr().err
     assert "cannot replace the output directory" in message and "it is unchanged" in message
@@ -298,8 +298,8 @@ def test_a_sigkilled_sweep_resumes_with_its_own_points_only(tmp_path: Path, caps
 def test_sweep_figures_are_written_whole_or_not_at_all(tmp_path: Path, monkeypatch) -> None:
     from matplotlib.figure import Figure
 
-    from detector.sweep import SweepConfig, load_results, run_sweep
-    from detector.sweep_report import summarize_sweep, write_sweep_figures
+    from detector.sweep.report import summarize_sweep, write_sweep_figures
+    from detector.sweep.run import SweepConfig, load_results, run_sweep
 
     config = SweepConfig(magnitudes=(60.0,), onsets=(1.0,), durations=(0.5,), duration_s=3.0, detectors=("momentum",))
     facts = run_sweep(config, tmp_path / "s", workers=1)
@@ -324,7 +324,7 @@ def test_sweep_figures_are_written_whole_or_not_at_all(tmp_path: Path, monkeypat
 def test_an_unreachable_scheduler_creates_nothing(tmp_path: Path) -> None:
     pytest.importorskip("distributed")
     from detector import ConfigError
-    from detector.sweep import SweepConfig, run_sweep
+    from detector.sweep.run import SweepConfig, run_sweep
 
     config = SweepConfig(magnitudes=(60.0,), onsets=(1.0,), durations=(0.5,), duration_s=3.0)
     with pytest.raises(ConfigError, match="cannot reach the Dask scheduler"):
@@ -333,7 +333,7 @@ def test_an_unreachable_scheduler_creates_nothing(tmp_path: Path) -> None:
 
 
 def test_only_this_programs_leftovers_of_dead_processes_are_removed(tmp_path: Path) -> None:
-    from detector._outdir import remove_stale, write_marker
+    from detector.io._outdir import remove_stale, write_marker
 
     done = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     dead, alive = int(done.stdout), os.getppid()

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 
 from detector import AnalyticModel, InvalidParameterError, SensorError
-from detector.changes import ArmChanges
-from detector.episode import DetectorSpec, EpisodeConfig, run_episode
-from detector.events import estimate_force, find_events
-from detector.pushes import PAPER_PUSHES, Push, force_rows
-from detector.reference import MujocoReference
-from detector.sensors import SensorConfig, Sensors
-from detector.thresholds import THRESHOLD_FLOOR, calibrate_thresholds
+from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
+from detector.evaluation.events import estimate_force, find_events
+from detector.evaluation.reference import MujocoReference
+from detector.evaluation.thresholds import THRESHOLD_FLOOR, calibrate_thresholds
+from detector.sim.changes import ArmChanges
+from detector.sim.pushes import PAPER_PUSHES, Push, force_rows
+from detector.sim.sensors import SensorConfig, Sensors
 
 NOISY = SensorConfig(
     position_noise_std=1e-4, velocity_noise_std=1e-3, torque_noise_std=0.01, encoder_counts_per_rev=2**16

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from detector import ArmParams, DivergenceError, InvalidParameterError
+from detector.control.trajectory import HoldPath
 from detector.detectors import AdaptiveConfig, MomentumConfig, PaperConfig
-from detector.episode import DetectorSpec, EpisodeConfig, run_episode
-from detector.metrics import push_windows
-from detector.pushes import Push
-from detector.trajectory import HoldPath
+from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
+from detector.evaluation.metrics import push_windows
+from detector.sim.pushes import Push
 
 ERR = 0.3
 WRONG_ARM = ArmParams(mass_scale=(1 + ERR,) * 3, com_scale=(1 + ERR,) * 3, inertia_scale=(1 + ERR,) * 3)

@@ -11,7 +11,8 @@ import detector
 
 
 def _modules() -> list[str]:
-    return ["detector"] + [m.name for m in pkgutil.walk_packages(detector.__path__, prefix="detector.")]
+    found = [m.name for m in pkgutil.walk_packages(detector.__path__, prefix="detector.")]
+    return ["detector"] + [name for name in found if not name.endswith(".__main__")]  # it runs the command
 
 
 @pytest.mark.parametrize("module_name", _modules())

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from detector import ConfigError
-from detector.cli import main
-from detector.sweep import SweepConfig, load_results, load_sweep_config, parse_directions, run_sweep, sweep_points
+from detector.cli.commands import main
+from detector.sweep.run import SweepConfig, load_results, load_sweep_config, parse_directions, run_sweep, sweep_points
 
 SMALL = SweepConfig(
     scenario="paper-collision",
@@ -102,13 +102,13 @@ def test_a_diverging_detector_is_recorded_and_the_point_kept(tmp_path: Path) -> 
 
 
 def test_a_sweep_where_every_point_failed_exits_non_zero(tmp_path: Path, capsys, monkeypatch) -> None:
-    import detector.episode
+    import detector.episode.run
     from detector.exceptions import SensorError
 
     def broken_sensor(*args, **kwargs):
         raise SensorError("joint 2 velocity sensor read nan at t = 0.001 s")
 
-    monkeypatch.setattr(detector.episode, "run_episode", broken_sensor)
+    monkeypatch.setattr(detector.episode.run, "run_episode", broken_sensor)
     argv = ["sweep", "--magnitudes", "10", "--onsets", "1", "--durations", "0.5", "--duration", "2"]
     assert main([*argv, "--workers", "1", "--out", str(tmp_path / "f")]) == 1
     err = capsys.readouterr().err

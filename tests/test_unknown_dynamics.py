@@ -10,16 +10,17 @@ import mujoco
 import numpy as np
 import pytest
 
-from detector import AnalyticModel, ArmParams, ConfigError, InvalidParameterError, fast_episode, link_inertias
-from detector.changes import ArmChanges
+from detector import AnalyticModel, ArmParams, ConfigError, InvalidParameterError, link_inertias
 from detector.detectors import AdaptiveConfig, MomentumConfig, PaperConfig
-from detector.episode import DetectorSpec, EpisodeConfig, _Plan, _simulate_reference, run_episode
-from detector.events import find_events
-from detector.metrics import recovery_time
-from detector.reference import random_states
-from detector.scenario import SCENARIO_DIR, builtin_scenarios, load_scenario, parse_scenario, with_model_error
-from detector.sensors import DEFAULT_NOISE
-from detector.simulator import Simulator
+from detector.episode import loop as fast_episode
+from detector.episode.run import DetectorSpec, EpisodeConfig, _Plan, _simulate_reference, run_episode
+from detector.evaluation.events import find_events
+from detector.evaluation.metrics import recovery_time
+from detector.evaluation.reference import random_states
+from detector.io.scenario import SCENARIO_DIR, builtin_scenarios, load_scenario, parse_scenario, with_model_error
+from detector.sim.changes import ArmChanges
+from detector.sim.sensors import DEFAULT_NOISE
+from detector.sim.simulator import Simulator
 
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 
@@ -159,7 +160,7 @@ def test_model_error_tables(tmp_path: Path) -> None:
 
 
 def test_summary_compares_with_the_arm_as_it_ends(tmp_path: Path) -> None:
-    from detector.runner import run_scenario
+    from detector.io.runner import run_scenario
 
     scenario = builtin_scenarios()["payload-contact-free"]
     scenario = replace(scenario, episode=replace(scenario.episode, duration_s=20.0))

@@ -8,8 +8,8 @@ import numpy as np
 
 from detector._validate import non_negative, positive, vector
 from detector.detectors.detector import Detector, check_step, gain_vector
-from detector.dynamics import AnalyticModel
 from detector.exceptions import DivergenceError, InvalidParameterError
+from detector.model.dynamics import AnalyticModel
 
 __all__ = ["AdaptiveConfig", "AdaptiveResidual", "adaptive_divergence"]
 
@@ -75,7 +75,7 @@ class AdaptiveConfig:
 def adaptive_divergence(config: AdaptiveConfig, dt_s: float, t_s: float, index: int, name: str, value: float) -> str:
     """What to tell the user when the adaptation runs away: when, which parameter, its value and the gains.
 
-    One message for both step loops (the reference detector and :mod:`detector.fast_episode`).
+    One message for both step loops (the reference detector and :mod:`detector.episode.loop`).
     """
     return (
         f"the adaptive residual diverged at t = {t_s:.3f} s: X_hat[{index}] ({name}) = {value:.3g}, beyond the "

@@ -7,7 +7,7 @@ import abc
 import numpy as np
 
 from detector._validate import fail, positive, show, vector
-from detector.dynamics import AnalyticModel
+from detector.model.dynamics import AnalyticModel
 
 __all__ = ["Detector", "gain_vector", "check_step"]
 

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detector.detectors.detector import Detector, check_step, gain_vector
-from detector.dynamics import AnalyticModel
+from detector.model.dynamics import AnalyticModel
 
 __all__ = ["MomentumConfig", "MomentumObserver"]
 

@@ -8,8 +8,8 @@ import numpy as np
 
 from detector._validate import positive
 from detector.detectors.detector import Detector, check_step, gain_vector
-from detector.dynamics import AnalyticModel
 from detector.exceptions import DivergenceError
+from detector.model.dynamics import AnalyticModel
 
 __all__ = ["PaperConfig", "PaperAdaptiveResidual", "paper_divergence"]
 
@@ -39,7 +39,7 @@ class PaperConfig:
 def paper_divergence(config: PaperConfig, dt_s: float, t_s: float, index: int, name: str, value: float) -> str:
     """What to tell the user when eq. 3.9 runs away: when, which parameter, its value and the gains.
 
-    One message for both step loops (the reference detector and :mod:`detector.fast_episode`).
+    One message for both step loops (the reference detector and :mod:`detector.episode.loop`).
     """
     return (
         f"the paper's adaptive residual diverged at t = {t_s:.3f} s: X_hat[{index}] ({name}) = {value:.3g}, "

@@ -1,0 +1,599 @@
+"""One episode: MuJoCo steps the arm under the controller while detectors watch (paper section 4.5).
+
+Data flows one way: simulator -> sensors -> controller and detectors -> logs. The detectors are passive
+(nothing they compute reaches the arm), so several run side by side on the same simulated motion.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from detector._validate import fail, non_negative, positive, positive_int, show
+from detector.control.controller import ComputedTorqueController, ControllerGains
+from detector.control.trajectory import CartesianPath, EllipsePath, JointTrajectory
+from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector
+from detector.episode import loop as fast_episode
+from detector.episode.loop import LOG_FIELDS
+from detector.evaluation.metrics import DetectorMetrics, evaluate
+from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
+from detector.exceptions import DivergenceError, InvalidParameterError
+from detector.model.dynamics import AnalyticModel
+from detector.robot.arm import N_JOINTS, ArmParams, link_inertias
+from detector.sim.changes import ArmChanges
+from detector.sim.pushes import PAPER_PUSHES, Push, force_rows
+from detector.sim.sensors import SensorConfig, Sensors
+from detector.sim.simulator import Simulator
+
+__all__ = [
+    "DetectorSpec",
+    "EpisodeConfig",
+    "ENGINE_VARIABLE",
+    "DetectorTrace",
+    "EpisodeResult",
+    "run_episode",
+    "validate_episode",
+    "build_detector",
+    "check_schedule",
+    "ENGINES",
+]
+
+
+@dataclass(frozen=True)
+class DetectorSpec:
+    """One detector of an episode.
+
+    Attributes:
+        kind: ``momentum``, ``paper`` or ``adaptive``.
+        config: its settings (``MomentumConfig``, ``PaperConfig`` or ``AdaptiveConfig``); None for the
+            defaults of the kind.
+        arm: the detector's nominal arm (its model may be wrong: that is the point of adaptation).
+        thresholds: T_j [N m] (section 5: 2).
+        name: the label in every output; the kind by default.
+        on_divergence: ``stop`` (the episode stops with :class:`DivergenceError`) or ``record`` (this
+            detector stops, its residual and X_hat are NaN from then on, and its trace and summary say when
+            and why; the others run on).
+    """
+
+    kind: str
+    config: object | None = None
+    arm: ArmParams = field(default_factory=ArmParams)
+    thresholds: tuple[float, float, float] = PAPER_THRESHOLDS
+    name: str = ""
+    on_divergence: str = "stop"
+
+    def __post_init__(self) -> None:
+        if self.kind not in DETECTOR_KINDS:
+            raise InvalidParameterError(f"unknown detector {self.kind!r}; choose from {', '.join(DETECTOR_KINDS)}")
+        config_cls = DETECTOR_KINDS[self.kind][1]
+        if self.config is None:
+            object.__setattr__(self, "config", config_cls())
+        elif not isinstance(self.config, config_cls):
+            raise InvalidParameterError(
+                f"detector {self.kind!r} takes a {config_cls.__name__}, got {type(self.config).__name__}"
+            )
+        object.__setattr__(self, "thresholds", validate_thresholds(f"DetectorSpec({self.kind})", self.thresholds))
+        if self.on_divergence not in ("stop", "record"):
+            problem = f"must be 'stop' or 'record', got {self.on_divergence!r}"
+            raise InvalidParameterError(f"DetectorSpec.on_divergence {problem}", field="on_divergence", problem=problem)
+        if not self.name:
+            object.__setattr__(self, "name", self.kind)
+
+
+def build_detector(spec: DetectorSpec, dt_s: float) -> Detector:
+    """Instantiate the detector a spec describes, on its own nominal model."""
+    cls = DETECTOR_KINDS[spec.kind][0]
+    model = AnalyticModel(spec.arm)
+    if cls is AdaptiveResidual:
+        return AdaptiveResidual(model, dt_s, spec.config, thresholds=spec.thresholds)  # type: ignore[arg-type]
+    return cls(model, dt_s, spec.config)  # type: ignore[call-arg]
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Everything about one simulated episode except the detectors; the defaults are the paper's.
+
+    Attributes:
+        duration_s: simulated time [s] (section 4.5: 40).
+        arm: the simulated arm.
+        controller_arm: the controller's nominal arm (eq. 4.1 uses M_hat, C_hat, G_hat).
+        gains: k_p, k_d (section 5).
+        path: the desired end-effector path (section 4.2).
+        pushes: the external pushes (section 4.3).
+        sensors: sensor imperfections (none by default).
+        detector_decimation: detectors run every this many physics steps (1 = at 1 kHz).
+        seed: seed of the sensor noise.
+        settle_s: after each push, this long [s] still belongs to its window in the metrics.
+        changes: what happens to the simulated arm that no detector is told (payload, friction).
+        log_every: keep every N-th physics step in the logs, and every N-th detector sample of X_hat (for
+            long runs; residuals and alarms are always kept at the detector rate, so no alarm is lost).
+        event_merge_s: alarms less than this apart [s] count as one event (a residual hovering at its
+            threshold with sensor noise on top crosses it many times within milliseconds).
+    """
+
+    duration_s: float = 40.0
+    arm: ArmParams = field(default_factory=ArmParams)
+    controller_arm: ArmParams = field(default_factory=ArmParams)
+    gains: ControllerGains = field(default_factory=ControllerGains)
+    path: CartesianPath = field(default_factory=EllipsePath)
+    pushes: tuple[Push, ...] = PAPER_PUSHES
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    detector_decimation: int = 1
+    seed: int = 0
+    settle_s: float = 1.0
+    changes: ArmChanges = field(default_factory=ArmChanges)
+    log_every: int = 1
+    event_merge_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "duration_s", positive("EpisodeConfig", "duration_s", self.duration_s))
+        object.__setattr__(
+            self, "detector_decimation", positive_int("EpisodeConfig", "detector_decimation", self.detector_decimation)
+        )
+        object.__setattr__(self, "settle_s", non_negative("EpisodeConfig", "settle_s", self.settle_s))
+        object.__setattr__(self, "log_every", positive_int("EpisodeConfig", "log_every", self.log_every))
+        object.__setattr__(self, "event_merge_s", non_negative("EpisodeConfig", "event_merge_s", self.event_merge_s))
+        if not isinstance(self.changes, ArmChanges):
+            raise InvalidParameterError(f"EpisodeConfig.changes must be an ArmChanges, got {self.changes!r}")
+        object.__setattr__(self, "pushes", tuple(self.pushes))
+        for i, push in enumerate(self.pushes):
+            if not isinstance(push, Push):
+                raise InvalidParameterError(f"EpisodeConfig.pushes[{i}] must be a Push, got {push!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise fail("EpisodeConfig", "seed", f"must be a whole number >= 0, got {show(self.seed)}")
+
+    def left_out_by(self, duration_s: float) -> list[str]:
+        """What :meth:`shortened` would leave out of, or cut short in, a ``duration_s`` [s] episode."""
+        notes = []
+        for i, p in enumerate(self.pushes):
+            if p.onset_s >= duration_s:
+                notes.append(
+                    f"push {i + 1} (at {p.onset_s:g} s) begins after the {duration_s:g} s episode and is left out"
+                )
+            elif p.end_s > duration_s:
+                notes.append(
+                    f"push {i + 1} (at {p.onset_s:g} s for {p.duration_s:g} s) would end after the {duration_s:g} s "
+                    f"episode and is cut to {duration_s - p.onset_s:g} s"
+                )
+        if self.changes.has_payload and self.changes.payload_at_s >= duration_s:
+            notes.append(
+                f"the payload (at {self.changes.payload_at_s:g} s) comes after the {duration_s:g} s episode "
+                "and is left out"
+            )
+        return notes
+
+    def shortened(self, duration_s: float) -> EpisodeConfig:
+        """This episode cut to ``duration_s`` [s], without the pushes and payload that would come after it.
+
+        An episode that schedules something after its end is refused when it runs; this is the explicit way
+        to take a shorter look at a longer scenario (``collision-testbed run --duration`` prints what it
+        leaves out). A push that begins before the new end but would last beyond it is cut to end with the
+        episode (and :meth:`left_out_by` says so).
+        """
+        pushes = tuple(
+            p if p.end_s <= duration_s else replace(p, duration_s=duration_s - p.onset_s)
+            for p in self.pushes
+            if p.onset_s < duration_s
+        )
+        changes = self.changes
+        if changes.has_payload and changes.payload_at_s >= duration_s:
+            changes = replace(changes, payload_mass_kg=0.0, payload_at_s=0.0)
+        return replace(self, duration_s=duration_s, pushes=pushes, changes=changes)
+
+
+@dataclass
+class DetectorTrace:
+    """What one detector produced: its samples, residuals, adapted parameters and metrics.
+
+    Attributes:
+        spec: the detector.
+        t: sample times, M [s].
+        residual: M x 3 [N m], r -> tau_ext.
+        parameters: adapted X_hat at the times ``parameters_t`` (every ``log_every``-th sample), or None
+            for a fixed-parameter detector.
+        adapting: M, whether the sample adapted the parameters.
+        q_sensed: M x 3, the sensed positions it saw [rad].
+        metrics: detection, false alarms, envelope (:func:`detector.evaluation.metrics.evaluate`).
+        base_names: names of the base parameters (the columns of ``parameters``).
+        diverged_at_s: when the detector diverged (``on_divergence = "record"``), else None.
+        divergence: what diverged, else None.
+    """
+
+    spec: DetectorSpec
+    t: np.ndarray
+    residual: np.ndarray
+    parameters: np.ndarray | None
+    adapting: np.ndarray
+    q_sensed: np.ndarray
+    metrics: DetectorMetrics
+    base_names: tuple[str, ...]
+    diverged_at_s: float | None = None
+    divergence: str | None = None
+    parameters_t: np.ndarray | None = None
+
+
+@dataclass
+class EpisodeResult:
+    """The time series of an episode at the physics rate, and each detector's trace.
+
+    All arrays have one row per logged physics step k (every step unless ``log_every`` says otherwise),
+    describing the state at ``t[k]`` and the torque and force applied during the step that follows.
+    """
+
+    config: EpisodeConfig
+    t: np.ndarray  # N [s]
+    q: np.ndarray  # N x 3 true joint positions [rad]
+    qd: np.ndarray  # N x 3 true joint velocities [rad/s]
+    q_sensed: np.ndarray  # N x 3 [rad]
+    qd_sensed: np.ndarray  # N x 3 [rad/s]
+    q_des: np.ndarray  # N x 3 [rad]
+    qd_des: np.ndarray  # N x 3 [rad/s]
+    qdd_des: np.ndarray  # N x 3 [rad/s^2]
+    tau: np.ndarray  # N x 3 commanded = applied torque [N m]
+    tau_ext: np.ndarray  # N x 3 true external torque J^T F [N m]
+    force: np.ndarray  # N x 3 true end-effector force [N], world
+    ee: np.ndarray  # N x 3 end-effector position [m], world
+    ee_des: np.ndarray  # N x 3 desired end-effector position [m], world
+    detectors: dict[str, DetectorTrace]
+    wall_time_s: float
+    mujoco_warnings: dict[str, int]
+    engine: str = "reference"  # which step loop produced it
+
+    @property
+    def qdd(self) -> np.ndarray:
+        """Actual joint accelerations by differences of the true velocity, N x 3 [rad/s^2]."""
+        out = np.zeros_like(self.qd)
+        out[:-1] = np.diff(self.qd, axis=0) / (self.t[1] - self.t[0])
+        out[-1] = out[-2]
+        return out
+
+
+class _Plan:
+    """Everything both step loops need, built and validated once."""
+
+    def __init__(self, config: EpisodeConfig, detectors: Sequence[DetectorSpec]) -> None:
+        names = [spec.name for spec in detectors]
+        if len(set(names)) != len(names):
+            raise InvalidParameterError(f"detector names must differ, got {names}")
+        self.config = config
+        self.specs = tuple(detectors)
+        self.sim = Simulator(config.arm)
+        self.dt = self.sim.dt_s
+        self.n_steps = round(config.duration_s / self.dt)
+        check_schedule(config, self.dt)
+        self.decimation = config.detector_decimation
+        self.controller_model = AnalyticModel(config.controller_arm)
+        self.trajectory = JointTrajectory(self.controller_model, config.path, np.array(config.arm.q_home))
+        self.sensors = Sensors(config.sensors, seed=config.seed)
+        # Built (and so validated) once for both loops; the compiled one uses their models and settings.
+        self.detectors = [build_detector(spec, self.dt * self.decimation) for spec in self.specs]
+        self.detector_models = [d.model for d in self.detectors]
+        changes = config.changes
+        self.payload_step = round(changes.payload_at_s / self.dt) if changes.has_payload else None
+        self.log_every = config.log_every
+        self.n_log = -(-self.n_steps // self.log_every)
+        self.n_det = -(-self.n_steps // self.decimation)
+        self.n_param_log = -(-self.n_det // self.log_every)
+        self._check_memory()
+
+    def log_bytes(self, log_every: int | None = None) -> int:
+        """What the episode's logs take in memory [bytes] with ``log_every`` (default: the episode's).
+
+        The physics-rate logs (``LOG_FIELDS``, N x 3 each, and their times), the push force of every step
+        (the reference loop), and per detector its residual, gate and sensed positions at the detector rate
+        and, for adapting detectors, X_hat at every ``log_every``-th sample.
+        """
+        every = self.log_every if log_every is None else log_every
+        n_log = -(-self.n_steps // every)
+        n_param = -(-self.n_det // every)
+        physics = n_log * (len(LOG_FIELDS) * N_JOINTS + 1) * 8 + self.n_steps * N_JOINTS * 8
+        per_detector = self.n_det * (N_JOINTS * 8 + 1 + 8)  # residual, gate, time
+        parameters = sum(n_param * d.model.base.size * 8 for d in self.detectors if d.parameters is not None)
+        return physics + len(self.detectors) * per_detector + self.n_det * N_JOINTS * 8 + parameters
+
+    def _check_memory(self) -> None:
+        """Refuse, before any work, an episode whose logs would not fit in the memory available."""
+        need = self.log_bytes()
+        available = available_memory_bytes()
+        if available is None or need <= available:
+            return
+        config = self.config
+        hint = next(
+            (
+                f"log_every = {e} needs about {_gib(self.log_bytes(e))}"
+                for e in (10, 100, 1000)
+                if self.log_bytes(e) <= available
+            ),
+            None,
+        )
+        advice = (
+            f"keep every N-th step with the scenario key log_every ({hint}) or shorten the episode"
+            if hint
+            else "shorten the episode or raise detector_decimation (residuals are kept at the detector rate)"
+        )
+        raise InvalidParameterError(
+            f"a {config.duration_s:g} s episode ({self.n_steps} steps of {self.dt:g} s, log_every = "
+            f"{config.log_every}) would keep about {_gib(need)} of logs in memory, more than the "
+            f"{_gib(available)} available: {advice}",
+            field="duration_s",
+        )
+
+    def reset(self) -> None:
+        """The simulated arm at rest at q0 with the episode's Coulomb friction."""
+        self.sim.reset(np.array(self.config.arm.q_home))
+        if any(self.config.changes.coulomb_friction):
+            self.sim.set_coulomb_friction(self.config.changes.coulomb_friction)
+
+    def attach_payload(self) -> None:
+        """Give the simulated link 3 the payload (at ``payload_step``)."""
+        arm = self.config.changes.arm_at(self.config.arm, self.config.changes.payload_at_s)
+        self.sim.set_link_inertia(N_JOINTS, link_inertias(arm)[N_JOINTS - 1])
+
+    @staticmethod
+    def kinematic_key(arm: ArmParams) -> tuple:
+        """What the regressors depend on besides the state: the DH table and gravity."""
+        return (arm.dh_alpha, arm.dh_a, arm.dh_d, arm.gravity)
+
+    def force_rows(self, k0: int, k1: int) -> np.ndarray:
+        """The push force of steps [k0, k1) [N], world, one row per step."""
+        return force_rows(self.config.pushes, k0, k1, self.dt)
+
+
+def check_schedule(cfg: EpisodeConfig, dt: float) -> None:
+    """Everything the episode schedules must happen within it, on whole physics steps of ``dt`` [s].
+
+    Raises:
+        InvalidParameterError: an episode shorter than two steps; a push beginning at or after the end,
+            ending after it, or shorter than half a step; a payload at or after the end; a sensor latency
+            not shorter than the episode. Its ``field`` names what to change (``pushes[0].duration_s``).
+    """
+    n_steps = round(cfg.duration_s / dt)
+    if n_steps < 2:
+        raise InvalidParameterError(
+            f"EpisodeConfig.duration_s = {cfg.duration_s:g} s is shorter than two physics steps ({dt:g} s)",
+            field="duration_s",
+            problem=f"{cfg.duration_s:g} s is shorter than two physics steps ({dt:g} s)",
+        )
+    for i, push in enumerate(cfg.pushes):
+        if push.onset_s >= cfg.duration_s:
+            raise InvalidParameterError(
+                f"push {i + 1} begins at {push.onset_s:g} s, not before the end of the {cfg.duration_s:g} s "
+                "episode: lengthen the episode or drop the push (--no-push, --push, a scenario's [[pushes]])",
+                field=f"pushes[{i}].onset_s",
+            )
+        k0, k1 = push.window_steps(dt)
+        if k1 <= k0:
+            raise InvalidParameterError(
+                f"push {i + 1} lasts {push.duration_s:g} s, less than half a physics step "
+                f"({dt:g} s): it would never act",
+                field=f"pushes[{i}].duration_s",
+            )
+        if k1 > n_steps:
+            raise InvalidParameterError(
+                f"push {i + 1} (at {push.onset_s:g} s for {push.duration_s:g} s) ends at {push.end_s:g} s, after "
+                f"the end of the {cfg.duration_s:g} s episode: shorten the push or lengthen the episode",
+                field=f"pushes[{i}].duration_s",
+            )
+    changes = cfg.changes
+    if changes.has_payload and changes.payload_at_s >= cfg.duration_s:
+        raise InvalidParameterError(
+            f"the payload is attached at {changes.payload_at_s:g} s, not before the end of the "
+            f"{cfg.duration_s:g} s episode",
+            field="changes.payload_at_s",
+        )
+    latency = cfg.sensors.latency_steps
+    if latency >= n_steps:
+        raise InvalidParameterError(
+            f"the sensor latency of {latency} steps ({latency * dt:g} s) is not shorter than the "
+            f"{cfg.duration_s:g} s episode: no reading would ever reach the controller and the detectors",
+            field="sensors.latency_steps",
+        )
+
+
+ENGINES = ("auto", "compiled", "reference")
+
+ENGINE_VARIABLE = "COLLISION_TESTBED_ENGINE"
+"""An environment variable that decides what ``engine="auto"`` means: ``reference`` runs every episode on
+the numpy loop (to check that nothing depends on the compiled one), ``compiled`` insists on it."""
+
+
+def available_memory_bytes() -> int | None:
+    """Memory available to a new allocation [bytes]: ``MemAvailable`` of /proc/meminfo, else the physical
+    memory (``sysconf``), else None (unknown: nothing is refused)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def _gib(n_bytes: int) -> str:
+    return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
+
+
+def validate_episode(config: EpisodeConfig, detectors: Sequence[DetectorSpec]) -> None:
+    """Everything :func:`run_episode` checks before it simulates (the schedule, the path in reach, each
+    detector's settings, the memory its logs need), without simulating: raises what it would raise."""
+    _Plan(config, detectors)
+
+
+def run_episode(
+    config: EpisodeConfig,
+    detectors: Sequence[DetectorSpec],
+    progress: Callable[[float], None] | None = None,
+    engine: str = "auto",
+) -> EpisodeResult:
+    """Simulate one episode with the given detectors side by side.
+
+    Args:
+        config: the scenario.
+        detectors: the detectors (names must differ).
+        progress: called with the fraction done, a few times per second of simulated time.
+        engine: ``compiled`` (the numba step loop of :mod:`detector.episode.loop`), ``reference`` (the
+            plain numpy loop below, with :class:`AnalyticModel` and the detector classes), or ``auto``:
+            compiled when the controller and every detector share one kinematic model (DH table and
+            gravity; their inertial and friction parameters may all differ), else reference; the
+            environment variable ``COLLISION_TESTBED_ENGINE`` (:data:`ENGINE_VARIABLE`) overrides ``auto``.
+
+    Raises:
+        InvalidParameterError: duplicate detector names, an unknown engine, or ``compiled`` for a plan
+            it cannot run.
+        TrajectoryError: the path is out of reach or singular somewhere in the episode (checked every
+            10 ms before the simulation starts).
+        SensorError: a sensor reading is not finite.
+        DivergenceError: an adaptive detector diverged.
+    """
+    if engine not in ENGINES:
+        raise InvalidParameterError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    wall_start = time.perf_counter()
+    plan = _Plan(config, detectors)
+    if engine == "auto" and os.environ.get(ENGINE_VARIABLE, "auto") != "auto":
+        engine = os.environ[ENGINE_VARIABLE]
+        if engine not in ENGINES:
+            raise InvalidParameterError(
+                f"environment variable {ENGINE_VARIABLE} must be one of {', '.join(ENGINES)}, got {engine!r}"
+            )
+    if engine == "auto":
+        engine = "compiled" if fast_episode.supported(plan) else "reference"
+    if engine == "compiled":
+        if not fast_episode.supported(plan):
+            raise InvalidParameterError(
+                "the compiled engine needs one kinematic model (DH table and gravity) for the controller and "
+                "every detector; use engine='reference'"
+            )
+        raw = fast_episode.simulate(plan, progress)
+    else:
+        raw = _simulate_reference(plan, progress)
+    result = _assemble(plan, raw, time.perf_counter() - wall_start)
+    result.engine = engine
+    return result
+
+
+def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
+    """The plain numpy step loop (the reference the compiled one is tested against)."""
+    config, sim, dt = plan.config, plan.sim, plan.dt
+    n_steps, decimation = plan.n_steps, plan.decimation
+    controller = ComputedTorqueController(plan.controller_model, config.gains)
+    trajectory, sensors = plan.trajectory, plan.sensors
+    trajectory.check(config.duration_s)
+    dets = plan.detectors
+    n = N_JOINTS
+    every = plan.log_every
+    log = {name: np.zeros((plan.n_log, n)) for name in LOG_FIELDS}
+    n_det = plan.n_det
+    det_r = [np.zeros((n_det, n)) for _ in dets]
+    det_x = [np.zeros((plan.n_param_log, d.model.base.size)) if d.parameters is not None else None for d in dets]
+    det_gate = [np.zeros(n_det, dtype=bool) for _ in dets]
+    det_q = np.zeros((n_det, n))
+    forces = plan.force_rows(0, n_steps)
+    diverged: list[tuple[float, str] | None] = [None] * len(dets)
+    changes, drift = config.changes, any(config.changes.viscous_friction_rate)
+    plan.reset()
+    report_every = max(1, n_steps // 100)
+    for k in range(n_steps):
+        tk = k * dt
+        if k == plan.payload_step:
+            plan.attach_payload()
+        if drift:
+            sim.set_viscous_friction(changes.viscous_friction_at(config.arm, tk))
+        sim.begin_step()
+        sim.check_physics(k, forces[k])
+        q_s, qd_s = sensors.sense_state(sim.q_sensor, sim.qd_sensor, tk)
+        q_d, qd_d, qdd_d = trajectory(tk)
+        tau = controller(q_s, qd_s, q_d, qd_d, qdd_d)
+        tau_ext = sim.apply(tau, forces[k])
+        if k % every == 0:
+            row = k // every
+            log["tau_ext"][row], log["ee"][row] = tau_ext, sim.ee_position_world()
+            log["q"][row], log["qd"][row] = sim.data.qpos, sim.data.qvel
+        sim.end_step()
+        sim.check_physics(k, forces[k])
+        tau_s = sensors.sense_torque(sim.tau_sensor, tk)
+        if k % every == 0:
+            log["q_sensed"][row], log["qd_sensed"][row] = q_s, qd_s
+            log["q_des"][row], log["qd_des"][row], log["qdd_des"][row] = q_d, qd_d, qdd_d
+            log["tau"][row], log["force"][row] = tau, forces[k]
+            log["ee_des"][row] = config.path(tk)[0]
+        if k % decimation == 0:
+            i = k // decimation
+            det_q[i] = q_s
+            for j, det in enumerate(dets):
+                x = det_x[j]
+                if diverged[j] is None:
+                    try:
+                        det_r[j][i] = det.update(q_s, qd_s, tau_s)
+                    except DivergenceError as exc:
+                        if plan.specs[j].on_divergence == "stop":
+                            raise
+                        diverged[j] = (i * (dt * decimation), str(exc))
+                if diverged[j] is not None:
+                    det_r[j][i] = np.nan
+                    if x is not None and i % every == 0:
+                        x[i // every] = np.nan
+                    continue
+                det_gate[j][i] = det.adapting
+                if x is not None and i % every == 0:
+                    x[i // every] = det.parameters
+        if progress is not None and k % report_every == 0:
+            progress(k / n_steps)
+    if progress is not None:
+        progress(1.0)
+    return {
+        "log": log,
+        "residuals": det_r,
+        "parameters": det_x,
+        "adapting": det_gate,
+        "q_sensed": det_q,
+        "diverged": diverged,
+    }
+
+
+def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
+    """Metrics and traces from the raw logs of either loop."""
+    config = plan.config
+    t = np.arange(plan.n_log) * plan.dt * plan.log_every
+    t_det = np.arange(plan.n_det) * plan.dt * plan.decimation
+    traces = {}
+    for j, (spec, model) in enumerate(zip(plan.specs, plan.detector_models, strict=True)):
+        residual = raw["residuals"][j]
+        metrics = evaluate(
+            t_det,
+            residual,
+            spec.thresholds,
+            config.pushes,
+            raw["q_sensed"],
+            model,
+            config.settle_s,
+            config.event_merge_s,
+        )
+        traces[spec.name] = DetectorTrace(
+            spec=spec,
+            t=t_det,
+            residual=residual,
+            parameters=raw["parameters"][j],
+            adapting=raw["adapting"][j],
+            q_sensed=raw["q_sensed"],
+            metrics=metrics,
+            base_names=model.base.names,
+            diverged_at_s=raw["diverged"][j][0] if raw["diverged"][j] else None,
+            divergence=raw["diverged"][j][1] if raw["diverged"][j] else None,
+            parameters_t=t_det[:: plan.log_every] if raw["parameters"][j] is not None else None,
+        )
+    return EpisodeResult(
+        config=config,
+        t=t,
+        detectors=traces,
+        wall_time_s=wall_time_s,
+        mujoco_warnings=plan.sim.warnings(),
+        **raw["log"],
+    )

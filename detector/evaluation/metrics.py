@@ -1,0 +1,197 @@
+"""How well a detector did, against the ground truth the detectors never see."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from detector.evaluation.events import CollisionEvent, estimate_force, find_events
+from detector.model.dynamics import AnalyticModel
+from detector.sim.pushes import Push
+
+__all__ = ["PushMetrics", "FalseAlarms", "DetectorMetrics", "evaluate", "push_windows", "recovery_time"]
+
+
+@dataclass(frozen=True)
+class PushMetrics:
+    """Detection of one push.
+
+    Attributes:
+        onset_s, duration_s, force_N: the push.
+        detected: some ``|r_j| > T_j`` within [onset, end + settle].
+        delay_ms: first such sample minus the onset [ms]; None when not detected.
+        joints: joints (1-based) over threshold in that window.
+        peak_residual: per joint, the residual of largest magnitude in the window, signed [N m].
+        force_estimate_error_N: RMS over the second half of the push of |F_hat - F| [N], with
+            ``F_hat = (J^T)^+ r`` (identification).
+        alarm_at_onset: the detector was already in alarm just before the onset, so "detected" and the
+            delay of 0 say nothing about this push.
+    """
+
+    onset_s: float
+    duration_s: float
+    force_N: tuple[float, float, float]
+    detected: bool
+    delay_ms: float | None
+    joints: tuple[int, ...]
+    peak_residual: tuple[float, float, float]
+    force_estimate_error_N: float
+    alarm_at_onset: bool
+
+
+@dataclass(frozen=True)
+class FalseAlarms:
+    """Alarm events that begin outside every push window.
+
+    Attributes:
+        count: how many.
+        times_s: their onsets [s].
+        total_time_s: time in alarm outside the push windows [s].
+    """
+
+    count: int
+    times_s: tuple[float, ...]
+    total_time_s: float
+
+
+@dataclass(frozen=True)
+class DetectorMetrics:
+    """The metrics of one detector over one episode (the ``summary.json`` shape)."""
+
+    thresholds: tuple[float, float, float]
+    contact_free_max_abs_residual: tuple[float, float, float]
+    false_alarms: FalseAlarms
+    pushes: tuple[PushMetrics, ...]
+    events: tuple[CollisionEvent, ...]
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["events"] = [dict(asdict(e), isolated_link=e.isolated_link) for e in self.events]
+        return out
+
+
+def _span(t: np.ndarray, start_s: float, end_s: float) -> slice:
+    """The samples of the sorted times ``t`` in [start_s, end_s), as a slice."""
+    return slice(int(np.searchsorted(t, start_s - 1e-12)), int(np.searchsorted(t, end_s - 1e-12)))
+
+
+def push_windows(t: np.ndarray, pushes: tuple[Push, ...], settle_s: float) -> np.ndarray:
+    """Per sample, whether it lies in some push window [onset, end + settle_s)."""
+    inside = np.zeros(len(t), dtype=bool)
+    for push in pushes:
+        inside[_span(t, push.onset_s, push.end_s + settle_s)] = True
+    return inside
+
+
+def evaluate(
+    t: np.ndarray,
+    residual: np.ndarray,
+    thresholds: tuple[float, float, float],
+    pushes: tuple[Push, ...],
+    q_sensed: np.ndarray,
+    model: AnalyticModel,
+    settle_s: float,
+    merge_gap_s: float = 0.0,
+) -> DetectorMetrics:
+    """Score a residual record against the pushes that really happened.
+
+    Args:
+        t: detector sample times, N [s] (sorted).
+        residual: N x 3 [N m], in the reported convention (r -> tau_ext).
+        thresholds: T_j [N m].
+        pushes: the ground-truth pushes.
+        q_sensed: N x 3 sensed positions at the samples [rad] (for identification).
+        model: the detector's model (its kinematics for F_hat).
+        settle_s: margin after each push still counted as its window [s].
+        merge_gap_s: alarms this close [s] are one event (:func:`detector.evaluation.events.find_events`).
+    """
+    thr = np.asarray(thresholds)
+    magnitude = np.abs(residual)
+    # A detector that diverged (on_divergence = "record") has NaN residuals from then to the end.
+    if len(residual) and np.isnan(residual[-1]).any():
+        magnitude = np.nan_to_num(magnitude, nan=0.0)
+        residual = np.nan_to_num(residual, nan=0.0)
+    over = magnitude > thr
+    alarm = np.any(over, axis=1)
+    inside = push_windows(t, pushes, settle_s)
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+
+    push_metrics = []
+    for push in pushes:
+        window = _span(t, push.onset_s, push.end_s + settle_s)
+        idx = np.flatnonzero(alarm[window])
+        detected = idx.size > 0
+        before = window.start - 1
+        alarm_at_onset = bool(before >= 0 and alarm[before])
+        seg = residual[window]
+        if seg.size:
+            peak_idx = np.argmax(magnitude[window], axis=0)
+            peaks = tuple(float(seg[peak_idx[j], j]) for j in range(3))
+        else:
+            peaks = (0.0, 0.0, 0.0)
+        late = _span(t, push.onset_s + push.duration_s / 2, push.end_s)
+        if late.stop > late.start:
+            f_hat = estimate_force(model, q_sensed[late], residual[late])
+            err = float(np.sqrt(np.mean(np.sum((f_hat - np.asarray(push.force_world)) ** 2, axis=1))))
+        else:
+            err = float("nan")
+        push_metrics.append(
+            PushMetrics(
+                onset_s=push.onset_s,
+                duration_s=push.duration_s,
+                force_N=push.force_world,
+                detected=bool(detected),
+                delay_ms=float((t[window.start + idx[0]] - push.onset_s) * 1e3) if detected else None,
+                joints=tuple(int(j) + 1 for j in np.flatnonzero(np.any(over[window], axis=0))),
+                peak_residual=peaks,  # type: ignore[arg-type]
+                force_estimate_error_N=err,
+                alarm_at_onset=alarm_at_onset,
+            )
+        )
+
+    events = find_events(t, residual, thr, over, merge_gap_s)
+    onset_idx = np.searchsorted(t, [e.onset_s for e in events])
+    false_onsets = [e.onset_s for e, i in zip(events, onset_idx, strict=True) if not inside[i]]
+    outside = ~inside
+    envelope = np.max(magnitude, axis=0, where=outside[:, None], initial=0.0)
+    return DetectorMetrics(
+        thresholds=tuple(float(v) for v in thr),  # type: ignore[arg-type]
+        contact_free_max_abs_residual=tuple(float(v) for v in envelope),  # type: ignore[arg-type]
+        false_alarms=FalseAlarms(
+            count=len(false_onsets),
+            times_s=tuple(false_onsets),
+            total_time_s=float(np.count_nonzero(alarm & outside) * dt),
+        ),
+        pushes=tuple(push_metrics),
+        events=tuple(events),
+    )
+
+
+def recovery_time(
+    t: np.ndarray,
+    residual: np.ndarray,
+    thresholds: tuple[float, float, float],
+    start_s: float,
+    end_s: float,
+    ratio: float = 0.5,
+) -> float | None:
+    """How long after ``start_s`` (a change of the arm) the residual stays under ``ratio * T`` for good.
+
+    Looks at [start_s, end_s) (up to the next push, say): the time from ``start_s`` to the sample after the
+    last one with some ``|r_j| > ratio T_j``; 0 if there is none, None if the residual is still above at
+    ``end_s`` (or the detector stopped: NaN).
+    """
+    window = (t >= start_s - 1e-12) & (t < end_s - 1e-12)
+    if not np.any(window):
+        return None
+    seg = residual[window]
+    if np.any(np.isnan(seg)):
+        return None
+    high = np.flatnonzero(np.any(np.abs(seg) > ratio * np.asarray(thresholds), axis=1))
+    if high.size == 0:
+        return 0.0
+    tw = t[window]
+    if high[-1] == len(tw) - 1:
+        return None
+    return float(tw[high[-1] + 1] - start_s)

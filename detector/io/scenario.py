@@ -1,0 +1,568 @@
+"""Scenarios: an episode and its detectors, from TOML files (read with the standard ``tomllib``).
+
+Every key is optional; what a file leaves out is the paper's (an empty file is ``paper-collision``). The
+built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The schema::
+
+    name = "my-run"                 # defaults to the file name
+    description = "one line"
+    duration_s = 40.0               # simulated time [s]
+    seed = 0                        # sensor noise seed
+    settle_s = 1.0                  # after each push, still its window in the metrics [s]
+    event_merge_s = 0.1             # alarms less than this apart are one event [s]
+    detector_decimation = 1         # detectors run every N physics steps
+    model_error = 0.0               # default error of every detector's model (0.3: masses, centres of
+                                    # mass and inertias of each link x 1.3); or a table: per-link
+                                    # {mass = [..], com = [..], inertia = [..]} or {random = 0.3, seed = 1}
+    log_every = 1                   # keep every N-th physics step in the logs (long runs)
+    thresholds = 2.0                # default thresholds of every detector [N m], one number or three,
+                                    # or "FILE.toml" as `calibrate` writes (relative to this file)
+
+    [arm]                           # the simulated arm: any ArmParams field (see detector/robot/arm.py)
+    viscous_friction = [2.0, 2.0, 2.0]
+
+    [controller]
+    kp = 80.0                       # [1/s^2]
+    kd = 15.0                       # [1/s]
+    model_error = 0.0               # error of the controller's model, as above
+
+    [path]
+    type = "ellipse"                # or "hold" (point_m = [x, y, z])
+    period_s = 20.0
+    ramp_s = 1.0                    # 0: the paper's code, no smooth start
+
+    [[pushes]]                      # any number; none given: the paper's two; pushes = [] for none
+    onset_s = 4.0
+    duration_s = 1.0
+    force_N = [-25.0, 5.0, 0.0]
+
+    [changes]                       # what happens to the simulated arm, unknown to every model:
+    payload_mass_kg = 2.0           # a payload attached at the end-effector [kg] ...
+    payload_at_s = 15.0             # ... at this time [s]
+    viscous_friction_rate = 0.05    # f_v rising by this much per second [N m s/rad per s]
+    coulomb_friction = 0.3          # Coulomb friction [N m] (MuJoCo frictionloss)
+
+    [sensors]                       # SensorConfig fields: position_noise_std [rad], velocity_noise_std
+    velocity_noise_std = 0.0        # [rad/s], torque_noise_std [N m], encoder_counts_per_rev, latency_steps
+
+    [detectors.adaptive]            # one table per detector, named as in every output; none: all three
+    kind = "adaptive"               # momentum, paper or adaptive (defaults to the table's name)
+    k = 50.0                        # and the fields of its config class (MomentumConfig, PaperConfig,
+    thresholds = [2.0, 2.0, 2.0]    # AdaptiveConfig), model_error, thresholds and
+    on_divergence = "stop"          # "stop" the episode, or "record" it and stop only this detector
+
+An unknown key, a wrong type or a value out of range raises :class:`ConfigError` naming the key and the
+file.
+"""
+
+from __future__ import annotations
+
+import codecs
+import dataclasses
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from detector.control.controller import ControllerGains
+from detector.control.trajectory import EllipsePath, HoldPath
+from detector.detectors import DETECTOR_KINDS
+from detector.episode.run import DetectorSpec, EpisodeConfig, check_schedule
+from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
+from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
+from detector.resources import scenario_dir
+from detector.robot.arm import ArmParams
+from detector.robot.mjcf import TIMESTEP_S
+from detector.sim.changes import ArmChanges
+from detector.sim.pushes import PAPER_PUSHES, Push
+from detector.sim.sensors import SensorConfig
+
+__all__ = [
+    "Scenario",
+    "SCENARIO_DIR",
+    "DEFAULT_SCENARIO",
+    "builtin_scenarios",
+    "load_scenario",
+    "parse_scenario",
+    "with_model_error",
+    "default_detectors",
+    "read_toml",
+    "read_thresholds_file",
+]
+
+SCENARIO_DIR = scenario_dir()
+"""Where the built-in scenario files are (``experiments/scenarios/``, shipped in the wheel)."""
+
+DEFAULT_SCENARIO = "paper-collision"
+
+
+def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmParams:
+    """A nominal model that is wrong: ``arm`` with its links' masses, centres of mass and inertias scaled.
+
+    The factors multiply the arm's own ``mass_scale``, ``com_scale`` and ``inertia_scale`` (an error of 0
+    leaves ``arm`` as it is).
+
+    Args:
+        arm: the true arm.
+        error: a fraction (0.3: every link's mass, centre-of-mass offset and inertia x 1.3), or a table
+            ``{"mass": [e1, e2, e3], "com": [...], "inertia": [...]}`` of per-link fractions (missing ones 0),
+            or ``{"random": P, "seed": S}``: each of the nine factors drawn uniformly in [1 - P, 1 + P].
+
+    Raises:
+        InvalidParameterError: a fraction that is not a number > -1, an unknown key, a bad seed.
+    """
+
+    def fraction(value: Any, where: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= -1.0:
+            problem = f"must be a fraction > -1, got {value!r}"
+            raise InvalidParameterError(f"{where} {problem}", field=where, problem=problem)
+        return float(value)
+
+    if isinstance(error, Mapping):
+        keys = set(error)
+        if "random" in keys:
+            if keys - {"random", "seed"}:
+                raise InvalidParameterError(f"model_error: 'random' goes with 'seed' only, got keys {sorted(keys)}")
+            spread = fraction(error["random"], "model_error.random")
+            if not 0.0 <= spread < 1.0:
+                raise InvalidParameterError(f"model_error.random must be in [0, 1), got {spread!r}")
+            seed = error.get("seed", 0)
+            if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+                raise InvalidParameterError(f"model_error.seed must be a whole number >= 0, got {seed!r}")
+            factors = 1.0 + np.random.default_rng(seed).uniform(-spread, spread, (3, 3))
+        else:
+            unknown = keys - {"mass", "com", "inertia"}
+            if unknown:
+                name = sorted(unknown)[0]
+                hint = "needs 'random'" if name == "seed" else "is unknown (mass, com, inertia, or random and seed)"
+                raise InvalidParameterError(f"model_error.{name} {hint}")
+            factors = np.ones((3, 3))
+            for row, key in enumerate(("mass", "com", "inertia")):
+                values = error.get(key, (0.0, 0.0, 0.0))
+                if not isinstance(values, list | tuple) or len(values) != 3:
+                    raise InvalidParameterError(f"model_error.{key} must be 3 fractions, got {values!r}")
+                factors[row] = [1.0 + fraction(v, f"model_error.{key}[{i}]") for i, v in enumerate(values)]
+    else:
+        factors = np.full((3, 3), 1.0 + fraction(error, "model_error"))
+    return replace(
+        arm,
+        mass_scale=tuple(float(a * f) for a, f in zip(arm.mass_scale, factors[0], strict=True)),
+        com_scale=tuple(float(a * f) for a, f in zip(arm.com_scale, factors[1], strict=True)),
+        inertia_scale=tuple(float(a * f) for a, f in zip(arm.inertia_scale, factors[2], strict=True)),
+    )
+
+
+def default_detectors(arm: ArmParams | None = None) -> tuple[DetectorSpec, ...]:
+    """``momentum``, ``paper`` and ``adaptive`` at their defaults: the paper's gains for ``paper``, this
+    project's recommended ones for the others, thresholds +-2 N m (section 5)."""
+    nominal = arm if arm is not None else ArmParams()
+    return tuple(DetectorSpec(kind, arm=nominal) for kind in DETECTOR_KINDS)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named episode with its detectors.
+
+    Attributes:
+        name: the name users see (``collision-testbed run NAME``).
+        description: one line.
+        episode: the simulated episode.
+        detectors: the detectors that watch it.
+        source: the file it came from, or ``<built-in>``.
+    """
+
+    name: str = DEFAULT_SCENARIO
+    description: str = "the paper's motion and pushes; paper detector at the paper's gains, the others at ours"
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    detectors: tuple[DetectorSpec, ...] = field(default_factory=default_detectors)
+    source: str = "<built-in>"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Every parameter actually used, as plain JSON-able data (for summary.json)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "source": self.source,
+            "episode": _plain(self.episode),
+            "detectors": {d.name: {"kind": d.kind, **_plain(d)} for d in self.detectors},
+        }
+
+
+def _plain(obj: Any) -> Any:
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out = {f.name: _plain(getattr(obj, f.name)) for f in fields(obj)}
+        if isinstance(obj, EllipsePath | HoldPath):
+            out = {"type": "ellipse" if isinstance(obj, EllipsePath) else "hold", **out}
+        return out
+    if isinstance(obj, tuple | list):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+# ---------------------------------------------------------------- parsing
+class _Reader:
+    """Typed access to one TOML table, recording which keys were used."""
+
+    def __init__(self, table: Mapping[str, Any], where: str, source: str, base_dir: Path | None = None) -> None:
+        self.table, self.where, self.source, self.base_dir = dict(table), where, source, base_dir
+        self.used: set[str] = set()
+
+    def _key(self, key: str) -> str:
+        return f"{self.where}.{key}" if self.where else key
+
+    def error(self, key: str, message: str) -> ConfigError:
+        return ConfigError(f"{self.source}: key '{self._key(key)}': {message}")
+
+    def has(self, key: str) -> bool:
+        return key in self.table
+
+    def raw(self, key: str) -> Any:
+        self.used.add(key)
+        return self.table[key]
+
+    def number(self, key: str, default: float | None = None) -> float | None:
+        if key not in self.table:
+            return default
+        value = self.raw(key)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(key, f"must be a number, got {value!r}")
+        return float(value)
+
+    def integer(self, key: str, default: int | None = None) -> int | None:
+        if key not in self.table:
+            return default
+        value = self.raw(key)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"must be a whole number, got {value!r}")
+        return value
+
+    def string(self, key: str, default: str | None = None) -> str | None:
+        if key not in self.table:
+            return default
+        value = self.raw(key)
+        if not isinstance(value, str):
+            raise self.error(key, f"must be a string, got {value!r}")
+        return value
+
+    def numbers(self, key: str, n: int = 3, allow_scalar: bool = False) -> tuple[float, ...] | None:
+        if key not in self.table:
+            return None
+        value = self.raw(key)
+        if allow_scalar and isinstance(value, int | float) and not isinstance(value, bool):
+            return (float(value),) * n
+        if not isinstance(value, list) or len(value) != n:
+            raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+        return tuple(float(v) for v in value)
+
+    def thresholds(self, key: str) -> tuple[float, ...] | dict[str, tuple[float, float, float]] | None:
+        """One number, three, or the path of a thresholds file (as ``calibrate`` writes; relative to the
+        scenario file's directory): its thresholds by detector name."""
+        value = self.table.get(key)
+        if not isinstance(value, str):
+            return self.numbers(key, 3, allow_scalar=True)
+        self.raw(key)
+        path = Path(value).expanduser()
+        if not path.is_absolute() and self.base_dir is not None:
+            path = self.base_dir / path
+        try:
+            return read_thresholds_file(path)
+        except ConfigError as exc:
+            raise self.error(key, str(exc)) from exc
+
+    def table_(self, key: str) -> _Reader | None:
+        if key not in self.table:
+            return None
+        value = self.raw(key)
+        if not isinstance(value, dict):
+            raise self.error(key, f"must be a table, got {value!r}")
+        return _Reader(value, self._key(key), self.source, self.base_dir)
+
+    def finish(self) -> None:
+        unknown = sorted(set(self.table) - self.used)
+        if unknown:
+            raise self.error(unknown[0], "unknown key")
+
+
+_BROADCAST = ("k", "thresholds", "viscous_friction_rate", "coulomb_friction")  # one number: the same per joint
+
+
+def _attribute(
+    reader: _Reader, exc: InvalidParameterError, fallback: str | None = None, rename: Mapping[str, str] | None = None
+) -> ConfigError:
+    """The error of a value a dataclass refused, naming the key of ``reader`` it came from.
+
+    The field the exception names (``force_world[0]``) is the key (``force_N[0]``, through ``rename``) when
+    the table has it; else ``fallback``; else the table itself with the full message.
+    """
+    field_name = exc.field or ""
+    base = field_name.split("[", 1)[0].split(".", 1)[0]
+    key = (rename or {}).get(base, base)
+    if base and reader.has(key):
+        rest = field_name[len(base) :]
+        if rest.startswith("[") and not isinstance(reader.table[key], list):
+            rest = rest.split("]", 1)[1]  # one number for every joint: its key, without an index
+        return reader.error(key + rest, exc.problem)
+    if fallback is not None:
+        return reader.error(fallback, str(exc))
+    return ConfigError(f"{reader.source}: [{reader.where or 'top level'}] {exc}")
+
+
+def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[str, ...] = ()) -> Any:
+    """Build ``cls`` (a frozen dataclass) from the keys of ``reader`` matching its fields, over ``base``."""
+    kwargs = {}
+    for f in fields(cls):
+        if f.name in skip or not reader.has(f.name):
+            continue
+        default = getattr(base if base is not None else cls(), f.name)
+        if isinstance(default, tuple):
+            kwargs[f.name] = reader.numbers(f.name, len(default), allow_scalar=f.name in _BROADCAST)
+        elif isinstance(default, bool):
+            kwargs[f.name] = reader.raw(f.name)
+        elif isinstance(default, int):
+            kwargs[f.name] = reader.integer(f.name)
+        else:
+            kwargs[f.name] = reader.number(f.name)
+    try:
+        return replace(base, **kwargs) if base is not None else cls(**kwargs)
+    except InvalidParameterError as exc:
+        raise _attribute(reader, exc) from exc
+
+
+def parse_scenario(
+    data: Mapping[str, Any], source: str = "<config>", name: str | None = None, base_dir: str | Path | None = None
+) -> Scenario:
+    """A :class:`Scenario` from parsed TOML ``data``; ``source`` names the file in errors, and relative
+    paths in it (a thresholds file) resolve against ``base_dir`` (the file's directory; default: the
+    working directory)."""
+    top = _Reader(data, "", source, None if base_dir is None else Path(base_dir))
+    name = top.string("name", name or DEFAULT_SCENARIO)
+    description = top.string("description", "")
+    default_error = _model_error(top)
+    given = top.thresholds("thresholds")
+    # A thresholds file gives each detector named in it its own; the others keep the paper's.
+    by_name = given if isinstance(given, dict) else {}
+    default_thresholds = (None if isinstance(given, dict) else given) or PAPER_THRESHOLDS
+    _guard(top, "thresholds", lambda: validate_thresholds("thresholds", default_thresholds))
+
+    arm_reader = top.table_("arm")
+    arm = _dataclass_from(arm_reader, ArmParams) if arm_reader else ArmParams()
+    if arm_reader:
+        arm_reader.finish()
+
+    ctrl = top.table_("controller")
+    gains = ControllerGains()
+    controller_arm = arm
+    if ctrl:
+        gains = _dataclass_from(ctrl, ControllerGains)
+        error = _model_error(ctrl)
+        controller_arm = _guard(ctrl, "model_error", lambda: with_model_error(arm, error))
+        ctrl.finish()
+
+    path: EllipsePath | HoldPath = EllipsePath()
+    path_reader = top.table_("path")
+    if path_reader:
+        kind = path_reader.string("type", "ellipse")
+        if kind not in ("ellipse", "hold"):
+            raise path_reader.error("type", f"must be 'ellipse' or 'hold', got {kind!r}")
+        path = _dataclass_from(path_reader, EllipsePath if kind == "ellipse" else HoldPath)
+        path_reader.finish()
+
+    pushes = PAPER_PUSHES
+    if top.has("pushes"):
+        items = top.raw("pushes")
+        if not isinstance(items, list):
+            raise top.error("pushes", f"must be an array of tables, got {items!r}")
+        parsed = []
+        for i, item in enumerate(items):
+            if not isinstance(item, dict):
+                raise top.error(f"pushes[{i}]", f"must be a table, got {item!r}")
+            r = _Reader(item, f"pushes[{i}]", source)
+            onset, duration, force = r.number("onset_s"), r.number("duration_s"), r.numbers("force_N")
+            for key, value in (("onset_s", onset), ("duration_s", duration), ("force_N", force)):
+                if value is None:
+                    raise r.error(key, "is required")
+            parsed.append(
+                _guard(r, "duration_s", lambda o=onset, d=duration, f=force: Push(o, d, f), {"force_world": "force_N"})
+            )
+            r.finish()
+        pushes = tuple(parsed)
+
+    changes_reader = top.table_("changes")
+    changes = ArmChanges()
+    if changes_reader:
+        changes = _dataclass_from(changes_reader, ArmChanges)
+        changes_reader.finish()
+
+    sensors_reader = top.table_("sensors")
+    sensors = _dataclass_from(sensors_reader, SensorConfig) if sensors_reader else SensorConfig()
+    if sensors_reader:
+        sensors_reader.finish()
+
+    episode_kwargs = {}
+    for key in ("duration_s", "settle_s", "event_merge_s"):
+        value = top.number(key)
+        if value is not None:
+            episode_kwargs[key] = value
+    for key in ("seed", "detector_decimation", "log_every"):
+        value = top.integer(key)
+        if value is not None:
+            episode_kwargs[key] = value
+    episode = _guard(
+        top,
+        "duration_s",
+        lambda: EpisodeConfig(
+            arm=arm,
+            controller_arm=controller_arm,
+            gains=gains,
+            path=path,
+            pushes=pushes,
+            sensors=sensors,
+            changes=changes,
+            **episode_kwargs,
+        ),
+    )
+
+    # What the episode schedules must fit in it (the same check as at run time, at the generated model's step).
+    _guard(top, "duration_s", lambda: check_schedule(episode, TIMESTEP_S))
+
+    detectors_reader = top.table_("detectors")
+    specs = []
+    if detectors_reader is None:
+        nominal = _guard(top, "model_error", lambda: with_model_error(arm, default_error))
+        specs = [replace(s, thresholds=by_name.get(s.name, default_thresholds)) for s in default_detectors(nominal)]
+        unknown = sorted(set(by_name) - {s.name for s in specs})
+        if unknown:
+            raise top.error("thresholds", f"the thresholds file names detector {unknown[0]!r}, not in this scenario")
+    else:
+        if not detectors_reader.table:
+            raise top.error("detectors", "is an empty table: name at least one detector, or leave it out for all three")
+        for det_name in list(detectors_reader.table):
+            r = detectors_reader.table_(det_name)
+            assert r is not None
+            kind = r.string("kind", det_name)
+            if kind not in DETECTOR_KINDS:
+                raise r.error("kind", f"unknown detector {kind!r}; choose from {', '.join(DETECTOR_KINDS)}")
+            config = _dataclass_from(r, DETECTOR_KINDS[kind][1], skip=("kind",))
+            error = _model_error(r, default_error)
+            own = r.thresholds("thresholds")
+            if isinstance(own, dict):
+                if det_name not in own:
+                    raise r.error("thresholds", f"the thresholds file has no line for detector {det_name!r}")
+                own = own[det_name]
+            thresholds = own or by_name.get(det_name, default_thresholds)
+            on_divergence = r.string("on_divergence", "stop")
+            nominal = _guard(r, "model_error", lambda e=error: with_model_error(arm, e))
+            specs.append(
+                _guard(
+                    r,
+                    "thresholds",
+                    lambda k=kind, c=config, n=nominal, t=thresholds, d=det_name, o=on_divergence: DetectorSpec(
+                        k, c, arm=n, thresholds=t, name=d, on_divergence=o
+                    ),
+                )
+            )
+            r.finish()
+        detectors_reader.finish()
+    top.finish()
+    return Scenario(name=name, description=description, episode=episode, detectors=tuple(specs), source=source)
+
+
+def _model_error(reader: _Reader, default: float | dict = 0.0) -> float | dict:
+    """``model_error``: a fraction, or a table (per-link fractions, or random with a seed)."""
+    if not reader.has("model_error"):
+        return default
+    value = reader.raw("model_error")
+    if isinstance(value, dict):
+        _guard(reader, "model_error", lambda: with_model_error(ArmParams(), value))
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise reader.error("model_error", f"must be a fraction or a table, got {value!r}")
+    return float(value)
+
+
+def _guard(reader: _Reader, key: str, make: Any, rename: Mapping[str, str] | None = None) -> Any:
+    """``make()``, its :class:`InvalidParameterError` named after the key it came from (``key`` if unknown)."""
+    try:
+        return make()
+    except InvalidParameterError as exc:
+        raise _attribute(reader, exc, key, rename) from exc
+
+
+_TOML_LIMIT = 16 * 2**20  # [bytes]; the built-in scenario files are under 1 kB
+
+
+def read_toml(path: str | Path, what: str) -> dict[str, Any]:
+    """Parse the TOML file ``path``; one-line :class:`ConfigError` naming the file for anything else.
+
+    Refuses what cannot be read, binary files, text that is not UTF-8 (UTF-16 above all, as some editors
+    save) and invalid TOML. ``what`` names the kind of file in the message (``scenario``, ``sweep`` ...).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{path}: the {what} file is a directory")
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(_TOML_LIMIT + 1)  # bounded: a device or a huge file is not read whole
+    except OSError as exc:
+        raise ConfigError(f"cannot read {what} file {str(path)!r}: {exc.strerror}") from exc
+    if len(raw) > _TOML_LIMIT:
+        raise ConfigError(f"{path}: the {what} file is larger than {_TOML_LIMIT // 2**20} MiB: not a {what} file")
+    if raw.startswith((codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE, codecs.BOM_UTF32_LE, codecs.BOM_UTF32_BE)):
+        raise ConfigError(
+            f"{path}: the {what} file is UTF-16 or UTF-32 text; TOML files must be UTF-8: save it as UTF-8"
+        )
+    if b"\x00" in raw:
+        raise ConfigError(f"{path}: the {what} file is binary (it holds NUL bytes), not TOML text")
+    try:
+        text = raw.decode("utf-8").removeprefix("\ufeff")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise ConfigError(
+            f"{path}: the {what} file is not UTF-8 text (byte 0x{raw[exc.start]:02x} on line {line}, "
+            f"offset {exc.start}); "
+            "TOML files must be UTF-8"
+        ) from exc
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    path = Path(path)
+    return parse_scenario(read_toml(path, "scenario"), source=str(path), name=path.stem, base_dir=path.parent)
+
+
+def read_thresholds_file(path: str | Path) -> dict[str, tuple[float, float, float]]:
+    """The ``[thresholds]`` table of a file that ``calibrate`` writes: per detector name, three numbers [N m]."""
+    data = read_toml(path, "thresholds")
+    table = data.get("thresholds")
+    if not isinstance(table, dict) or set(data) - {"thresholds"}:
+        raise ConfigError(f"{path}: expected a single [thresholds] table (as `calibrate` writes)")
+    out = {}
+    for name, value in table.items():
+        if not isinstance(value, list) or len(value) != 3 or not all(isinstance(v, int | float) for v in value):
+            raise ConfigError(f"{path}: key 'thresholds.{name}': must be a list of 3 numbers, got {value!r}")
+        out[name] = tuple(float(v) for v in value)
+    return out  # type: ignore[return-value]
+
+
+def builtin_scenarios() -> dict[str, Scenario]:
+    """The built-in scenarios by name: the files of :data:`SCENARIO_DIR`, and ``paper-collision`` embedded."""
+    out = {DEFAULT_SCENARIO: Scenario()}
+    if not SCENARIO_DIR.is_dir():  # a broken installation, not an empty list
+        raise ConfigError(f"the built-in scenarios are missing (no directory {str(SCENARIO_DIR)!r}): reinstall")
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        try:
+            scenario = load_scenario(path)
+        except TestbedError as exc:  # pragma: no cover - every shipped file is tested
+            raise ConfigError(f"built-in scenario {path.name} is broken: {exc}") from exc
+        out[scenario.name] = scenario
+    return out

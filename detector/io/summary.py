@@ -1,0 +1,157 @@
+"""``summary.json`` of a run, and the short table printed to stdout.
+
+The document (fields may be added; these stay)::
+
+    {"scenario": {"name", "description", "source"},
+     "parameters": {"episode": {...}, "detectors": {...}},      # every parameter actually used
+     "software": {"python", "numpy", "mujoco", ...},
+     "engine": "compiled" | "reference", "wall_time_s": ...,
+     "tracking": {"max_abs_joint_error_rad": [3], "max_ee_error_m": ...},   # outside the push windows
+     "detectors": {"<name>": {
+         "kind", "thresholds": [T1, T2, T3],
+         "contact_free_max_abs_residual": [3],
+         "false_alarms": {"count", "times_s": [...], "total_time_s"},
+         "pushes": [{"onset_s", "duration_s", "force_N": [3], "detected", "delay_ms" (or null),
+                     "joints": [...], "peak_residual": [3], "force_estimate_error_N", "alarm_at_onset"}],
+         "events": [{"onset_s", "end_s", "joints", "peak_residual", "isolated_link"}],
+         "diverged_at_s": null | t, "divergence": null | message,     # on_divergence = "record"
+         "parameters": null | {"names": [...], "final": [...], "true": [...], "final_error_max_abs"}}}}
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+from importlib import metadata
+from typing import Any
+
+import numpy as np
+
+from detector.episode.run import EpisodeResult
+from detector.evaluation.metrics import push_windows
+from detector.io.scenario import Scenario
+from detector.model.dynamics import AnalyticModel
+
+__all__ = ["SUMMARY_DETECTOR_FIELDS", "summarize", "software_versions", "push_table", "validate_summary"]
+
+SUMMARY_DETECTOR_FIELDS = ("thresholds", "contact_free_max_abs_residual", "false_alarms", "pushes")
+_PUSH_FIELDS = ("onset_s", "duration_s", "force_N", "detected", "delay_ms", "joints", "peak_residual")
+_PUSH_FIELDS += ("force_estimate_error_N",)
+
+
+def software_versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for dist in ("collision-testbed", "numpy", "mujoco", "pin", "rerun-sdk", "numba", "matplotlib"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:  # pragma: no cover - all are dependencies
+            out[dist] = "not installed"
+    return out
+
+
+def _json(value: Any) -> Any:
+    """JSON-safe: tuples to lists, numpy scalars to Python, NaN and inf to None (JSON has neither)."""
+    if isinstance(value, dict):
+        return {str(k): _json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | np.ndarray):
+        return [_json(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[str, Any]:
+    """The summary document of one run."""
+    free = ~push_windows(result.t, result.config.pushes, result.config.settle_s)
+    joint_err = np.abs(result.q - result.q_des)[free]
+    ee_err = np.linalg.norm(result.ee - result.ee_des, axis=1)[free]
+    # The simulated arm as it is at the end (payload attached, friction drifted; Coulomb friction has no X).
+    end = float(result.t[-1]) if len(result.t) else 0.0
+    true_x = AnalyticModel(result.config.changes.arm_at(result.config.arm, end))
+    detectors = {}
+    for name, trace in result.detectors.items():
+        entry = {"kind": trace.spec.kind, **trace.metrics.to_dict()}
+        entry["diverged_at_s"] = trace.diverged_at_s
+        entry["divergence"] = trace.divergence
+        if trace.parameters is not None:
+            truth = true_x.base.from_standard(true_x.standard_parameters())
+            final = trace.parameters[-1]
+            entry["parameters"] = {
+                "names": list(trace.base_names),
+                "initial": trace.parameters[0].tolist(),
+                "final": final.tolist(),
+                "true": truth.tolist(),
+                "final_error_max_abs": float(np.max(np.abs(final - truth))),
+            }
+        else:
+            entry["parameters"] = None
+        detectors[name] = entry
+    return _json(
+        {
+            "scenario": {"name": scenario.name, "description": scenario.description, "source": scenario.source},
+            "parameters": scenario.to_dict(),
+            "software": software_versions(),
+            "engine": engine,
+            "wall_time_s": result.wall_time_s,
+            "mujoco_warnings": result.mujoco_warnings,
+            "tracking": {
+                "max_abs_joint_error_rad": joint_err.max(axis=0) if joint_err.size else [0.0, 0.0, 0.0],
+                "max_ee_error_m": float(ee_err.max()) if ee_err.size else 0.0,
+            },
+            "detectors": detectors,
+        }
+    )
+
+
+def validate_summary(summary: dict[str, Any]) -> list[str]:
+    """The documented fields missing or of the wrong shape (empty when the document is valid)."""
+    problems = []
+    for key in ("scenario", "parameters", "software", "wall_time_s", "detectors"):
+        if key not in summary:
+            problems.append(f"missing '{key}'")
+    for name, det in summary.get("detectors", {}).items():
+        for key in SUMMARY_DETECTOR_FIELDS:
+            if key not in det:
+                problems.append(f"detectors.{name}: missing '{key}'")
+        for key in ("thresholds", "contact_free_max_abs_residual"):
+            if key in det and (not isinstance(det[key], list) or len(det[key]) != 3):
+                problems.append(f"detectors.{name}.{key}: not a list of 3")
+        fa = det.get("false_alarms", {})
+        if not {"count", "times_s"} <= set(fa):
+            problems.append(f"detectors.{name}.false_alarms: needs count and times_s")
+        for i, push in enumerate(det.get("pushes", [])):
+            for key in _PUSH_FIELDS:
+                if key not in push:
+                    problems.append(f"detectors.{name}.pushes[{i}]: missing '{key}'")
+            if push.get("detected") is False and push.get("delay_ms") is not None:
+                problems.append(f"detectors.{name}.pushes[{i}]: undetected push with a delay")
+    return problems
+
+
+def push_table(summary: dict[str, Any]) -> str:
+    """Per push and detector: detected, delay, joints, peaks (the table ``run`` prints)."""
+    lines = ["push  detector    detected  delay [ms]  joints  peak residual [N m]"]
+    n_pushes = max((len(d["pushes"]) for d in summary["detectors"].values()), default=0)
+    for i in range(n_pushes):
+        for name, det in summary["detectors"].items():
+            p = det["pushes"][i]
+            delay = "-" if p["delay_ms"] is None else f"{p['delay_ms']:.0f}"
+            if p.get("alarm_at_onset"):
+                delay += "*"
+            joints = ",".join(map(str, p["joints"])) or "-"
+            peaks = " ".join(f"{v:+7.2f}" for v in p["peak_residual"])
+            lines.append(
+                f"{i + 1:<5} {name:<11} {'yes' if p['detected'] else 'no':<9} {delay:>10}  {joints:<6}  {peaks}"
+            )
+    if n_pushes == 0:
+        lines.append("(no pushes)")
+    fa = ", ".join(f"{name} {det['false_alarms']['count']}" for name, det in summary["detectors"].items())
+    lines.append(f"false alarms: {fa}")
+    for name, det in summary["detectors"].items():
+        if det.get("diverged_at_s") is not None:
+            lines.append(f"{name} diverged at t = {det['diverged_at_s']:.3f} s and stopped: {det['divergence']}")
+    if any(p.get("alarm_at_onset") for d in summary["detectors"].values() for p in d["pushes"]):
+        lines.append("* already in alarm when the push began")
+    return "\n".join(lines)

@@ -1,0 +1,3 @@
+"""Robot descriptions: the arm a scenario simulates, and the MJCF generated from it."""
+
+__all__: list[str] = []
