@@ -22,8 +22,9 @@ from detector.exceptions import (
     TrajectoryError,
 )
 from detector.model.base_parameters import STANDARD_NAMES, BaseParameters, find_base_parameters
-from detector.model.dynamics import N_STANDARD, AnalyticModel
-from detector.robot.arm import N_JOINTS, ArmParams, LinkInertia, link_inertias
+from detector.model.dynamics import AnalyticModel, standard_size
+from detector.robot.arm import N_JOINTS, ArmParams, link_inertias, random_chain
+from detector.robot.description import ContactPoint, Joint, LinkInertia, SerialArm
 from detector.robot.mjcf import MODEL_PATH, to_mjcf
 from detector.sim._mujoco_log import no_log_file
 from detector.sim.simulator import ee_force_to_xfrc, load_model
@@ -33,22 +34,26 @@ no_log_file()  # MuJoCo's MUJOCO_LOG.TXT would land in the user's working direct
 __all__ = [
     "MODEL_PATH",
     "N_JOINTS",
-    "N_STANDARD",
     "STANDARD_NAMES",
     "AnalyticModel",
     "ArmParams",
     "BaseParameters",
+    "ContactPoint",
+    "Joint",
     "ConfigError",
     "DivergenceError",
     "InvalidParameterError",
     "LinkInertia",
     "ModelFileError",
     "SensorError",
+    "SerialArm",
     "TestbedError",
     "TrajectoryError",
     "ee_force_to_xfrc",
     "find_base_parameters",
     "link_inertias",
     "load_model",
+    "random_chain",
+    "standard_size",
     "to_mjcf",
 ]

@@ -19,7 +19,12 @@ from numba.core import caching, config
 __all__ = ["SOURCES", "REGISTERED", "register"]
 
 _HERE = Path(__file__).resolve().parent
-SOURCES = (_HERE / "model" / "kernels.py", _HERE / "episode" / "loop.py", _HERE / "cli" / "bench.py")
+SOURCES = (
+    _HERE / "model" / "kernels.py",
+    _HERE / "episode" / "loop.py",
+    _HERE / "episode" / "_legacy_kernels.py",
+    _HERE / "cli" / "bench.py",
+)
 
 
 class _PackageCacheLocator(caching.InTreeCacheLocator):

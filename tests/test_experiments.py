@@ -63,7 +63,7 @@ def test_summary_has_the_documented_shape(short_run: Path) -> None:
     assert set(summary["detectors"]) == {"momentum", "paper", "adaptive"}
     assert summary["parameters"]["episode"]["duration_s"] == 5.0
     assert summary["parameters"]["episode"]["pushes"] == [
-        {"onset_s": 2.0, "duration_s": 0.5, "force_world": [-25.0, 5.0, 0.0]}
+        {"onset_s": 2.0, "duration_s": 0.5, "force_world": [-25.0, 5.0, 0.0], "point": "ee"}
     ]
     for key in ("mujoco", "pin", "rerun-sdk", "numpy", "numba"):
         assert summary["software"][key]

@@ -12,10 +12,10 @@ from detector import AnalyticModel, ArmParams, DivergenceError, InvalidParameter
 from detector._numba_cache import REGISTERED, SOURCES, _PackageCacheLocator
 from detector.control.trajectory import EllipsePath
 from detector.detectors import AdaptiveConfig, PaperConfig
+from detector.episode import _legacy_kernels as kernels
 from detector.episode.loop import _kinematics
 from detector.episode.run import ENGINE_VARIABLE, DetectorSpec, EpisodeConfig, run_episode
 from detector.evaluation.reference import random_states
-from detector.model import kernels
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES
 from detector.sim.sensors import SensorConfig
@@ -220,7 +220,7 @@ def test_cache_is_invalidated_by_any_compiled_source(tmp_path, monkeypatch) -> N
     before = locator.get_source_stamp()
     files[1].write_text("x = 2\n")
     assert locator.get_source_stamp() != before
-    assert len(SOURCES) == 3
+    assert len(SOURCES) == 4
 
 
 def test_bench_prints_every_figure_as_json(capsys) -> None:

@@ -32,8 +32,8 @@ import mujoco
 import numba
 import numpy as np
 
+from detector.episode import _legacy_kernels as kernels
 from detector.episode.run import DetectorSpec, EpisodeConfig, EpisodeResult, run_episode
-from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 from detector.robot.arm import ArmParams
 from detector.sim.simulator import load_model

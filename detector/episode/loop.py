@@ -33,8 +33,8 @@ from detector.control.trajectory import non_finite_path, sample_path
 from detector.detectors import AdaptiveConfig, MomentumConfig, PaperConfig
 from detector.detectors.adaptive import adaptive_divergence
 from detector.detectors.paper import paper_divergence
+from detector.episode import _legacy_kernels as kernels
 from detector.exceptions import DivergenceError, SensorError, TrajectoryError
-from detector.model import kernels
 from detector.robot.arm import N_JOINTS
 from detector.sim.simulator import physics_error
 
@@ -472,8 +472,8 @@ def _detector_arrays(plan) -> _Arrays:
 
 def _kinematics(model):
     p = model.params
-    off_pos = np.array(model._offset_pos)
-    off_rot = np.array(model._offset_rot)
+    off_pos = model.kinematics.off_pos
+    off_rot = model.kinematics.off_rot
     gvec = np.array([0.0, 0.0, -p.gravity])
     dh_ik = np.array([math.copysign(1.0, p.dh_alpha[0]), p.dh_a[1], p.dh_a[2], p.dh_d[1] + p.dh_d[2], p.dh_d[0]])
     return off_pos, off_rot, gvec, model.params.ee_offset(), dh_ik

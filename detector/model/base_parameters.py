@@ -25,15 +25,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detector.robot.arm import N_JOINTS
-
-__all__ = ["BaseParameters", "STANDARD_NAMES", "find_base_parameters"]
+__all__ = ["BaseParameters", "STANDARD_NAMES", "standard_names", "find_base_parameters"]
 
 _LINK_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-STANDARD_NAMES: tuple[str, ...] = tuple(f"{name}{i + 1}" for i in range(N_JOINTS) for name in _LINK_NAMES) + tuple(
-    f"fv{i + 1}" for i in range(N_JOINTS)
-)
-"""Names of the 33 standard parameters, in :meth:`AnalyticModel.standard_parameters` order."""
+
+
+def standard_names(n: int) -> tuple[str, ...]:
+    """Names of the 11 n standard parameters of an n-joint arm, in ``standard_parameters()`` order."""
+    return tuple(f"{name}{i + 1}" for i in range(n) for name in _LINK_NAMES) + tuple(f"fv{i + 1}" for i in range(n))
+
+
+STANDARD_NAMES: tuple[str, ...] = standard_names(3)
+"""Names of the 33 standard parameters of the paper's 3R arm."""
 
 # Priority within a link for the QR: earlier columns are kept when a group forms.
 _PRIORITY = ("Izz", "Ixx", "Ixy", "Ixz", "Iyz", "mx", "my", "Iyy", "mz", "m")
@@ -57,6 +60,7 @@ class BaseParameters:
     columns: tuple[int, ...]
     combination: np.ndarray
     names: tuple[str, ...]
+    standard: tuple[str, ...] = STANDARD_NAMES
 
     @property
     def size(self) -> int:
@@ -74,7 +78,7 @@ class BaseParameters:
             terms = []
             for col in np.flatnonzero(self.combination[k]):
                 coef = float(self.combination[k, col])
-                label = STANDARD_NAMES[col]
+                label = self.standard[col]
                 if np.isclose(coef, 1.0):
                     terms.append(f"+ {label}")
                 elif np.isclose(coef, -1.0):
@@ -88,26 +92,27 @@ class BaseParameters:
 
 
 def find_base_parameters(
-    standard_regressor: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+    standard_regressor: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray], n: int = 3
 ) -> BaseParameters:
     """Find the base parameters of an arm from its standard regressor (the QR method above).
 
     Args:
-        standard_regressor: ``(q, qd, qdd) -> 3x33`` standard regressor, the columns in
-            :data:`STANDARD_NAMES` order.
+        standard_regressor: ``(q, qd, qdd) -> n x 11n`` standard regressor, the columns in
+            :func:`standard_names` order.
+        n: the number of joints.
 
     Returns:
         The kept columns, the combination matrix and the names.
     """
     rng = np.random.default_rng(_SEED)
     rows = [
-        standard_regressor(rng.uniform(-np.pi, np.pi, 3), rng.uniform(-3, 3, 3), rng.uniform(-10, 10, 3))
-        for _ in range(_N_SAMPLES)
+        standard_regressor(rng.uniform(-np.pi, np.pi, n), rng.uniform(-3, 3, n), rng.uniform(-10, 10, n))
+        for _ in range(max(_N_SAMPLES, 4 * n))
     ]
     w = np.vstack(rows)
     n_std = w.shape[1]
-    order = [10 * link + _LINK_NAMES.index(name) for link in range(N_JOINTS) for name in _PRIORITY] + list(
-        range(10 * N_JOINTS, n_std)
+    order = [10 * link + _LINK_NAMES.index(name) for link in range(n) for name in _PRIORITY] + list(
+        range(10 * n, n_std)
     )
     _, r = np.linalg.qr(w[:, order])
     diag = np.abs(np.diag(r))
@@ -122,5 +127,6 @@ def find_base_parameters(
         coef[np.abs(coef) < 1e-10] = 0.0
         combination[:, grouped] = coef
     combination.flags.writeable = False  # shared by every model of this geometry
-    names = tuple(STANDARD_NAMES[c] + ("R" if np.count_nonzero(combination[k]) > 1 else "") for k, c in enumerate(kept))
-    return BaseParameters(columns=tuple(kept), combination=combination, names=names)
+    standard = standard_names(n)
+    names = tuple(standard[c] + ("R" if np.count_nonzero(combination[k]) > 1 else "") for k, c in enumerate(kept))
+    return BaseParameters(columns=tuple(kept), combination=combination, names=names, standard=standard)

@@ -1,7 +1,9 @@
 r"""The analytic model of the arm: kinematics, M, C, G, friction, inverse dynamics and regressors.
 
-Computed from :class:`detector.ArmParams` alone (never from MuJoCo or Pinocchio), by spatial vector
-algebra over the serial chain (Featherstone 2008). Every body ``i`` has a joint screw ``S_i`` (world
+Computed from the arm's description alone (:class:`detector.robot.SerialArm`, or an
+:class:`detector.ArmParams` through its description; never from MuJoCo or Pinocchio), for any number n of
+joints. Every equation is written once, in :mod:`detector.model.kernels`, compiled; this class is its
+Python face. Every body ``i`` has a joint screw ``S_i`` (world
 coordinates, the world-frame Jacobian column of every body ``>= i``), a world-to-body transform ``X_i`` and a
 constant spatial inertia ``I_i`` built from its 10 standard parameters ``pi_i``. With
 ``s_ij = X_i S_j`` (column j of body i's body Jacobian), ``v_i = sum_{j<=i} S_j qd_j`` and the spatial
@@ -20,292 +22,239 @@ acceleration ``a_i = sum_{j<=i} (S_j qdd_j + v_j x S_j qd_j)``:
              = G + \tau_f - C^T \dot q \quad\text{(eq. 3.3)}
 
 where ``a_g = [0; g]`` is the spatial acceleration of gravity, every quantity of the i-th term is in body i's
-coordinates, and ``B`` is :func:`detector.model.spatial.coriolis_factor`, which makes ``M_dot - 2C``
+coordinates, and ``B`` is :func:`detector.spatial.coriolis_factor`, which makes ``M_dot - 2C``
 skew-symmetric (eq. 3.1). The last line follows from ``p_dot_j = S_dot_j . H_j + S_j . H_dot_j`` with
 ``H_j`` the momentum of the subtree from body j and ``S_dot_j = v_j x S_j``. Each sum is linear in ``pi_i``
-through :func:`detector.model.spatial.inertia_regressor`, which gives the regressors of eq. 2.3 (``tau = Y X``),
+through :func:`detector.spatial.inertia_regressor`, which gives the regressors of eq. 2.3 (``tau = Y X``),
 of the momentum (``p = Y_p X``) and of beta (``beta = Y_beta X``) over the *standard* parameters; the
 *base* parameters X are the identifiable combinations of those (:mod:`detector.model.base_parameters`).
 
 Symbols (code -> paper): ``mass_matrix`` -> M(q), ``coriolis_matrix`` -> C(q, qd) with
 ``C(q, qd) qd`` the paper's C vector, ``gravity`` -> G(q), ``friction`` -> tau_f (eq. 2.2),
-``regressor`` -> Y(q, qd, qdd), ``parameters()`` -> X, ``ee_jacobian`` -> J(q) of eq. 2.4.
+``regressor`` -> Y(q, qd, qdd), ``parameters()`` -> X, ``ee_jacobian`` -> J(q) of eq. 2.4, and
+``point_jacobian`` -> J_c(q) of any named contact point.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from detector.model import kernels
 from detector.model.base_parameters import BaseParameters, find_base_parameters
-from detector.model.spatial import (
-    coriolis_factor,
-    cross,
-    force_cross,
-    inertia_regressor,
-    motion_cross,
-    plucker_from_world,
-    spatial_inertia,
-)
-from detector.robot.arm import N_JOINTS, ArmParams, link_inertias
+from detector.robot.arm import ArmParams
+from detector.robot.description import EE, SerialArm, quat_to_matrix
 
-__all__ = ["AnalyticModel", "N_STANDARD"]
+__all__ = ["AnalyticModel", "standard_size", "as_serial_arm"]
 
-N_STANDARD = 10 * N_JOINTS + N_JOINTS
-"""Standard parameters: 10 inertial per link (Pinocchio's order) then 3 viscous friction coefficients."""
+
+def standard_size(n: int) -> int:
+    """Standard parameters of an n-joint arm: 10 inertial per link (Pinocchio's order), then n viscous."""
+    return 11 * n
+
+
+def as_serial_arm(arm: ArmParams | SerialArm | None) -> SerialArm:
+    """The :class:`SerialArm` of an arm given either way (None: the paper's)."""
+    if arm is None:
+        arm = ArmParams()
+    if isinstance(arm, ArmParams):
+        return arm.description()
+    if isinstance(arm, SerialArm):
+        return arm
+    raise TypeError(f"an arm must be an ArmParams or a SerialArm, got {type(arm).__name__}")
+
+
+def kinematics_of(arm: SerialArm) -> kernels.Kinematics:
+    """The arrays the kernels read for ``arm``'s geometry."""
+    return kernels.Kinematics(
+        off_pos=np.array([j.position for j in arm.joints], dtype=float),
+        off_rot=np.array([quat_to_matrix(j.quat) for j in arm.joints], dtype=float),
+        axis=np.array([j.axis for j in arm.joints], dtype=float),
+        gravity=np.array([0.0, 0.0, -arm.gravity]),
+    )
 
 
 _BASE_CACHE: dict[tuple, BaseParameters] = {}
 
 
-def _rot_x(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def _rot_z(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-@dataclass
-class _Chain:
-    """Kinematic quantities of one state, shared by the public methods (all body i ordered 0..2)."""
-
-    rotations: list[np.ndarray]  # R_i, body -> world
-    origins: list[np.ndarray]  # o_i, world [m]
-    screws: list[np.ndarray]  # S_i, world spatial motion vectors
-    xforms: list[np.ndarray]  # X_i, world -> body i motion transform
-    velocities: list[np.ndarray]  # v_i, world spatial
-    jac: list[list[np.ndarray]]  # jac[i][j] = s_ij = X_i S_j for j <= i
-    gravity_body: list[np.ndarray]  # X_i a_g
-
-
 class AnalyticModel:
-    """The separately parameterized rigid-body model of the arm (paper eq. 2.1 - 3.4).
+    """The separately parameterized rigid-body model of an n-joint arm (paper eq. 2.1 - 3.4).
 
     Args:
-        params: the arm this model believes in; it may differ from the simulated one.
+        params: the arm this model believes in (it may differ from the simulated one): an
+            :class:`ArmParams` (the paper's 3R by default, or any DH chain) or a :class:`SerialArm`.
     """
 
-    def __init__(self, params: ArmParams | None = None) -> None:
+    def __init__(self, params: ArmParams | SerialArm | None = None) -> None:
         self.params = params if params is not None else ArmParams()
-        p = self.params
-        self.n = N_JOINTS
-        inertias = link_inertias(p)
-        self._pi = np.stack([li.standard_parameters() for li in inertias])
-        self._inertia = [spatial_inertia(pi) for pi in self._pi]
-        self._fv = np.array(p.viscous_friction)
-        # Fixed part of the DH transform from body i-1 to body i: Tz(d) Tx(a) Rx(alpha) of joint i-1.
-        self._offset_pos = [np.zeros(3)] + [np.array([p.dh_a[i], 0.0, p.dh_d[i]]) for i in range(N_JOINTS - 1)]
-        self._offset_rot = [np.eye(3)] + [_rot_x(p.dh_alpha[i]) for i in range(N_JOINTS - 1)]
-        self._ee_pos = p.ee_offset()
-        self._a_g = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -p.gravity])
-        # The base parameters depend on the geometry only (DH table and gravity): found once per geometry.
-        key = (p.dh_alpha, p.dh_a, p.dh_d, p.gravity)
+        self.arm = as_serial_arm(self.params)
+        self.n = self.arm.n
+        self.kinematics = kinematics_of(self.arm)
+        self._pi = self.arm.standard_parameters()
+        n = self.n
+        self._rot, self._org = np.zeros((n, 3, 3)), np.zeros((n, 3))
+        self._chain = np.zeros((n, kernels.chain_rows(n), 6))
+        # The base parameters depend on the geometry only: found once per geometry.
+        key = self.arm.kinematic_key()
         if key not in _BASE_CACHE:
-            _BASE_CACHE[key] = find_base_parameters(self.standard_regressor)
+            _BASE_CACHE[key] = find_base_parameters(self.standard_regressor, n)
         self.base: BaseParameters = _BASE_CACHE[key]
-        self._x = self.base.from_standard(self.standard_parameters())
+        self._x = self.base.from_standard(self._pi)
+
+    # ------------------------------------------------------------------ helpers
+    def _state(self, q: np.ndarray, qd: np.ndarray | None = None) -> np.ndarray:
+        q = np.ascontiguousarray(q, dtype=float)
+        qd = np.zeros(self.n) if qd is None else np.ascontiguousarray(qd, dtype=float)
+        kernels.chain(self.kinematics, q, qd, self._rot, self._org, self._chain)
+        return self._chain
+
+    def _point(self, name: str) -> tuple[int, np.ndarray]:
+        p = self.arm.point(name)
+        return p.link, np.array(p.position)
 
     # ------------------------------------------------------------------ kinematics
-    def _chain(self, q: np.ndarray, qd: np.ndarray | None = None) -> _Chain:
-        rot, pos = np.eye(3), np.zeros(3)
-        rotations, origins, screws, xforms = [], [], [], []
-        for i in range(self.n):
-            pos = pos + rot @ self._offset_pos[i]
-            rot = rot @ self._offset_rot[i] @ _rot_z(q[i])
-            z = rot[:, 2]
-            rotations.append(rot)
-            origins.append(pos)
-            screws.append(np.concatenate([z, cross(pos, z)]))
-            xforms.append(plucker_from_world(rot, pos))
-        velocities = []
-        v = np.zeros(6)
-        for i in range(self.n):
-            v = v + screws[i] * (0.0 if qd is None else qd[i])
-            velocities.append(v)
-        jac = [[xforms[i] @ screws[j] for j in range(i + 1)] for i in range(self.n)]
-        gravity_body = [x @ self._a_g for x in xforms]
-        return _Chain(rotations, origins, screws, xforms, velocities, jac, gravity_body)
+    def point_position(self, q: np.ndarray, point: str = EE) -> np.ndarray:
+        """Position of a named contact point [m], world (default the end-effector, p_e(q))."""
+        link, local = self._point(point)
+        out = np.zeros((1, 3))
+        kernels.point_positions(self.kinematics, np.atleast_2d(np.asarray(q, dtype=float)), link, local, out)
+        return out[0]
+
+    def point_jacobian(self, q: np.ndarray, point: str = EE) -> np.ndarray:
+        """Position Jacobian J_c(q) of a named contact point, world, 3 x n (eq. 2.4: tau_ext = J_c^T F).
+
+        Column j is ``z_j x (p - o_j)`` for the joints before the point's link, 0 for those after it.
+        """
+        return self.point_jacobians(np.atleast_2d(q), point)[0]
+
+    def point_positions(self, q: np.ndarray, point: str = EE) -> np.ndarray:
+        """:meth:`point_position` at many configurations: q is N x n, the result N x 3 [m]."""
+        qs = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, self.n))
+        link, local = self._point(point)
+        out = np.zeros((len(qs), 3))
+        kernels.point_positions(self.kinematics, qs, link, local, out)
+        return out
+
+    def point_jacobians(self, q: np.ndarray, point: str = EE) -> np.ndarray:
+        """:meth:`point_jacobian` at many configurations: q is N x n, the result N x 3 x n."""
+        qs = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, self.n))
+        link, local = self._point(point)
+        out = np.zeros((len(qs), 3, self.n))
+        kernels.point_jacobians(self.kinematics, qs, link, local, out)
+        return out
+
+    def point_jacobian_dot(self, q: np.ndarray, qd: np.ndarray, point: str = EE) -> np.ndarray:
+        """Time derivative of :meth:`point_jacobian` along the motion qd, 3 x n."""
+        link, local = self._point(point)
+        kernels.poses(self.kinematics, np.ascontiguousarray(q, dtype=float), self._rot, self._org)
+        p, jac, jac_dot = np.zeros(3), np.zeros((3, self.n)), np.zeros((3, self.n))
+        kernels.point_jacobian(self.kinematics, self._rot, self._org, link, local, p, jac)
+        qd = np.ascontiguousarray(qd, dtype=float)
+        kernels.point_jacobian_dot(
+            self.kinematics, self._rot, self._org, link, p, qd, jac_dot, np.zeros((2 * self.n, 3))
+        )
+        return jac_dot
 
     def ee_position(self, q: np.ndarray) -> np.ndarray:
-        """End-effector position p_e(q) in world coordinates [m] (origin of DH frame 3)."""
-        ch = self._chain(q)
-        return ch.origins[-1] + ch.rotations[-1] @ self._ee_pos
+        """End-effector position p_e(q) in world coordinates [m]."""
+        return self.point_position(q)
 
     def ee_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """Position Jacobian J(q) of the end-effector, world coordinates, 3x3 (eq. 2.4: tau_ext = J^T F).
-
-        Column j is ``z_j x (p_e - o_j)`` with ``z_j`` and ``o_j`` the axis and a point of joint j.
-        """
-        ch = self._chain(q)
-        p_e = ch.origins[-1] + ch.rotations[-1] @ self._ee_pos
-        return np.column_stack([cross(ch.rotations[j][:, 2], p_e - ch.origins[j]) for j in range(self.n)])
-
-    def body_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations (n x 3 x 3 x 3) and origins (n x 3 x 3) of the three body frames, q: n x 3."""
-        q = np.asarray(q, dtype=float).reshape(-1, self.n)
-        n = len(q)
-        rot = np.broadcast_to(np.eye(3), (n, 3, 3))
-        pos = np.zeros((n, 3))
-        rotations, origins = [], []
-        for i in range(self.n):
-            pos = pos + rot @ self._offset_pos[i]
-            c, s = np.cos(q[:, i]), np.sin(q[:, i])
-            rz = np.zeros((n, 3, 3))
-            rz[:, 0, 0], rz[:, 0, 1], rz[:, 1, 0], rz[:, 1, 1], rz[:, 2, 2] = c, -s, s, c, 1.0
-            rot = rot @ self._offset_rot[i] @ rz
-            rotations.append(rot)
-            origins.append(pos)
-        return np.stack(rotations, axis=1), np.stack(origins, axis=1)
-
-    def ee_positions(self, q: np.ndarray) -> np.ndarray:
-        """:meth:`ee_position` at many configurations at once: q is n x 3, the result n x 3 [m]."""
-        rot, org = self.body_poses(q)
-        return org[:, -1] + rot[:, -1] @ self._ee_pos
-
-    def ee_jacobians(self, q: np.ndarray) -> np.ndarray:
-        """:meth:`ee_jacobian` at many configurations at once: q is n x 3, the result n x 3 x 3."""
-        rot, org = self.body_poses(q)
-        p_e = org[:, -1] + rot[:, -1] @ self._ee_pos
-        return np.stack([np.cross(rot[:, j, :, 2], p_e - org[:, j]) for j in range(self.n)], axis=2)
+        """Position Jacobian J(q) of the end-effector, world coordinates, 3 x n (eq. 2.4)."""
+        return self.point_jacobian(q)
 
     def ee_jacobian_dot(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Time derivative of :meth:`ee_jacobian` along the motion, 3x3.
+        """Time derivative of :meth:`ee_jacobian` along the motion, 3 x n."""
+        return self.point_jacobian_dot(q, qd)
 
-        Column j is ``(w_j x z_j) x (p_e - o_j) + z_j x (pd_e - od_j)`` with the world angular velocity
-        ``w_j`` of body j and the velocities of the end-effector and of the joint's origin.
-        """
-        ch = self._chain(q, qd)
-        p_e = ch.origins[-1] + ch.rotations[-1] @ self._ee_pos
-        v_e = ch.velocities[-1]
-        pd_e = v_e[3:] + cross(v_e[:3], p_e)
-        cols = []
-        for j in range(self.n):
-            w, z, o = ch.velocities[j][:3], ch.rotations[j][:, 2], ch.origins[j]
-            od = ch.velocities[j][3:] + cross(w, o)
-            cols.append(cross(cross(w, z), p_e - o) + cross(z, pd_e - od))
-        return np.column_stack(cols)
+    def ee_positions(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`ee_position` at many configurations at once: q is N x n, the result N x 3 [m]."""
+        return self.point_positions(q)
+
+    def ee_jacobians(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`ee_jacobian` at many configurations at once: q is N x n, the result N x 3 x n."""
+        return self.point_jacobians(q)
+
+    def body_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotations (N x n x 3 x 3) and origins (N x n x 3) of the body frames, q: N x n."""
+        qs = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, self.n))
+        rots, orgs = np.zeros((len(qs), self.n, 3, 3)), np.zeros((len(qs), self.n, 3))
+        kernels.poses_many(self.kinematics, qs, rots, orgs)
+        return rots, orgs
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """Joint-space inertia matrix M(q) (eq. 2.1), symmetric positive definite, 3x3."""
-        ch = self._chain(q)
-        m = np.zeros((self.n, self.n))
-        for i in range(self.n):
-            jac = np.column_stack(ch.jac[i])
-            m[: i + 1, : i + 1] += jac.T @ self._inertia[i] @ jac
-        return m
+        """Joint-space inertia matrix M(q) (eq. 2.1), symmetric positive definite, n x n."""
+        out = np.zeros((self.n, self.n))
+        kernels.mass_matrix(self._state(q), self._pi, out)
+        return out
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Coriolis/centrifugal matrix C(q, qd) with M_dot = C + C^T (eq. 3.1); ``C qd`` is eq. 2.1's term."""
-        ch = self._chain(q, qd)
-        c = np.zeros((self.n, self.n))
-        for i in range(self.n):
-            jac = np.column_stack(ch.jac[i])
-            v_i = ch.xforms[i] @ ch.velocities[i]
-            # d/dt of body i's Jacobian column k is v_k x s_ik (the axis of joint k moves with body k).
-            jac_dot = np.column_stack(
-                [motion_cross(ch.xforms[i] @ ch.velocities[k]) @ ch.jac[i][k] for k in range(i + 1)]
-            )
-            inertia = self._inertia[i]
-            c[: i + 1, : i + 1] += jac.T @ (inertia @ jac_dot + coriolis_factor(inertia, v_i) @ jac)
-        return c
+        out = np.zeros((self.n, self.n))
+        kernels.coriolis_matrix(self._state(q, qd), self._pi, out)
+        return out
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity torque G(q) (eq. 2.1) [N m]."""
-        ch = self._chain(q)
-        g = np.zeros(self.n)
-        for i in range(self.n):
-            w = self._inertia[i] @ ch.gravity_body[i]
-            for j in range(i + 1):
-                g[j] -= ch.jac[i][j] @ w
-        return g
+        out = np.zeros(self.n)
+        kernels.gravity_torque(self._state(q), self._pi, out)
+        return out
 
     def friction(self, qd: np.ndarray) -> np.ndarray:
         """Viscous joint friction tau_f = f_v qd (eq. 2.2) [N m]."""
-        return self._fv * qd
+        return self._pi[10 * self.n :] * np.asarray(qd, dtype=float)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Joint torque tau = M qdd + C qd + G + tau_f of eq. 2.1 with tau_ext = 0 (Newton-Euler) [N m]."""
-        ch = self._chain(q, qd)
-        tau = self.friction(qd)
-        acc = np.zeros(6)
-        for i in range(self.n):
-            acc = acc + ch.screws[i] * qdd[i] + motion_cross(ch.velocities[i]) @ ch.screws[i] * qd[i]
-            x = ch.xforms[i]
-            v_i, a_i = x @ ch.velocities[i], x @ acc
-            inertia = self._inertia[i]
-            wrench = inertia @ (a_i - ch.gravity_body[i]) + force_cross(v_i) @ inertia @ v_i
-            for j in range(i + 1):
-                tau[j] += ch.jac[i][j] @ wrench
-        return tau
+        out = np.zeros(self.n)
+        kernels.rnea(
+            self._state(q, qd),
+            self._pi,
+            np.ascontiguousarray(qd, dtype=float),
+            np.ascontiguousarray(qdd, dtype=float),
+            out,
+        )
+        return out
 
     def momentum(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Generalized momentum p = M(q) qd (eq. 3.2) [kg m^2/s]."""
-        ch = self._chain(q, qd)
-        p = np.zeros(self.n)
-        for i in range(self.n):
-            h = self._inertia[i] @ (ch.xforms[i] @ ch.velocities[i])
-            for j in range(i + 1):
-                p[j] += ch.jac[i][j] @ h
+        p, beta = np.zeros(self.n), np.zeros(self.n)
+        kernels.momentum_beta(self._state(q, qd), self._pi, np.ascontiguousarray(qd, dtype=float), p, beta)
         return p
 
     def beta(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """beta = G(q) + tau_f - C(q, qd)^T qd, so that p_dot = tau + tau_ext - beta (eq. 3.3) [N m]."""
-        ch = self._chain(q, qd)
-        out = self.friction(qd)
-        for i in range(self.n):
-            x, inertia = ch.xforms[i], self._inertia[i]
-            h = inertia @ (x @ ch.velocities[i])
-            w_g = inertia @ ch.gravity_body[i]
-            for j in range(i + 1):
-                out[j] += ch.jac[i][j] @ (force_cross(x @ ch.velocities[j]) @ h - w_g)
-        return out
+        p, beta = np.zeros(self.n), np.zeros(self.n)
+        kernels.momentum_beta(self._state(q, qd), self._pi, np.ascontiguousarray(qd, dtype=float), p, beta)
+        return beta
 
     # ------------------------------------------------------------------ regressors
+    @property
+    def n_standard(self) -> int:
+        return standard_size(self.n)
+
     def standard_parameters(self) -> np.ndarray:
-        """The 33 standard parameters: per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then f_v."""
-        return np.concatenate([self._pi.ravel(), self._fv])
+        """The 11 n standard parameters: per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then f_v."""
+        return self._pi.copy()
 
     def standard_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Y_std with ``Y_std @ standard_parameters() == inverse_dynamics(q, qd, qdd)``, 3x33."""
-        ch = self._chain(q, qd)
-        y = np.zeros((self.n, N_STANDARD))
-        acc = np.zeros(6)
-        for i in range(self.n):
-            acc = acc + ch.screws[i] * qdd[i] + motion_cross(ch.velocities[i]) @ ch.screws[i] * qd[i]
-            x = ch.xforms[i]
-            v_i, a_i = x @ ch.velocities[i], x @ acc
-            block = inertia_regressor(a_i - ch.gravity_body[i]) + force_cross(v_i) @ inertia_regressor(v_i)
-            for j in range(i + 1):
-                y[j, 10 * i : 10 * i + 10] = ch.jac[i][j] @ block
-        y[:, 10 * self.n :] = np.diag(qd)
+        """Y_std with ``Y_std @ standard_parameters() == inverse_dynamics(q, qd, qdd)``, n x 11n."""
+        y = np.zeros((self.n, self.n_standard))
+        qd = np.ascontiguousarray(qd, dtype=float)
+        kernels.id_regressor(self._state(q, qd), qd, np.ascontiguousarray(qdd, dtype=float), y)
         return y
 
     def standard_momentum_regressor(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Y_p,std with ``Y_p,std @ standard_parameters() == momentum(q, qd)``, 3x33."""
-        ch = self._chain(q, qd)
-        y = np.zeros((self.n, N_STANDARD))
-        for i in range(self.n):
-            block = inertia_regressor(ch.xforms[i] @ ch.velocities[i])
-            for j in range(i + 1):
-                y[j, 10 * i : 10 * i + 10] = ch.jac[i][j] @ block
+        """Y_p,std with ``Y_p,std @ standard_parameters() == momentum(q, qd)``, n x 11n."""
+        y = np.zeros((self.n, self.n_standard))
+        kernels.momentum_regressor(self._state(q, qd), y)
         return y
 
     def standard_beta_regressor(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Y_beta,std with ``Y_beta,std @ standard_parameters() == beta(q, qd)``, 3x33."""
-        ch = self._chain(q, qd)
-        y = np.zeros((self.n, N_STANDARD))
-        for i in range(self.n):
-            x = ch.xforms[i]
-            k_v = inertia_regressor(x @ ch.velocities[i])
-            k_g = inertia_regressor(ch.gravity_body[i])
-            for j in range(i + 1):
-                y[j, 10 * i : 10 * i + 10] = ch.jac[i][j] @ (force_cross(x @ ch.velocities[j]) @ k_v - k_g)
-        y[:, 10 * self.n :] = np.diag(qd)
+        """Y_beta,std with ``Y_beta,std @ standard_parameters() == beta(q, qd)``, n x 11n."""
+        y = np.zeros((self.n, self.n_standard))
+        qd = np.ascontiguousarray(qd, dtype=float)
+        kernels.beta_regressor(self._state(q, qd), qd, y)
         return y
 
     def parameters(self) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""External pushes at the end-effector (paper section 4.3)."""
+"""External pushes at a named point of a link, the end-effector by default (paper section 4.3)."""
 
 from __future__ import annotations
 
@@ -7,28 +7,34 @@ from dataclasses import dataclass
 import numpy as np
 
 from detector._validate import finite, non_negative, positive, vector
+from detector.exceptions import InvalidParameterError
 
 __all__ = ["Push", "PAPER_PUSHES", "PAPER_CODE_PUSHES", "force_rows"]
 
 
 @dataclass(frozen=True)
 class Push:
-    """A constant force at the end-effector over ``[onset_s, onset_s + duration_s)``.
+    """A constant force at a contact point over ``[onset_s, onset_s + duration_s)``.
 
     Attributes:
         onset_s: start time [s].
         duration_s: how long it acts [s], > 0.
         force_world: F_ext [N], world coordinates.
+        point: the contact point it acts at, by name (:attr:`detector.robot.SerialArm.points`): ``ee``
+            (the end-effector, the paper's), or ``link1`` ... ``linkN`` (a point on that link's surface).
     """
 
     onset_s: float
     duration_s: float
     force_world: tuple[float, float, float]
+    point: str = "ee"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "onset_s", non_negative("Push", "onset_s", self.onset_s))
         object.__setattr__(self, "duration_s", positive("Push", "duration_s", self.duration_s))
         object.__setattr__(self, "force_world", vector("Push", "force_world", self.force_world))
+        if not isinstance(self.point, str) or not self.point:
+            raise InvalidParameterError(f"Push.point must be the name of a contact point, got {self.point!r}")
 
     @property
     def end_s(self) -> float:
