@@ -154,8 +154,6 @@ def test_installed_wheel_runs_every_subcommand_from_outside(installed: Path, tmp
             "payload",
             "--duration",
             "2",
-            "--engine",
-            "reference",
             "--no-recording",
             "--no-figures",
             "--out",

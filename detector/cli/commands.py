@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 
 from detector._validate import non_negative, positive
-from detector.episode.run import ENGINES
 from detector.evaluation.thresholds import THRESHOLD_FLOOR, calibrate_thresholds
 from detector.exceptions import ConfigError, InvalidParameterError, PhysicsError, TestbedError
 from detector.io._atomic import replaced
@@ -66,10 +65,10 @@ class Progress:
         sys.stderr.flush()
 
 
-def _compile_notice(engine: str) -> None:
-    from detector.episode import loop as fast_episode
+def _compile_notice() -> None:
+    from detector.episode import loop
 
-    if engine != "reference" and not fast_episode.is_compiled():
+    if not loop.is_compiled():
         print(
             "compiling the step loop (first run after installation, about 10 s; later runs start at once)...",
             file=sys.stderr,
@@ -259,7 +258,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = _apply_overrides(_scenario(args), args)
     out_dir = Path(_out_flag(args.out)) if args.out is not None else Path("runs") / scenario.name
-    _compile_notice(args.engine)
+    _compile_notice()
     progress = Progress(f"{scenario.name}")
     output = run_scenario(
         scenario,
@@ -267,11 +266,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         record=not args.no_recording,
         figures=not args.no_figures,
         spawn=args.spawn,
-        engine=args.engine,
         progress=progress,
     )
     s = output.summary
-    print(f"{scenario.name}: {scenario.episode.duration_s:g} s simulated in {s['wall_time_s']:.2f} s ({s['engine']})")
+    print(f"{scenario.name}: {scenario.episode.duration_s:g} s simulated in {s['wall_time_s']:.2f} s")
     print(push_table(s))
     print(
         f"wrote {out_dir}/ (summary.json, timeseries.npz"
@@ -322,10 +320,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     out = check_output_file(
         args.out if args.out is not None else Path("runs") / f"{scenario.name}-thresholds.toml", CALIBRATION_HEADER
     )
-    _compile_notice(args.engine)
-    result = run_episode(
-        episode, scenario.detectors, progress=Progress(f"calibrate {scenario.name}"), engine=args.engine
-    )
+    _compile_notice()
+    result = run_episode(episode, scenario.detectors, progress=Progress(f"calibrate {scenario.name}"))
     lines = [
         f"{CALIBRATION_HEADER} scenario {scenario.name!r} without pushes, {episode.duration_s:g} s;",
         f"# T = max(2 m_r + {margin:g} * 2 m_r, {floor:g}) (paper section 5, and a floor), m_r the largest |r|",
@@ -574,12 +570,6 @@ def _add_scenario_args(p: argparse.ArgumentParser, pushes: bool = True) -> None:
     p.add_argument("--noise-torque", type=float, metavar="STD", help="torque reading noise std [N m] (default 0)")
     p.add_argument("--encoder-counts", type=int, metavar="N", help="quantize positions to N counts/rev (default off)")
     p.add_argument("--latency-steps", type=int, metavar="N", help="sensor latency in 1 ms steps (default 0)")
-    p.add_argument(
-        "--engine",
-        choices=ENGINES,
-        default="auto",
-        help="step loop: compiled (numba), reference (numpy) or auto (default: auto)",
-    )
 
 
 def _parser() -> argparse.ArgumentParser:

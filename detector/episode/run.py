@@ -6,41 +6,60 @@ Data flows one way: simulator -> sensors -> controller and detectors -> logs. Th
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
+import mujoco
 import numpy as np
 
-from detector._validate import fail, non_negative, positive, positive_int, show
-from detector.control.controller import ComputedTorqueController, ControllerGains
-from detector.control.trajectory import CartesianPath, EllipsePath, JointTrajectory
+from detector._validate import fail, non_negative, positive, positive_int, show, vector
+from detector.control.controller import ControllerGains
+from detector.control.trajectory import CartesianPath, EllipsePath, JointTrajectory, sample_path
 from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector
-from detector.episode import loop as fast_episode
-from detector.episode.loop import LOG_FIELDS
+from detector.episode import loop
+from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT, ChunkInputs, Logs, LoopState, MjViews, StepConfig
 from detector.evaluation.metrics import DetectorMetrics, evaluate
-from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
-from detector.exceptions import DivergenceError, InvalidParameterError
-from detector.model.dynamics import AnalyticModel
-from detector.robot.arm import N_JOINTS, ArmParams, link_inertias
+from detector.evaluation.thresholds import PAPER_THRESHOLDS
+from detector.exceptions import DivergenceError, InvalidParameterError, SensorError
+from detector.model.dynamics import AnalyticModel, as_serial_arm
+from detector.robot.arm import ArmParams
+from detector.robot.description import SerialArm
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES, Push, force_rows
 from detector.sim.sensors import SensorConfig, Sensors
-from detector.sim.simulator import Simulator
+from detector.sim.simulator import Simulator, physics_error
 
 __all__ = [
     "DetectorSpec",
     "EpisodeConfig",
-    "ENGINE_VARIABLE",
     "DetectorTrace",
     "EpisodeResult",
     "run_episode",
     "validate_episode",
     "build_detector",
     "check_schedule",
-    "ENGINES",
+    "LOG_FIELDS",
 ]
+
+LOG_FIELDS = LOG_JOINT + LOG_CARTESIAN
+"""The per-step logs of an episode (:class:`EpisodeResult` has one array of each)."""
+
+Arm = ArmParams | SerialArm
+
+
+def _thresholds(owner: str, value: object, n: int) -> tuple[float, ...]:
+    """Per-joint thresholds [N m] of an n-joint arm from one number or n (the paper's uniform three
+    stand for n equal ones), each > 0."""
+    if isinstance(value, tuple | list) and n != len(value) and len(set(value)) == 1:
+        value = value[0]
+    thresholds = vector(owner, "thresholds", value, n, broadcast=True)
+    for i, v in enumerate(thresholds):
+        if v <= 0.0:
+            raise fail(owner, f"thresholds[{i}]", f"must be > 0, got {show(v)}")
+    return thresholds
 
 
 @dataclass(frozen=True)
@@ -61,8 +80,8 @@ class DetectorSpec:
 
     kind: str
     config: object | None = None
-    arm: ArmParams = field(default_factory=ArmParams)
-    thresholds: tuple[float, float, float] = PAPER_THRESHOLDS
+    arm: Arm = field(default_factory=ArmParams)
+    thresholds: tuple[float, ...] = PAPER_THRESHOLDS
     name: str = ""
     on_divergence: str = "stop"
 
@@ -76,7 +95,8 @@ class DetectorSpec:
             raise InvalidParameterError(
                 f"detector {self.kind!r} takes a {config_cls.__name__}, got {type(self.config).__name__}"
             )
-        object.__setattr__(self, "thresholds", validate_thresholds(f"DetectorSpec({self.kind})", self.thresholds))
+        n = as_serial_arm(self.arm).n
+        object.__setattr__(self, "thresholds", _thresholds(f"DetectorSpec({self.kind})", self.thresholds, n))
         if self.on_divergence not in ("stop", "record"):
             problem = f"must be 'stop' or 'record', got {self.on_divergence!r}"
             raise InvalidParameterError(f"DetectorSpec.on_divergence {problem}", field="on_divergence", problem=problem)
@@ -116,8 +136,8 @@ class EpisodeConfig:
     """
 
     duration_s: float = 40.0
-    arm: ArmParams = field(default_factory=ArmParams)
-    controller_arm: ArmParams = field(default_factory=ArmParams)
+    arm: Arm = field(default_factory=ArmParams)
+    controller_arm: Arm = field(default_factory=ArmParams)
     gains: ControllerGains = field(default_factory=ControllerGains)
     path: CartesianPath = field(default_factory=EllipsePath)
     pushes: tuple[Push, ...] = PAPER_PUSHES
@@ -241,7 +261,7 @@ class EpisodeResult:
     detectors: dict[str, DetectorTrace]
     wall_time_s: float
     mujoco_warnings: dict[str, int]
-    engine: str = "reference"  # which step loop produced it
+    engine: str = "compiled"  # the step loop that produced it (one since issue 12)
 
     @property
     def qdd(self) -> np.ndarray:
@@ -253,7 +273,7 @@ class EpisodeResult:
 
 
 class _Plan:
-    """Everything both step loops need, built and validated once."""
+    """Everything the episode needs, built and validated once, before anything runs."""
 
     def __init__(self, config: EpisodeConfig, detectors: Sequence[DetectorSpec]) -> None:
         names = [spec.name for spec in detectors]
@@ -261,17 +281,35 @@ class _Plan:
             raise InvalidParameterError(f"detector names must differ, got {names}")
         self.config = config
         self.specs = tuple(detectors)
+        self.arm = as_serial_arm(config.arm)
+        self.n = self.arm.n
+        for who, other in [
+            ("controller_arm", config.controller_arm),
+            *((f"detector {s.name!r}", s.arm) for s in self.specs),
+        ]:
+            m = as_serial_arm(other).n
+            if m != self.n:
+                raise InvalidParameterError(
+                    f"the {who} has {m} joints but the simulated arm has {self.n}: they must describe the same robot"
+                )
         self.sim = Simulator(config.arm)
         self.dt = self.sim.dt_s
         self.n_steps = round(config.duration_s / self.dt)
         check_schedule(config, self.dt)
         self.decimation = config.detector_decimation
         self.controller_model = AnalyticModel(config.controller_arm)
-        self.trajectory = JointTrajectory(self.controller_model, config.path, np.array(config.arm.q_home))
+        self.trajectory = JointTrajectory(self.controller_model, config.path, np.array(self.arm.q_home))
         self.sensors = Sensors(config.sensors, seed=config.seed)
-        # Built (and so validated) once for both loops; the compiled one uses their models and settings.
         self.detectors = [build_detector(spec, self.dt * self.decimation) for spec in self.specs]
         self.detector_models = [d.model for d in self.detectors]
+        self.push_points = []
+        for i, push in enumerate(config.pushes):
+            try:
+                point = self.arm.point(push.point)
+            except InvalidParameterError as exc:
+                raise InvalidParameterError(str(exc), field=f"pushes[{i}].point") from None
+            body = mujoco.mj_name2id(self.sim.model, mujoco.mjtObj.mjOBJ_BODY, f"link{point.link + 1}")
+            self.push_points.append((body, point))
         changes = config.changes
         self.payload_step = round(changes.payload_at_s / self.dt) if changes.has_payload else None
         self.log_every = config.log_every
@@ -283,17 +321,17 @@ class _Plan:
     def log_bytes(self, log_every: int | None = None) -> int:
         """What the episode's logs take in memory [bytes] with ``log_every`` (default: the episode's).
 
-        The physics-rate logs (``LOG_FIELDS``, N x 3 each, and their times), the push force of every step
-        (the reference loop), and per detector its residual, gate and sensed positions at the detector rate
-        and, for adapting detectors, X_hat at every ``log_every``-th sample.
+        The physics-rate logs (``LOG_FIELDS``, N x n or N x 3 each, and their times), per detector its
+        residual, gate and time at the detector rate and, for adapting detectors, X_hat at every
+        ``log_every``-th sample, and the sensed positions at the detector rate.
         """
         every = self.log_every if log_every is None else log_every
         n_log = -(-self.n_steps // every)
         n_param = -(-self.n_det // every)
-        physics = n_log * (len(LOG_FIELDS) * N_JOINTS + 1) * 8 + self.n_steps * N_JOINTS * 8
-        per_detector = self.n_det * (N_JOINTS * 8 + 1 + 8)  # residual, gate, time
+        physics = n_log * (len(LOG_JOINT) * self.n + len(LOG_CARTESIAN) * 3 + 1) * 8
+        per_detector = self.n_det * (self.n * 8 + 1 + 8)  # residual, gate, time
         parameters = sum(n_param * d.model.base.size * 8 for d in self.detectors if d.parameters is not None)
-        return physics + len(self.detectors) * per_detector + self.n_det * N_JOINTS * 8 + parameters
+        return physics + len(self.detectors) * per_detector + self.n_det * self.n * 8 + parameters
 
     def _check_memory(self) -> None:
         """Refuse, before any work, an episode whose logs would not fit in the memory available."""
@@ -324,23 +362,20 @@ class _Plan:
 
     def reset(self) -> None:
         """The simulated arm at rest at q0 with the episode's Coulomb friction."""
-        self.sim.reset(np.array(self.config.arm.q_home))
+        self.sim.reset(np.array(self.arm.q_home))
         if any(self.config.changes.coulomb_friction):
             self.sim.set_coulomb_friction(self.config.changes.coulomb_friction)
 
     def attach_payload(self) -> None:
-        """Give the simulated link 3 the payload (at ``payload_step``)."""
-        arm = self.config.changes.arm_at(self.config.arm, self.config.changes.payload_at_s)
-        self.sim.set_link_inertia(N_JOINTS, link_inertias(arm)[N_JOINTS - 1])
-
-    @staticmethod
-    def kinematic_key(arm: ArmParams) -> tuple:
-        """What the regressors depend on besides the state: the DH table and gravity."""
-        return (arm.dh_alpha, arm.dh_a, arm.dh_d, arm.gravity)
+        """Give the simulated last link the payload (at ``payload_step``)."""
+        arm = as_serial_arm(self.config.changes.arm_at(self.config.arm, self.config.changes.payload_at_s))
+        self.sim.set_link_inertia(self.n, arm.links[-1])
 
     def force_rows(self, k0: int, k1: int) -> np.ndarray:
-        """The push force of steps [k0, k1) [N], world, one row per step."""
-        return force_rows(self.config.pushes, k0, k1, self.dt)
+        """Each push's force over steps [k0, k1) [N], world: P x rows x 3."""
+        if not self.config.pushes:
+            return np.zeros((0, k1 - k0, 3))
+        return np.stack([force_rows((push,), k0, k1, self.dt) for push in self.config.pushes])
 
 
 def check_schedule(cfg: EpisodeConfig, dt: float) -> None:
@@ -394,13 +429,6 @@ def check_schedule(cfg: EpisodeConfig, dt: float) -> None:
         )
 
 
-ENGINES = ("auto", "compiled", "reference")
-
-ENGINE_VARIABLE = "COLLISION_TESTBED_ENGINE"
-"""An environment variable that decides what ``engine="auto"`` means: ``reference`` runs every episode on
-the numpy loop (to check that nothing depends on the compiled one), ``compiled`` insists on it."""
-
-
 def available_memory_bytes() -> int | None:
     """Memory available to a new allocation [bytes]: ``MemAvailable`` of /proc/meminfo, else the physical
     memory (``sysconf``), else None (unknown: nothing is refused)."""
@@ -431,131 +459,183 @@ def run_episode(
     config: EpisodeConfig,
     detectors: Sequence[DetectorSpec],
     progress: Callable[[float], None] | None = None,
-    engine: str = "auto",
 ) -> EpisodeResult:
     """Simulate one episode with the given detectors side by side.
 
     Args:
         config: the scenario.
         detectors: the detectors (names must differ).
-        progress: called with the fraction done, a few times per second of simulated time.
-        engine: ``compiled`` (the numba step loop of :mod:`detector.episode.loop`), ``reference`` (the
-            plain numpy loop below, with :class:`AnalyticModel` and the detector classes), or ``auto``:
-            compiled when the controller and every detector share one kinematic model (DH table and
-            gravity; their inertial and friction parameters may all differ), else reference; the
-            environment variable ``COLLISION_TESTBED_ENGINE`` (:data:`ENGINE_VARIABLE`) overrides ``auto``.
+        progress: called with the fraction done, after every chunk of simulated time.
 
     Raises:
-        InvalidParameterError: duplicate detector names, an unknown engine, or ``compiled`` for a plan
-            it cannot run.
+        InvalidParameterError: duplicate detector names, arms of different sizes, a push at a point the
+            arm does not have.
         TrajectoryError: the path is out of reach or singular somewhere in the episode (checked every
             10 ms before the simulation starts).
         SensorError: a sensor reading is not finite.
-        DivergenceError: an adaptive detector diverged.
+        PhysicsError: MuJoCo warned or the state became non-finite.
+        DivergenceError: a detector with ``on_divergence = "stop"`` diverged.
     """
-    if engine not in ENGINES:
-        raise InvalidParameterError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     wall_start = time.perf_counter()
     plan = _Plan(config, detectors)
-    if engine == "auto" and os.environ.get(ENGINE_VARIABLE, "auto") != "auto":
-        engine = os.environ[ENGINE_VARIABLE]
-        if engine not in ENGINES:
-            raise InvalidParameterError(
-                f"environment variable {ENGINE_VARIABLE} must be one of {', '.join(ENGINES)}, got {engine!r}"
-            )
-    if engine == "auto":
-        engine = "compiled" if fast_episode.supported(plan) else "reference"
-    if engine == "compiled":
-        if not fast_episode.supported(plan):
-            raise InvalidParameterError(
-                "the compiled engine needs one kinematic model (DH table and gravity) for the controller and "
-                "every detector; use engine='reference'"
-            )
-        raw = fast_episode.simulate(plan, progress)
-    else:
-        raw = _simulate_reference(plan, progress)
-    result = _assemble(plan, raw, time.perf_counter() - wall_start)
-    result.engine = engine
-    return result
+    raw = _simulate(plan, progress)
+    return _assemble(plan, raw, time.perf_counter() - wall_start)
 
 
-def _simulate_reference(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
-    """The plain numpy step loop (the reference the compiled one is tested against)."""
-    config, sim, dt = plan.config, plan.sim, plan.dt
-    n_steps, decimation = plan.n_steps, plan.decimation
-    controller = ComputedTorqueController(plan.controller_model, config.gains)
-    trajectory, sensors = plan.trajectory, plan.sensors
-    trajectory.check(config.duration_s)
+def _desired_rows(plan: _Plan, times: np.ndarray) -> np.ndarray:
+    rows = np.zeros((len(times), 3 * plan.n))
+    for i, t in enumerate(times):
+        q, qd, qdd = plan.trajectory(float(t))
+        rows[i] = np.concatenate([q, qd, qdd])
+    return rows
+
+
+def _run_detector(det: Detector, stream, m: int, i0: int, residual, adapting, params, every: int):
+    """The detector over the chunk's m samples (global indices i0 ...): its own ``run`` if it has one
+    (the built-ins' is compiled), else its ``update``, sample by sample, at its own speed. X_hat goes to
+    ``params`` at the samples whose index is a multiple of ``every``. Returns None or, when it diverged,
+    (the sample within the chunk, the message)."""
+    run = getattr(det, "run", None)
+    if run is not None:
+        return run(stream.q[:m], stream.qd[:m], stream.tau[:m], residual, adapting, params, every)
+    row = 0
+    for i in range(m):
+        try:
+            residual[i] = det.update(stream.q[i], stream.qd[i], stream.tau[i])
+        except DivergenceError as exc:
+            return (i, str(exc))
+        adapting[i] = det.adapting
+        if params is not None and (i0 + i) % every == 0:
+            params[row] = det.parameters
+            row += 1
+    return None
+
+
+def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
+    """The episode, chunk by chunk: the compiled step loop, then each detector over its samples."""
+    config, sim, dt, n = plan.config, plan.sim, plan.dt, plan.n
+    plan.trajectory.check(config.duration_s)
+    model, data = sim.model, sim.data
+    logs = Logs(np.zeros((len(LOG_JOINT), plan.n_log, n)), np.zeros((len(LOG_CARTESIAN), plan.n_log, 3)))
+    lat = config.sensors.latency_steps
+    changes = config.changes
+    mj = MjViews(
+        model=np.uint64(model._address),
+        data=np.uint64(data._address),
+        sensordata=data.sensordata,
+        ctrl=data.ctrl,
+        xfrc_applied=data.xfrc_applied,
+        xpos=data.xpos,
+        xmat=data.xmat,
+        xipos=data.xipos,
+        site_xpos=data.site_xpos,
+        qpos=data.qpos,
+        qvel=data.qvel,
+        warnings=sim.warning_counts,
+        dof_damping=model.dof_damping,
+    )
+    cfg = StepConfig(
+        dt=dt,
+        decimation=plan.decimation,
+        latency=lat,
+        quantum=plan.sensors.quantum_rad,
+        log_every=plan.log_every,
+        kp=config.gains.kp,
+        kd=config.gains.kd,
+        ee_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee"),
+        controller=plan.controller_model.kinematics,
+        controller_pi=plan.controller_model.standard_parameters(),
+        push_body=np.array([b for b, _ in plan.push_points], dtype=np.int64),
+        push_point=np.array([p.position for _, p in plan.push_points], dtype=float).reshape(-1, 3),
+        viscous0=np.array(plan.arm.viscous_friction, dtype=float),
+        viscous_rate=np.broadcast_to(np.array(changes.viscous_friction_rate, dtype=float), (n,)).copy(),
+        drift=bool(any(changes.viscous_friction_rate)),
+    )
+    st = LoopState(
+        state_ring=np.zeros((lat + 1, 2 * n)),
+        torque_ring=np.zeros((lat + 1, n)),
+        counters=np.zeros(2, dtype=np.int64),
+        q_s=np.zeros(n),
+        qd_s=np.zeros(n),
+        tau_s=np.zeros(n),
+        tau=np.zeros(n),
+        tau_ext=np.zeros(n),
+        cmd=np.zeros(n),
+        rot=np.zeros((n, 3, 3)),
+        org=np.zeros((n, 3)),
+        chain=np.zeros((n, 2 * n + 2, 6)),
+        point=np.zeros(3),
+        jacp=np.zeros((3, model.nv)),
+        jacr=np.zeros((3, model.nv)),
+        status=np.zeros(4, dtype=np.int64),
+    )
     dets = plan.detectors
-    n = N_JOINTS
-    every = plan.log_every
-    log = {name: np.zeros((plan.n_log, n)) for name in LOG_FIELDS}
-    n_det = plan.n_det
-    det_r = [np.zeros((n_det, n)) for _ in dets]
+    m_det = plan.n_det
+    det_r = [np.zeros((m_det, n)) for _ in dets]
+    det_gate = [np.zeros(m_det, dtype=bool) for _ in dets]
     det_x = [np.zeros((plan.n_param_log, d.model.base.size)) if d.parameters is not None else None for d in dets]
-    det_gate = [np.zeros(n_det, dtype=bool) for _ in dets]
-    det_q = np.zeros((n_det, n))
-    forces = plan.force_rows(0, n_steps)
+    det_q = np.zeros((m_det, n))
     diverged: list[tuple[float, str] | None] = [None] * len(dets)
-    changes, drift = config.changes, any(config.changes.viscous_friction_rate)
+    per_chunk = -(-loop.CHUNK_STEPS // plan.decimation) + 1
+    stream = loop.Stream(np.zeros((per_chunk, n)), np.zeros((per_chunk, n)), np.zeros((per_chunk, n)))
     plan.reset()
-    report_every = max(1, n_steps // 100)
-    for k in range(n_steps):
-        tk = k * dt
-        if k == plan.payload_step:
+    splits = [plan.payload_step] if plan.payload_step is not None and plan.payload_step < plan.n_steps else []
+    bounds = sorted({*range(0, plan.n_steps, loop.CHUNK_STEPS), plan.n_steps, *splits})
+    for k0, k1 in itertools.pairwise(bounds):
+        if k0 == plan.payload_step:
             plan.attach_payload()
-        if drift:
-            sim.set_viscous_friction(changes.viscous_friction_at(config.arm, tk))
-        sim.begin_step()
-        sim.check_physics(k, forces[k])
-        q_s, qd_s = sensors.sense_state(sim.q_sensor, sim.qd_sensor, tk)
-        q_d, qd_d, qdd_d = trajectory(tk)
-        tau = controller(q_s, qd_s, q_d, qd_d, qdd_d)
-        tau_ext = sim.apply(tau, forces[k])
-        if k % every == 0:
-            row = k // every
-            log["tau_ext"][row], log["ee"][row] = tau_ext, sim.ee_position_world()
-            log["q"][row], log["qd"][row] = sim.data.qpos, sim.data.qvel
-        sim.end_step()
-        sim.check_physics(k, forces[k])
-        tau_s = sensors.sense_torque(sim.tau_sensor, tk)
-        if k % every == 0:
-            log["q_sensed"][row], log["qd_sensed"][row] = q_s, qd_s
-            log["q_des"][row], log["qd_des"][row], log["qdd_des"][row] = q_d, qd_d, qdd_d
-            log["tau"][row], log["force"][row] = tau, forces[k]
-            log["ee_des"][row] = config.path(tk)[0]
-        if k % decimation == 0:
-            i = k // decimation
-            det_q[i] = q_s
-            for j, det in enumerate(dets):
-                x = det_x[j]
-                if diverged[j] is None:
-                    try:
-                        det_r[j][i] = det.update(q_s, qd_s, tau_s)
-                    except DivergenceError as exc:
-                        if plan.specs[j].on_divergence == "stop":
-                            raise
-                        diverged[j] = (i * (dt * decimation), str(exc))
-                if diverged[j] is not None:
-                    det_r[j][i] = np.nan
-                    if x is not None and i % every == 0:
-                        x[i // every] = np.nan
-                    continue
-                det_gate[j][i] = det.adapting
-                if x is not None and i % every == 0:
-                    x[i // every] = det.parameters
-        if progress is not None and k % report_every == 0:
-            progress(k / n_steps)
-    if progress is not None:
-        progress(1.0)
+        times = np.arange(k0, k1) * dt
+        inputs = ChunkInputs(
+            desired=_desired_rows(plan, times),
+            ee_desired=sample_path(config.path, times)[:, :3],
+            force=plan.force_rows(k0, k1),
+            noise=plan.sensors.noise(k1 - k0),
+        )
+        m = int(loop.run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream))
+        i0 = int(st.counters[1]) - m
+        det_q[i0 : i0 + m] = stream.q[:m]
+        for j, det in enumerate(dets):
+            if diverged[j] is not None:
+                det_r[j][i0 : i0 + m] = np.nan
+                continue
+            x = det_x[j]
+            first, last = -(-i0 // plan.log_every), -(-(i0 + m) // plan.log_every)
+            params = x[first:last] if x is not None else None
+            out = _run_detector(
+                det, stream, m, i0, det_r[j][i0 : i0 + m], det_gate[j][i0 : i0 + m], params, plan.log_every
+            )
+            if out is not None:
+                i_bad, message = out
+                if plan.specs[j].on_divergence == "stop":
+                    raise DivergenceError(message)
+                diverged[j] = ((i0 + i_bad) * dt * plan.decimation, message)
+                det_r[j][i0 + i_bad : i0 + m] = np.nan
+                if x is not None:
+                    x[-(-(i0 + i_bad) // plan.log_every) :] = np.nan
+        if st.status[0] != loop.OK:
+            _raise_status(plan, st.status)
+        if progress is not None:
+            progress(k1 / plan.n_steps)
     return {
-        "log": log,
+        "log": {name: logs.joint[i] for i, name in enumerate(LOG_JOINT)}
+        | {name: logs.cartesian[i] for i, name in enumerate(LOG_CARTESIAN)},
         "residuals": det_r,
         "parameters": det_x,
         "adapting": det_gate,
         "q_sensed": det_q,
         "diverged": diverged,
     }
+
+
+def _raise_status(plan: _Plan, status: np.ndarray) -> None:
+    code, k, a, b = (int(v) for v in status)
+    t = k * plan.dt
+    if code == loop.PHYSICS:
+        info = int(plan.sim.data.warning[a].lastinfo) if a >= 0 else 0
+        raise physics_error(k, t, a, info, plan.force_rows(k, k + 1).sum(axis=0)[0])
+    channel = ("position", "velocity", "torque")[a]
+    value = plan.sim.data.sensordata[plan.n * a + b]
+    raise SensorError(f"joint {b + 1} {channel} sensor read {float(value)} at t = {t:.3f} s")
 
 
 def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:

@@ -139,7 +139,6 @@ def run_scenario(
     record: bool = True,
     figures: bool = True,
     spawn: bool = False,
-    engine: str = "auto",
     progress: Callable[[float], None] | None = None,
 ) -> RunOutput:
     """Run ``scenario`` and write its outputs into ``out_dir`` (replaced whole, or left untouched).
@@ -153,7 +152,7 @@ def run_scenario(
         tmp = _prepare(target)
         keep_tmp = False
         try:
-            result = run_episode(scenario.episode, scenario.detectors, progress=progress, engine=engine)
+            result = run_episode(scenario.episode, scenario.detectors, progress=progress)
             summary = summarize(scenario, result, result.engine)
             (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
             save_timeseries(result, tmp / "timeseries.npz")
