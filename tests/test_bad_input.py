@@ -63,12 +63,11 @@ def test_a_huge_push_breaks_the_physics_and_the_run_says_so(tmp_path: Path) -> N
     assert "detected" not in done.stdout
 
 
-@pytest.mark.parametrize("engine", ["compiled", "reference"])
-def test_both_engines_stop_at_the_same_step(engine: str, tmp_path: Path, monkeypatch) -> None:
+def test_broken_physics_stops_at_the_step_it_broke(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working directory
     cfg = EpisodeConfig(duration_s=1.0, pushes=(Push(0.5, 0.2, (1e9, 0.0, 0.0)),))
     with pytest.raises(PhysicsError) as info:
-        run_episode(cfg, [DetectorSpec("momentum")], engine=engine)
+        run_episode(cfg, [DetectorSpec("momentum")])
     assert str(info.value).startswith("the physics broke at step 501 (t = 0.501 s) while a push of 1e+09 N acts")
     assert "MuJoCo warned BADQACC" in str(info.value)
 
@@ -92,8 +91,7 @@ def test_a_nan_hold_point_is_refused_before_the_physics(tmp_path: Path, capsys) 
         HoldPath((float("nan"), 0.5, 0.9))
 
 
-@pytest.mark.parametrize("engine", ["compiled", "reference"])
-def test_a_path_that_turns_nan_is_an_error_not_a_result(engine: str) -> None:
+def test_a_path_that_turns_nan_is_an_error_not_a_result() -> None:
     class NanAfterHalfASecond:
         def sample(self, times):
             out = HoldPath().sample(times)
@@ -106,7 +104,7 @@ def test_a_path_that_turns_nan_is_an_error_not_a_result(engine: str) -> None:
 
     cfg = EpisodeConfig(duration_s=1.0, pushes=(), path=NanAfterHalfASecond())
     with pytest.raises(TrajectoryError, match=r"path at 0\.500 s is not finite"):
-        run_episode(cfg, [DetectorSpec("momentum")], engine=engine)
+        run_episode(cfg, [DetectorSpec("momentum")])
 
 
 def test_a_sweep_point_with_broken_physics_is_failed_with_its_reason(tmp_path: Path, monkeypatch) -> None:

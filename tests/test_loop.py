@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from detector import AnalyticModel, InvalidParameterError, SensorError
+from detector._numba_cache import REGISTERED, SOURCES, _PackageCacheLocator
 from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.evaluation.events import estimate_force, find_events
 from detector.evaluation.reference import MujocoReference
@@ -157,3 +158,41 @@ def test_bad_episode_input_is_rejected(make, message: str) -> None:
 def test_duplicate_detector_names_are_rejected() -> None:
     with pytest.raises(InvalidParameterError, match="detector names must differ"):
         run_episode(EpisodeConfig(duration_s=0.1), [DetectorSpec("momentum"), DetectorSpec("momentum")])
+
+
+def test_a_push_on_a_link_turns_only_the_joints_before_it() -> None:
+    """tau_ext = J_c^T F at the contact point (the analytic Jacobian, not MuJoCo's), 0 beyond its link."""
+    pushes = (Push(0.2, 0.3, (5.0, -12.0, 7.0), point="link2"), Push(0.4, 0.3, (-3.0, 4.0, 9.0), point="link1"))
+    cfg = EpisodeConfig(duration_s=0.8, pushes=pushes)
+    res = run_episode(cfg, [DetectorSpec("momentum")])
+    model = AnalyticModel(cfg.arm)
+    for k in (250, 450, 650):  # link2 alone, both, link1 alone
+        t = res.t[k]
+        expected = sum(
+            model.point_jacobian(res.q[k], p.point).T @ np.array(p.force_world)
+            for p in pushes
+            if p.onset_s <= t < p.end_s
+        )
+        np.testing.assert_allclose(res.tau_ext[k], expected, atol=1e-9)
+        assert res.tau_ext[k][2] == 0.0  # joint 3 lies beyond both links
+    np.testing.assert_allclose(res.force[450], np.add(pushes[0].force_world, pushes[1].force_world), atol=0)
+
+
+def test_a_push_at_a_point_the_arm_lacks_is_refused() -> None:
+    cfg = EpisodeConfig(duration_s=0.5, pushes=(Push(0.1, 0.1, (1.0, 0.0, 0.0), point="link9"),))
+    with pytest.raises(InvalidParameterError, match="no contact point 'link9'"):
+        run_episode(cfg, [DetectorSpec("momentum")])
+
+
+def test_cache_is_invalidated_by_any_compiled_source(tmp_path, monkeypatch) -> None:
+    """numba stamps a function with its own file's hash; ours hashes all of SOURCES."""
+    assert REGISTERED
+    files = [tmp_path / "a.py", tmp_path / "b.py"]
+    for f in files:
+        f.write_text("x = 1\n")
+    monkeypatch.setattr("detector._numba_cache.SOURCES", tuple(files))
+    locator = _PackageCacheLocator.__new__(_PackageCacheLocator)
+    before = locator.get_source_stamp()
+    files[1].write_text("x = 2\n")
+    assert locator.get_source_stamp() != before
+    assert all(path.is_file() for path in SOURCES)

@@ -4,6 +4,7 @@ Every key is optional; what a file leaves out is the paper's (an empty file is `
 built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The schema::
 
     name = "my-run"                 # defaults to the file name
+    robot = "arm3r"                 # the paper's arm, or chainN (a seeded DH chain of N joints)
     description = "one line"
     duration_s = 40.0               # simulated time [s]
     seed = 0                        # sensor noise seed
@@ -18,6 +19,7 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
                                     # or "FILE.toml" as `calibrate` writes (relative to this file)
 
     [arm]                           # the simulated arm: any ArmParams field (see detector/robot/arm.py)
+                                    # over the robot's; dh_a of another length: an arm of that many joints
     viscous_friction = [2.0, 2.0, 2.0]
 
     [controller]
@@ -34,6 +36,7 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     onset_s = 4.0
     duration_s = 1.0
     force_N = [-25.0, 5.0, 0.0]
+    point = "ee"                    # where it acts: ee (the end-effector) or link1 ... linkN
 
     [changes]                       # what happens to the simulated arm, unknown to every model:
     payload_mass_kg = 2.0           # a payload attached at the end-effector [kg] ...
@@ -76,6 +79,7 @@ from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
 from detector.resources import scenario_dir
 from detector.robot.arm import ArmParams
 from detector.robot.mjcf import TIMESTEP_S
+from detector.robot.registry import load_robot
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES, Push
 from detector.sim.sensors import SensorConfig
@@ -84,6 +88,8 @@ __all__ = [
     "Scenario",
     "SCENARIO_DIR",
     "DEFAULT_SCENARIO",
+    "DEFAULT_ROBOT",
+    "default_pushes",
     "builtin_scenarios",
     "load_scenario",
     "parse_scenario",
@@ -108,8 +114,8 @@ def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmPar
     Args:
         arm: the true arm.
         error: a fraction (0.3: every link's mass, centre-of-mass offset and inertia x 1.3), or a table
-            ``{"mass": [e1, e2, e3], "com": [...], "inertia": [...]}`` of per-link fractions (missing ones 0),
-            or ``{"random": P, "seed": S}``: each of the nine factors drawn uniformly in [1 - P, 1 + P].
+            ``{"mass": [e1, ..., en], "com": [...], "inertia": [...]}`` of per-link fractions (missing ones
+            0), or ``{"random": P, "seed": S}``: each of the 3 n factors drawn uniformly in [1 - P, 1 + P].
 
     Raises:
         InvalidParameterError: a fraction that is not a number > -1, an unknown key, a bad seed.
@@ -121,6 +127,7 @@ def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmPar
             raise InvalidParameterError(f"{where} {problem}", field=where, problem=problem)
         return float(value)
 
+    n = arm.n
     if isinstance(error, Mapping):
         keys = set(error)
         if "random" in keys:
@@ -132,27 +139,74 @@ def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmPar
             seed = error.get("seed", 0)
             if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
                 raise InvalidParameterError(f"model_error.seed must be a whole number >= 0, got {seed!r}")
-            factors = 1.0 + np.random.default_rng(seed).uniform(-spread, spread, (3, 3))
+            factors = 1.0 + np.random.default_rng(seed).uniform(-spread, spread, (3, n))
         else:
             unknown = keys - {"mass", "com", "inertia"}
             if unknown:
                 name = sorted(unknown)[0]
                 hint = "needs 'random'" if name == "seed" else "is unknown (mass, com, inertia, or random and seed)"
                 raise InvalidParameterError(f"model_error.{name} {hint}")
-            factors = np.ones((3, 3))
+            factors = np.ones((3, n))
             for row, key in enumerate(("mass", "com", "inertia")):
-                values = error.get(key, (0.0, 0.0, 0.0))
-                if not isinstance(values, list | tuple) or len(values) != 3:
-                    raise InvalidParameterError(f"model_error.{key} must be 3 fractions, got {values!r}")
+                values = error.get(key, (0.0,) * n)
+                if not isinstance(values, list | tuple) or len(values) != n:
+                    raise InvalidParameterError(f"model_error.{key} must be {n} fractions, got {values!r}")
                 factors[row] = [1.0 + fraction(v, f"model_error.{key}[{i}]") for i, v in enumerate(values)]
     else:
-        factors = np.full((3, 3), 1.0 + fraction(error, "model_error"))
+        factors = np.full((3, n), 1.0 + fraction(error, "model_error"))
     return replace(
         arm,
         mass_scale=tuple(float(a * f) for a, f in zip(arm.mass_scale, factors[0], strict=True)),
         com_scale=tuple(float(a * f) for a, f in zip(arm.com_scale, factors[1], strict=True)),
         inertia_scale=tuple(float(a * f) for a, f in zip(arm.inertia_scale, factors[2], strict=True)),
     )
+
+
+DEFAULT_ROBOT = "arm3r"
+"""The robot of a scenario that names none: the paper's arm."""
+
+
+def default_pushes(arm: ArmParams) -> tuple[Push, ...]:
+    """The paper's two pushes for another arm: the first at its end-effector, the second on its middle link.
+
+    The times, durations and forces are the paper's (section 4.3), so that results compare across arms;
+    the second push acts at the contact point of link ``ceil(n / 2)`` instead of the end-effector, so that
+    isolation has a link to name other than the last.
+    """
+    middle = f"link{-(-arm.n // 2)}"
+    first, second = PAPER_PUSHES
+    return (first, replace(second, point=middle if arm.n > 1 else "ee"))
+
+
+def _arm_from(reader: _Reader, base: ArmParams) -> ArmParams:
+    """``[arm]``: fields of :class:`ArmParams` over the robot's. Giving ``dh_a`` of another length makes an
+    arm of that many joints, and then every per-joint key must be given (the scale factors, radii and
+    friction may be one number)."""
+    if not (reader.has("dh_a") and isinstance(reader.raw("dh_a"), list) and len(reader.raw("dh_a")) != base.n):
+        return _dataclass_from(reader, ArmParams, base=base)
+    n = len(reader.raw("dh_a"))
+    kwargs: dict[str, Any] = {}
+    for f in fields(ArmParams):
+        if not reader.has(f.name):
+            default = getattr(base, f.name)
+            if isinstance(default, tuple) and f.name not in _BROADCAST:
+                raise reader.error(f.name, f"is required: dh_a gives {n} joints, the robot has {base.n}")
+            if isinstance(default, tuple):
+                kwargs[f.name] = (default[0],) * n if len(set(default)) == 1 else None
+                if kwargs[f.name] is None:
+                    raise reader.error(f.name, f"is required: dh_a gives {n} joints, the robot has {base.n}")
+            continue
+        default = getattr(base, f.name)
+        if isinstance(default, tuple):
+            kwargs[f.name] = reader.numbers(f.name, n, allow_scalar=f.name in _BROADCAST)
+        elif isinstance(default, str):
+            kwargs[f.name] = reader.string(f.name)
+        else:
+            kwargs[f.name] = reader.number(f.name)
+    try:
+        return ArmParams(**kwargs)
+    except InvalidParameterError as exc:
+        raise _attribute(reader, exc) from exc
 
 
 def default_detectors(arm: ArmParams | None = None) -> tuple[DetectorSpec, ...]:
@@ -289,7 +343,18 @@ class _Reader:
             raise self.error(unknown[0], "unknown key")
 
 
-_BROADCAST = ("k", "thresholds", "viscous_friction_rate", "coulomb_friction")  # one number: the same per joint
+# One number: the same for every joint.
+_BROADCAST = (
+    "k",
+    "thresholds",
+    "viscous_friction_rate",
+    "coulomb_friction",
+    "viscous_friction",
+    "radii",
+    "mass_scale",
+    "com_scale",
+    "inertia_scale",
+)
 
 
 def _attribute(
@@ -324,6 +389,8 @@ def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[st
             kwargs[f.name] = reader.numbers(f.name, len(default), allow_scalar=f.name in _BROADCAST)
         elif isinstance(default, bool):
             kwargs[f.name] = reader.raw(f.name)
+        elif isinstance(default, str):
+            kwargs[f.name] = reader.string(f.name)
         elif isinstance(default, int):
             kwargs[f.name] = reader.integer(f.name)
         else:
@@ -335,12 +402,19 @@ def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[st
 
 
 def parse_scenario(
-    data: Mapping[str, Any], source: str = "<config>", name: str | None = None, base_dir: str | Path | None = None
+    data: Mapping[str, Any],
+    source: str = "<config>",
+    name: str | None = None,
+    base_dir: str | Path | None = None,
+    robot: str | None = None,
 ) -> Scenario:
     """A :class:`Scenario` from parsed TOML ``data``; ``source`` names the file in errors, and relative
     paths in it (a thresholds file) resolve against ``base_dir`` (the file's directory; default: the
-    working directory)."""
+    working directory). ``robot`` (a name of :func:`detector.robot.registry.load_robot`) replaces the
+    file's ``robot`` key: the same scenario on another arm."""
     top = _Reader(data, "", source, None if base_dir is None else Path(base_dir))
+    robot_name = robot if robot is not None else top.string("robot", DEFAULT_ROBOT)
+    base_arm = _guard(top, "robot", lambda: load_robot(robot_name))
     name = top.string("name", name or DEFAULT_SCENARIO)
     description = top.string("description", "")
     default_error = _model_error(top)
@@ -351,7 +425,7 @@ def parse_scenario(
     _guard(top, "thresholds", lambda: validate_thresholds("thresholds", default_thresholds))
 
     arm_reader = top.table_("arm")
-    arm = _dataclass_from(arm_reader, ArmParams) if arm_reader else ArmParams()
+    arm = _arm_from(arm_reader, base_arm) if arm_reader else base_arm
     if arm_reader:
         arm_reader.finish()
 
@@ -373,7 +447,7 @@ def parse_scenario(
         path = _dataclass_from(path_reader, EllipsePath if kind == "ellipse" else HoldPath)
         path_reader.finish()
 
-    pushes = PAPER_PUSHES
+    pushes = PAPER_PUSHES if robot_name == DEFAULT_ROBOT else default_pushes(arm)
     if top.has("pushes"):
         items = top.raw("pushes")
         if not isinstance(items, list):
@@ -387,8 +461,17 @@ def parse_scenario(
             for key, value in (("onset_s", onset), ("duration_s", duration), ("force_N", force)):
                 if value is None:
                     raise r.error(key, "is required")
+            point = r.string("point", "ee")
+            names = [c.name for c in arm.description().points]
+            if point not in names:
+                raise r.error("point", f"the arm has no contact point {point!r}; it has {', '.join(names)}")
             parsed.append(
-                _guard(r, "duration_s", lambda o=onset, d=duration, f=force: Push(o, d, f), {"force_world": "force_N"})
+                _guard(
+                    r,
+                    "duration_s",
+                    lambda o=onset, d=duration, f=force, c=point: Push(o, d, f, c),
+                    {"force_world": "force_N"},
+                )
             )
             r.finish()
         pushes = tuple(parsed)
@@ -534,10 +617,12 @@ def read_toml(path: str | Path, what: str) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from exc
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file."""
+def load_scenario(path: str | Path, robot: str | None = None) -> Scenario:
+    """Read and validate a scenario file (on the robot ``robot`` instead of the file's, if given)."""
     path = Path(path)
-    return parse_scenario(read_toml(path, "scenario"), source=str(path), name=path.stem, base_dir=path.parent)
+    return parse_scenario(
+        read_toml(path, "scenario"), source=str(path), name=path.stem, base_dir=path.parent, robot=robot
+    )
 
 
 def read_thresholds_file(path: str | Path) -> dict[str, tuple[float, float, float]]:
@@ -554,14 +639,19 @@ def read_thresholds_file(path: str | Path) -> dict[str, tuple[float, float, floa
     return out  # type: ignore[return-value]
 
 
-def builtin_scenarios() -> dict[str, Scenario]:
-    """The built-in scenarios by name: the files of :data:`SCENARIO_DIR`, and ``paper-collision`` embedded."""
-    out = {DEFAULT_SCENARIO: Scenario()}
+def builtin_scenarios(robot: str | None = None) -> dict[str, Scenario]:
+    """The built-in scenarios by name: the files of :data:`SCENARIO_DIR`, and ``paper-collision`` embedded;
+    on the robot ``robot`` (default: the paper's arm)."""
+    out = {
+        DEFAULT_SCENARIO: Scenario()
+        if robot in (None, DEFAULT_ROBOT)
+        else parse_scenario({}, "<built-in>", DEFAULT_SCENARIO, robot=robot)
+    }
     if not SCENARIO_DIR.is_dir():  # a broken installation, not an empty list
         raise ConfigError(f"the built-in scenarios are missing (no directory {str(SCENARIO_DIR)!r}): reinstall")
     for path in sorted(SCENARIO_DIR.glob("*.toml")):
         try:
-            scenario = load_scenario(path)
+            scenario = load_scenario(path, robot=robot)
         except TestbedError as exc:  # pragma: no cover - every shipped file is tested
             raise ConfigError(f"built-in scenario {path.name} is broken: {exc}") from exc
         out[scenario.name] = scenario
