@@ -1,4 +1,4 @@
-"""How well a detector did, against the ground truth the detectors never see."""
+"""How well a detector did, against the ground truth the detectors never see (any number n of joints)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from detector.evaluation.events import CollisionEvent, estimate_force, find_events
+from detector.exceptions import InvalidParameterError
 from detector.model.dynamics import AnalyticModel
 from detector.sim.pushes import Push
 
@@ -15,16 +16,26 @@ __all__ = ["PushMetrics", "FalseAlarms", "DetectorMetrics", "evaluate", "push_wi
 
 @dataclass(frozen=True)
 class PushMetrics:
-    """Detection of one push.
+    """Detection, isolation and identification of one push, for an arm of n joints.
 
     Attributes:
-        onset_s, duration_s, force_N: the push.
+        onset_s, duration_s, force_N: the push (its force [N], world).
+        point: the contact point it acted at (``ee``, ``link2`` ...).
+        link: the link that point is on, 1-based (what a right isolation names).
         detected: some ``|r_j| > T_j`` within [onset, end + settle].
         delay_ms: first such sample minus the onset [ms]; None when not detected.
         joints: joints (1-based) over threshold in that window.
-        peak_residual: per joint, the residual of largest magnitude in the window, signed [N m].
-        force_estimate_error_N: RMS over the second half of the push of |F_hat - F| [N], with
-            ``F_hat = (J^T)^+ r`` (identification).
+        peak_residual: per joint (n), the residual of largest magnitude in the window, signed [N m].
+        isolated_link: isolation: the most distal joint over threshold in the window (a force on link k
+            moves no joint after k, eq. 2.4), 1-based; None when not detected.
+        isolation_correct: ``isolated_link == link``; None when not detected.
+        force_estimate_error_N: RMS over the second half of the push of ``|F_hat - F|`` [N], with
+            ``F_hat = (J_c^T)^+ r`` at the contact point of the push's own link
+            (:func:`~detector.evaluation.events.estimate_force`): identification given the right link. For
+            a push at the end-effector this is the paper's ``F_hat = (J^T)^+ r`` (eq. 2.4).
+        force_estimate_error_isolated_N: the same with J_c of ``isolated_link``'s contact point: what a
+            robot that isolates and then identifies gets; None when not detected. It equals
+            ``force_estimate_error_N`` whenever the isolation is right.
         alarm_at_onset: the detector was already in alarm just before the onset, so "detected" and the
             delay of 0 say nothing about this push.
     """
@@ -35,9 +46,14 @@ class PushMetrics:
     detected: bool
     delay_ms: float | None
     joints: tuple[int, ...]
-    peak_residual: tuple[float, float, float]
+    peak_residual: tuple[float, ...]
     force_estimate_error_N: float
     alarm_at_onset: bool
+    point: str = "ee"
+    link: int = 0
+    isolated_link: int | None = None
+    isolation_correct: bool | None = None
+    force_estimate_error_isolated_N: float | None = None
 
 
 @dataclass(frozen=True)
@@ -57,10 +73,19 @@ class FalseAlarms:
 
 @dataclass(frozen=True)
 class DetectorMetrics:
-    """The metrics of one detector over one episode (the ``summary.json`` shape)."""
+    """The metrics of one detector over one episode (the ``summary.json`` shape).
 
-    thresholds: tuple[float, float, float]
-    contact_free_max_abs_residual: tuple[float, float, float]
+    Attributes:
+        thresholds: T_j of the n joints [N m].
+        contact_free_max_abs_residual: per joint, the largest |r_j| outside every push window [N m] (the
+            envelope the paper's calibration scales, section 5).
+        false_alarms: events that begin outside every push window.
+        pushes: one per push, in the order given.
+        events: every collision event of the record.
+    """
+
+    thresholds: tuple[float, ...]
+    contact_free_max_abs_residual: tuple[float, ...]
     false_alarms: FalseAlarms
     pushes: tuple[PushMetrics, ...]
     events: tuple[CollisionEvent, ...]
@@ -84,29 +109,63 @@ def push_windows(t: np.ndarray, pushes: tuple[Push, ...], settle_s: float) -> np
     return inside
 
 
+def _rms_error(model: AnalyticModel, q: np.ndarray, residual: np.ndarray, force: np.ndarray, link: int) -> float:
+    """RMS over the samples of ``|F_hat - F|`` [N], F_hat identified at ``link``'s contact point."""
+    f_hat = estimate_force(model, q, residual, link)
+    return float(np.sqrt(np.mean(np.sum((f_hat - force) ** 2, axis=1))))
+
+
+def _check_shapes(residual: np.ndarray, q_sensed: np.ndarray, t: np.ndarray, thr: np.ndarray, n: int) -> None:
+    """One line naming what does not fit the n-joint model (the arrays come from a user's detector too)."""
+    if residual.ndim != 2 or residual.shape[1] != n:
+        raise InvalidParameterError(f"evaluate: residual must be N x {n} for the {n}-joint model, got {residual.shape}")
+    if q_sensed.shape != residual.shape:
+        raise InvalidParameterError(
+            f"evaluate: q_sensed must have the residual's shape {residual.shape}, got {q_sensed.shape}"
+        )
+    if len(t) != len(residual):
+        raise InvalidParameterError(f"evaluate: {len(t)} sample times for {len(residual)} residual rows")
+    if thr.shape != (n,):
+        raise InvalidParameterError(
+            f"evaluate: thresholds must be one number or {n} (one per joint), got {thr.tolist()}"
+        )
+
+
 def evaluate(
     t: np.ndarray,
     residual: np.ndarray,
-    thresholds: tuple[float, float, float],
+    thresholds: float | tuple[float, ...],
     pushes: tuple[Push, ...],
     q_sensed: np.ndarray,
     model: AnalyticModel,
     settle_s: float,
     merge_gap_s: float = 0.0,
 ) -> DetectorMetrics:
-    """Score a residual record against the pushes that really happened.
+    """Score a residual record against the pushes that really happened (any n; pushes at any named point).
 
     Args:
         t: detector sample times, N [s] (sorted).
-        residual: N x 3 [N m], in the reported convention (r -> tau_ext).
-        thresholds: T_j [N m].
-        pushes: the ground-truth pushes.
-        q_sensed: N x 3 sensed positions at the samples [rad] (for identification).
-        model: the detector's model (its kinematics for F_hat).
+        residual: N x n [N m], in the reported convention (r -> tau_ext).
+        thresholds: T_j [N m], n of them or one for every joint.
+        pushes: the ground-truth pushes (each at a named contact point of ``model.arm``).
+        q_sensed: N x n sensed positions at the samples [rad] (for identification).
+        model: the detector's model (its kinematics for F_hat, its arm for the pushes' links).
         settle_s: margin after each push still counted as its window [s].
         merge_gap_s: alarms this close [s] are one event (:func:`detector.evaluation.events.find_events`).
+
+    Raises:
+        InvalidParameterError: arrays that do not fit the n-joint model, or a push at a point the arm
+            does not have.
     """
-    thr = np.asarray(thresholds)
+    n = model.n
+    t = np.asarray(t, dtype=float)
+    residual = np.asarray(residual, dtype=float)
+    q_sensed = np.asarray(q_sensed, dtype=float)
+    thr = np.asarray(thresholds, dtype=float)
+    if thr.ndim == 0 or thr.shape == (1,):
+        thr = np.full(n, float(thr.reshape(-1)[0]))
+    _check_shapes(residual, q_sensed, t, thr, n)
+    links = [model.arm.point(push.point).link + 1 for push in pushes]  # an unknown point: one clear line
     magnitude = np.abs(residual)
     # A detector that diverged (on_divergence = "record") has NaN residuals from then to the end.
     if len(residual) and np.isnan(residual[-1]).any():
@@ -118,7 +177,7 @@ def evaluate(
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
 
     push_metrics = []
-    for push in pushes:
+    for push, link in zip(pushes, links, strict=True):
         window = _span(t, push.onset_s, push.end_s + settle_s)
         idx = np.flatnonzero(alarm[window])
         detected = idx.size > 0
@@ -127,15 +186,19 @@ def evaluate(
         seg = residual[window]
         if seg.size:
             peak_idx = np.argmax(magnitude[window], axis=0)
-            peaks = tuple(float(seg[peak_idx[j], j]) for j in range(3))
+            peaks = tuple(float(seg[peak_idx[j], j]) for j in range(n))
         else:
-            peaks = (0.0, 0.0, 0.0)
+            peaks = (0.0,) * n
+        joints = tuple(int(j) + 1 for j in np.flatnonzero(np.any(over[window], axis=0)))
+        isolated = max(joints) if joints else None
         late = _span(t, push.onset_s + push.duration_s / 2, push.end_s)
+        force = np.asarray(push.force_world)
+        err, err_isolated = float("nan"), None
         if late.stop > late.start:
-            f_hat = estimate_force(model, q_sensed[late], residual[late])
-            err = float(np.sqrt(np.mean(np.sum((f_hat - np.asarray(push.force_world)) ** 2, axis=1))))
-        else:
-            err = float("nan")
+            err = _rms_error(model, q_sensed[late], residual[late], force, link)
+            if isolated is not None:
+                same = isolated == link  # the same J_c: the same number, not computed twice
+                err_isolated = err if same else _rms_error(model, q_sensed[late], residual[late], force, isolated)
         push_metrics.append(
             PushMetrics(
                 onset_s=push.onset_s,
@@ -143,10 +206,15 @@ def evaluate(
                 force_N=push.force_world,
                 detected=bool(detected),
                 delay_ms=float((t[window.start + idx[0]] - push.onset_s) * 1e3) if detected else None,
-                joints=tuple(int(j) + 1 for j in np.flatnonzero(np.any(over[window], axis=0))),
-                peak_residual=peaks,  # type: ignore[arg-type]
+                joints=joints,
+                peak_residual=peaks,
                 force_estimate_error_N=err,
                 alarm_at_onset=alarm_at_onset,
+                point=push.point,
+                link=link,
+                isolated_link=isolated,
+                isolation_correct=None if isolated is None else isolated == link,
+                force_estimate_error_isolated_N=err_isolated,
             )
         )
 
@@ -156,8 +224,8 @@ def evaluate(
     outside = ~inside
     envelope = np.max(magnitude, axis=0, where=outside[:, None], initial=0.0)
     return DetectorMetrics(
-        thresholds=tuple(float(v) for v in thr),  # type: ignore[arg-type]
-        contact_free_max_abs_residual=tuple(float(v) for v in envelope),  # type: ignore[arg-type]
+        thresholds=tuple(float(v) for v in thr),
+        contact_free_max_abs_residual=tuple(float(v) for v in envelope),
         false_alarms=FalseAlarms(
             count=len(false_onsets),
             times_s=tuple(false_onsets),
@@ -171,7 +239,7 @@ def evaluate(
 def recovery_time(
     t: np.ndarray,
     residual: np.ndarray,
-    thresholds: tuple[float, float, float],
+    thresholds: float | tuple[float, ...],
     start_s: float,
     end_s: float,
     ratio: float = 0.5,

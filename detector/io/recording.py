@@ -2,12 +2,16 @@
 
 What is in it (entity paths; ``time`` is the one timeline, in seconds):
 
-- ``world/arm/link{1,2,3}``: each link's pose, with its cylinder under ``.../geom``; ``world/ee`` the
-  end-effector; ``world/path/desired`` and ``world/path/actual`` the two paths as lines; ``world/push`` an
-  arrow at the end-effector while a push acts (1 cm per N). The 3D scene is decimated to ``scene_hz``.
-- ``plots/q/actual``, ``plots/q/desired``, ``plots/qd``, ``plots/tau_ext`` (the true J^T F),
+- ``world/arm/link1`` ... ``link{n}``: each of the n links' pose (the analytic model's body frames at the
+  true q), with its cylinders (the description's visuals; a line to the next joint where it has none)
+  under ``.../geom``; ``world/ee`` the end-effector; ``world/path/desired`` and ``world/path/actual`` the
+  two paths as lines; ``world/contact`` the point each push acts at (its named contact point: the
+  end-effector or a point on another link) and ``world/push`` the force there as an arrow (1 cm per N),
+  while the push acts. The 3D scene is decimated to ``scene_hz``.
+- ``plots/q/actual``, ``plots/q/desired``, ``plots/qd``, ``plots/tau_ext`` (the true J_c^T F),
   ``plots/residual/<detector>`` with ``plots/threshold/<detector>`` (+T and -T), and
-  ``plots/x_hat/<detector>`` for the adaptive detectors: every physics (or detector) sample.
+  ``plots/x_hat/<detector>`` for the adaptive detectors: every physics (or detector) sample, one series
+  per joint (``r joint 3``) in each.
 - ``events/<detector>``: a text entry at the onset of each collision event.
 
 A recording is written to a temporary file and renamed at the end, so a crash never leaves a truncated
@@ -29,13 +33,18 @@ import rerun.blueprint as rrb
 from detector.episode.run import EpisodeResult
 from detector.exceptions import TestbedError
 from detector.io._atomic import replaced
-from detector.model.dynamics import AnalyticModel
-from detector.robot.arm import N_JOINTS
+from detector.model.dynamics import AnalyticModel, as_serial_arm
+from detector.robot.description import SerialArm
 
 __all__ = ["write_recording", "recording_entities", "blueprint"]
 
-_JOINTS = [f"joint {j + 1}" for j in range(N_JOINTS)]
 _ARROW_M_PER_N = 0.01
+_LINK_COLOR = (150, 160, 180)
+_LINE_RADIUS_M = 0.02  # a link drawn as a line (no cylinder in its description) gets this thickness
+
+
+def _joint_names(result: EpisodeResult) -> list[str]:
+    return [f"joint {j + 1}" for j in range(result.q.shape[1])]
 
 
 def _quat_z_to(u: np.ndarray) -> list[float]:
@@ -54,8 +63,8 @@ def recording_entities(result: EpisodeResult) -> dict[str, int]:
     """The entity paths a recording of ``result`` holds, with the rows each time-indexed one has."""
     n = len(result.t)
     scene = len(_scene_indices(result))
-    out = {f"/world/arm/link{i + 1}": scene for i in range(N_JOINTS)}
-    out.update({"/world/ee": scene, "/world/push": scene})
+    out = {f"/world/arm/link{i + 1}": scene for i in range(result.q.shape[1])}
+    out.update({"/world/ee": scene, "/world/push": scene, "/world/contact": scene})
     out.update({"/plots/q/actual": n, "/plots/q/desired": n, "/plots/qd": n, "/plots/tau_ext": n})
     for name, trace in result.detectors.items():
         out[f"/plots/residual/{name}"] = len(trace.t)
@@ -76,7 +85,7 @@ def blueprint(result: EpisodeResult) -> rrb.Blueprint:
     plots = [
         rrb.TimeSeriesView(origin="/plots/q", name="q and q_d [rad]"),
         rrb.TimeSeriesView(origin="/plots/qd", name="qd [rad/s]"),
-        rrb.TimeSeriesView(origin="/plots/tau_ext", name="true tau_ext [N m]"),
+        rrb.TimeSeriesView(origin="/plots/tau_ext", name="true tau_ext = J_c^T F [N m]"),
     ]
     for name in result.detectors:
         plots.append(
@@ -108,29 +117,73 @@ def _send(rec: rr.RecordingStream, entity: str, times: np.ndarray, values: np.nd
     )
 
 
+def _link_geometry(rec: rr.RecordingStream, arm: SerialArm) -> None:
+    """Each link's solids in its body frame, static: the description's cylinders, else a line to the next
+    joint (to the end-effector for the last link)."""
+    for i in range(arm.n):
+        cylinders = [c for c in arm.visuals if c.link == i]
+        entity = f"/world/arm/link{i + 1}/geom"
+        if cylinders:
+            starts = np.array([c.start for c in cylinders], dtype=float)
+            ends = np.array([c.end for c in cylinders], dtype=float)
+            lengths = np.linalg.norm(ends - starts, axis=1)
+            axes = (ends - starts) / np.where(lengths > 0, lengths, 1.0)[:, None]
+            rec.log(
+                entity,
+                rr.Cylinders3D(
+                    lengths=lengths,
+                    radii=[c.radius for c in cylinders],
+                    centers=(starts + ends) / 2,
+                    quaternions=[_quat_z_to(u) for u in axes],
+                    colors=[_LINK_COLOR] * len(cylinders),
+                ),
+                static=True,
+            )
+        else:
+            tip = arm.joints[i + 1].position if i + 1 < arm.n else arm.ee.position
+            rec.log(
+                entity,
+                rr.LineStrips3D([[(0.0, 0.0, 0.0), tip]], radii=[_LINE_RADIUS_M], colors=[_LINK_COLOR]),
+                static=True,
+            )
+
+
+def _push_arrows(model: AnalyticModel, result: EpisodeResult, idx: np.ndarray) -> tuple[np.ndarray, ...]:
+    """At the scene samples ``idx``: per sample how many pushes act, and for each acting push its contact
+    point [m] (world, at the true q) and its force [N] (world)."""
+    ts = result.t[idx]
+    q = result.q[idx]
+    counts = np.zeros(len(idx), dtype=np.int64)
+    rows: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (sample, origin, force)
+    for push in result.config.pushes:
+        if not np.any(push.force_world):
+            continue
+        # The physics steps [round(onset/dt), round(end/dt)) of Push.window_steps, at the logged times.
+        acting = np.flatnonzero((ts >= push.onset_s - 1e-9) & (ts < push.end_s - 1e-9))
+        if acting.size:
+            counts[acting] += 1
+            origins = model.point_positions(q[acting], push.point)
+            rows.append((acting, origins, np.tile(push.force_world, (acting.size, 1))))
+    if not rows:
+        return counts, np.zeros((0, 3)), np.zeros((0, 3))
+    sample = np.concatenate([r[0] for r in rows])
+    order = np.argsort(sample, kind="stable")  # the columns go sample by sample
+    return counts, np.concatenate([r[1] for r in rows])[order], np.concatenate([r[2] for r in rows])[order]
+
+
 def _log(rec: rr.RecordingStream, result: EpisodeResult, scene_hz: float) -> None:
-    arm = result.config.arm
-    model = AnalyticModel(arm)
+    arm = as_serial_arm(result.config.arm)
+    model = AnalyticModel(result.config.arm)
     t = result.t
+    joints = _joint_names(result)
     rec.send_blueprint(blueprint(result))
     rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    # The arm: static cylinders in each body frame, the body poses at scene_hz.
+    # The arm: static solids in each body frame, the body poses at scene_hz.
     idx = _scene_indices(result, scene_hz)
     ts = t[idx]
     rot, org = model.body_poses(result.q[idx])
-    for i in range(N_JOINTS):
-        axis = arm.link_axis(i)
-        rec.log(
-            f"/world/arm/link{i + 1}/geom",
-            rr.Cylinders3D(
-                lengths=[arm.lengths[i]],
-                radii=[arm.radii[i]],
-                centers=[axis * arm.lengths[i] / 2],
-                quaternions=[_quat_z_to(axis)],
-                colors=[(150, 160, 180)],
-            ),
-            static=True,
-        )
+    _link_geometry(rec, arm)
+    for i in range(arm.n):
         rec.send_columns(
             f"/world/arm/link{i + 1}",
             indexes=[rr.TimeColumn("time", duration=ts)],
@@ -143,30 +196,34 @@ def _log(rec: rr.RecordingStream, result: EpisodeResult, scene_hz: float) -> Non
         indexes=[rr.TimeColumn("time", duration=ts)],
         columns=rr.Points3D.columns(positions=result.ee[idx], radii=np.full(len(idx), 0.02)),
     )
-    force = result.force[idx]
-    active = np.any(force != 0.0, axis=1)
+    counts, origins, forces = _push_arrows(model, result, idx)
     rec.send_columns(
         "/world/push",
         indexes=[rr.TimeColumn("time", duration=ts)],
-        columns=rr.Arrows3D.columns(origins=result.ee[idx][active], vectors=force[active] * _ARROW_M_PER_N).partition(
-            active.astype(np.int64)
-        ),
+        columns=rr.Arrows3D.columns(origins=origins, vectors=forces * _ARROW_M_PER_N).partition(counts),
+    )
+    rec.send_columns(
+        "/world/contact",
+        indexes=[rr.TimeColumn("time", duration=ts)],
+        columns=rr.Points3D.columns(
+            positions=origins, radii=np.full(len(origins), 0.03), colors=np.tile((220, 40, 40), (len(origins), 1))
+        ).partition(counts),
     )
     # Time series at the full rate.
-    _send(rec, "/plots/q/actual", t, result.q, [f"q {j}" for j in _JOINTS])
-    _send(rec, "/plots/q/desired", t, result.q_des, [f"q_d {j}" for j in _JOINTS])
-    _send(rec, "/plots/qd", t, result.qd, [f"qd {j}" for j in _JOINTS])
-    _send(rec, "/plots/tau_ext", t, result.tau_ext, [f"tau_ext {j}" for j in _JOINTS])
+    _send(rec, "/plots/q/actual", t, result.q, [f"q {j}" for j in joints])
+    _send(rec, "/plots/q/desired", t, result.q_des, [f"q_d {j}" for j in joints])
+    _send(rec, "/plots/qd", t, result.qd, [f"qd {j}" for j in joints])
+    _send(rec, "/plots/tau_ext", t, result.tau_ext, [f"tau_ext {j}" for j in joints])
     for name, trace in result.detectors.items():
-        _send(rec, f"/plots/residual/{name}", trace.t, trace.residual, [f"r {j}" for j in _JOINTS])
-        thr = np.asarray(trace.spec.thresholds)
+        _send(rec, f"/plots/residual/{name}", trace.t, trace.residual, [f"r {j}" for j in joints])
+        thr = np.asarray(trace.metrics.thresholds)  # n of them (the spec may give one for all)
         ends = np.array([trace.t[0], trace.t[-1]])
         _send(
             rec,
             f"/plots/threshold/{name}",
             ends,
             np.tile(np.concatenate([thr, -thr]), (2, 1)),
-            [f"+T {j}" for j in _JOINTS] + [f"-T {j}" for j in _JOINTS],
+            [f"+T {j}" for j in joints] + [f"-T {j}" for j in joints],
         )
         if trace.parameters is not None:
             _send(rec, f"/plots/x_hat/{name}", trace.parameters_t, trace.parameters, list(trace.base_names))

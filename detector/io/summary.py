@@ -1,19 +1,24 @@
 """``summary.json`` of a run, and the short table printed to stdout.
 
-The document (fields may be added; these stay)::
+The document (fields may be added; these stay). ``[n]`` is a list with one entry per joint of the arm
+(``robot.joints`` of them: 3 for the paper's), ``[3]`` one per world axis::
 
     {"scenario": {"name", "description", "source"},
+     "robot": {"name", "joints": n, "points": ["link1", ..., "ee"]},   # the simulated arm
      "parameters": {"episode": {...}, "detectors": {...}},      # every parameter actually used
      "software": {"python", "numpy", "mujoco", ...},
      "engine": "compiled" | "reference", "wall_time_s": ...,
-     "tracking": {"max_abs_joint_error_rad": [3], "max_ee_error_m": ...},   # outside the push windows
+     "tracking": {"max_abs_joint_error_rad": [n], "max_ee_error_m": ...},   # outside the push windows
      "detectors": {"<name>": {
-         "kind", "thresholds": [T1, T2, T3],
-         "contact_free_max_abs_residual": [3],
+         "kind", "thresholds": [n],
+         "contact_free_max_abs_residual": [n],
          "false_alarms": {"count", "times_s": [...], "total_time_s"},
-         "pushes": [{"onset_s", "duration_s", "force_N": [3], "detected", "delay_ms" (or null),
-                     "joints": [...], "peak_residual": [3], "force_estimate_error_N", "alarm_at_onset"}],
-         "events": [{"onset_s", "end_s", "joints", "peak_residual", "isolated_link"}],
+         "pushes": [{"onset_s", "duration_s", "force_N": [3], "point", "link", "detected",
+                     "delay_ms" (or null), "joints": [...], "peak_residual": [n],
+                     "isolated_link" (or null), "isolation_correct" (or null),
+                     "force_estimate_error_N", "force_estimate_error_isolated_N" (or null),
+                     "alarm_at_onset"}],
+         "events": [{"onset_s", "end_s", "joints", "peak_residual": [n], "isolated_link"}],
          "diverged_at_s": null | t, "divergence": null | message,     # on_divergence = "record"
          "parameters": null | {"names": [...], "final": [...], "true": [...], "final_error_max_abs"}}}}
 """
@@ -30,7 +35,8 @@ import numpy as np
 from detector.episode.run import EpisodeResult
 from detector.evaluation.metrics import push_windows
 from detector.io.scenario import Scenario
-from detector.model.dynamics import AnalyticModel
+from detector.model.dynamics import AnalyticModel, as_serial_arm
+from detector.robot.description import EE
 
 __all__ = ["SUMMARY_DETECTOR_FIELDS", "summarize", "software_versions", "push_table", "validate_summary"]
 
@@ -64,6 +70,8 @@ def _json(value: Any) -> Any:
 
 def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[str, Any]:
     """The summary document of one run."""
+    n = result.q.shape[1]
+    arm = as_serial_arm(result.config.arm)
     free = ~push_windows(result.t, result.config.pushes, result.config.settle_s)
     joint_err = np.abs(result.q - result.q_des)[free]
     ee_err = np.linalg.norm(result.ee - result.ee_des, axis=1)[free]
@@ -91,13 +99,14 @@ def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[st
     return _json(
         {
             "scenario": {"name": scenario.name, "description": scenario.description, "source": scenario.source},
+            "robot": {"name": arm.name, "joints": n, "points": [p.name for p in arm.points]},
             "parameters": scenario.to_dict(),
             "software": software_versions(),
             "engine": engine,
             "wall_time_s": result.wall_time_s,
             "mujoco_warnings": result.mujoco_warnings,
             "tracking": {
-                "max_abs_joint_error_rad": joint_err.max(axis=0) if joint_err.size else [0.0, 0.0, 0.0],
+                "max_abs_joint_error_rad": joint_err.max(axis=0) if joint_err.size else [0.0] * n,
                 "max_ee_error_m": float(ee_err.max()) if ee_err.size else 0.0,
             },
             "detectors": detectors,
@@ -111,13 +120,18 @@ def validate_summary(summary: dict[str, Any]) -> list[str]:
     for key in ("scenario", "parameters", "software", "wall_time_s", "detectors"):
         if key not in summary:
             problems.append(f"missing '{key}'")
+    # A document written before ``robot`` was added is of the paper's 3-joint arm.
+    n = summary.get("robot", {}).get("joints", 3)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        problems.append(f"robot.joints: not a whole number >= 1, got {n!r}")
+        n = None
     for name, det in summary.get("detectors", {}).items():
         for key in SUMMARY_DETECTOR_FIELDS:
             if key not in det:
                 problems.append(f"detectors.{name}: missing '{key}'")
         for key in ("thresholds", "contact_free_max_abs_residual"):
-            if key in det and (not isinstance(det[key], list) or len(det[key]) != 3):
-                problems.append(f"detectors.{name}.{key}: not a list of 3")
+            if n is not None and key in det and (not isinstance(det[key], list) or len(det[key]) != n):
+                problems.append(f"detectors.{name}.{key}: not a list of {n} (one per joint)")
         fa = det.get("false_alarms", {})
         if not {"count", "times_s"} <= set(fa):
             problems.append(f"detectors.{name}.false_alarms: needs count and times_s")
@@ -127,31 +141,48 @@ def validate_summary(summary: dict[str, Any]) -> list[str]:
                     problems.append(f"detectors.{name}.pushes[{i}]: missing '{key}'")
             if push.get("detected") is False and push.get("delay_ms") is not None:
                 problems.append(f"detectors.{name}.pushes[{i}]: undetected push with a delay")
+            peaks = push.get("peak_residual")
+            if n is not None and isinstance(peaks, list) and len(peaks) != n:
+                problems.append(f"detectors.{name}.pushes[{i}].peak_residual: not a list of {n} (one per joint)")
     return problems
 
 
 def push_table(summary: dict[str, Any]) -> str:
-    """Per push and detector: detected, delay, joints, peaks (the table ``run`` prints)."""
-    lines = ["push  detector    detected  delay [ms]  joints  peak residual [N m]"]
-    n_pushes = max((len(d["pushes"]) for d in summary["detectors"].values()), default=0)
+    """Per push and detector: detected, delay, joints, peaks (the table ``run`` prints).
+
+    Pushes all at the end-effector (the paper's) give the paper's table; a push at another point adds a
+    column naming each detector's isolated link (``!`` where it is not the push's).
+    """
+    dets = summary["detectors"]
+    n_pushes = max((len(d["pushes"]) for d in dets.values()), default=0)
+    pushes = [next(d["pushes"][i] for d in dets.values() if len(d["pushes"]) > i) for i in range(n_pushes)]
+    isolation = any(p.get("point", EE) != EE for p in pushes)
+    width = max([6] + [len(",".join(map(str, p["joints"]))) for d in dets.values() for p in d["pushes"]])
+    head = f"push  detector    detected  delay [ms]  {'joints':<{width}}  "
+    lines = [head + ("isolated  " if isolation else "") + "peak residual [N m]"]
     for i in range(n_pushes):
-        for name, det in summary["detectors"].items():
+        for name, det in dets.items():
             p = det["pushes"][i]
             delay = "-" if p["delay_ms"] is None else f"{p['delay_ms']:.0f}"
             if p.get("alarm_at_onset"):
                 delay += "*"
             joints = ",".join(map(str, p["joints"])) or "-"
             peaks = " ".join(f"{v:+7.2f}" for v in p["peak_residual"])
-            lines.append(
-                f"{i + 1:<5} {name:<11} {'yes' if p['detected'] else 'no':<9} {delay:>10}  {joints:<6}  {peaks}"
-            )
+            row = f"{i + 1:<5} {name:<11} {'yes' if p['detected'] else 'no':<9} {delay:>10}  {joints:<{width}}  "
+            if isolation:
+                iso = "-" if p.get("isolated_link") is None else f"link {p['isolated_link']}"
+                row += f"{iso + ('!' if p.get('isolation_correct') is False else ''):<8}  "
+            lines.append(row + peaks)
     if n_pushes == 0:
         lines.append("(no pushes)")
-    fa = ", ".join(f"{name} {det['false_alarms']['count']}" for name, det in summary["detectors"].items())
+    fa = ", ".join(f"{name} {det['false_alarms']['count']}" for name, det in dets.items())
     lines.append(f"false alarms: {fa}")
-    for name, det in summary["detectors"].items():
+    for name, det in dets.items():
         if det.get("diverged_at_s") is not None:
             lines.append(f"{name} diverged at t = {det['diverged_at_s']:.3f} s and stopped: {det['divergence']}")
-    if any(p.get("alarm_at_onset") for d in summary["detectors"].values() for p in d["pushes"]):
+    if any(p.get("alarm_at_onset") for d in dets.values() for p in d["pushes"]):
         lines.append("* already in alarm when the push began")
+    if isolation:
+        at = ", ".join(f"{i + 1} at {p.get('point', EE)} (link {p.get('link')})" for i, p in enumerate(pushes))
+        lines.append(f"pushes {at}; ! isolated to another link")
     return "\n".join(lines)
