@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,16 @@ import pytest
 
 from detector import ConfigError
 from detector.cli.commands import main
-from detector.sweep.run import SweepConfig, load_results, load_sweep_config, parse_directions, run_sweep, sweep_points
+from detector.sweep.run import (
+    SweepConfig,
+    load_joint_results,
+    load_results,
+    load_sweep_config,
+    parse_directions,
+    run_sweep,
+    sweep_points,
+    write_tables,
+)
 
 SMALL = SweepConfig(
     scenario="paper-collision",
@@ -43,13 +53,73 @@ def test_small_sweep_has_one_row_per_point_and_detector(small_sweep: Path) -> No
     assert sorted({(r["index"], r["detector"]) for r in rows}) == sorted(
         (p.index, d) for p in points for d in ("adaptive", "momentum")
     )
+    peaks = {}
+    for j in load_joint_results(small_sweep).to_pylist():
+        peaks.setdefault((j["index"], j["detector"]), []).append(j)
     for r in rows:
-        assert r["error"] is None and r["false_alarms"] == 0
+        assert r["error"] is None and r["false_alarms"] == 0 and r["point"] == "ee" and r["push_link"] == 3
+        # joints.parquet: one row per joint, in order, holding what crossed its threshold.
+        joints = peaks[r["index"], r["detector"]]
+        assert [j["joint"] for j in joints] == [1, 2, 3] and all(j["threshold"] == 2.0 for j in joints)
+        assert ",".join(str(j["joint"]) for j in joints if j["crossed"]) == r["joints"]
         if r["magnitude_n"] == 60.0:  # far above threshold: every detector, within a few ms
             assert r["detected"] and not r["alarm_at_onset"] and r["delay_ms"] < 15.0, r
-            assert abs(r["peak_residual_1"]) + abs(r["peak_residual_2"]) + abs(r["peak_residual_3"]) > 10.0
+            assert sum(abs(j["peak_residual"]) for j in joints) > 10.0
+            assert r["isolated_link"] == 3 and r["isolation_correct"]
         else:  # zero force: nothing to detect
             assert not r["detected"] and r["delay_ms"] is None and r["joints"] == ""
+            assert r["isolated_link"] is None and r["force_estimate_error_isolated_n"] is None
+
+
+@pytest.fixture(scope="module")
+def point_sweep(tmp_path_factory) -> Path:
+    """The points axis on the paper's arm: one push at the end-effector and one on link 2, per direction."""
+    out = tmp_path_factory.mktemp("sweep") / "points"
+    run_sweep(replace(POINT_BASE, points=("ee", "link2")), out, workers=1)
+    return out
+
+
+POINT_BASE = SweepConfig(magnitudes=(60.0,), onsets=(1.0,), durations=(0.5,), duration_s=2.0, detectors=("momentum",))
+
+
+def test_a_sweep_over_contact_points_has_a_row_per_point(point_sweep: Path) -> None:
+    """Indices and seeds of the end-effector's points as in a grid without the axis; both tables written;
+    per push its link and whether the isolation named it."""
+    plain = [(p.index, p.seed) for p in sweep_points(POINT_BASE)]
+    config = replace(POINT_BASE, points=("ee", "link2"))
+    assert [(p.index, p.seed) for p in sweep_points(config) if p.point == "ee"] == plain
+    table = write_tables(point_sweep)
+    assert (point_sweep / "results.parquet").is_file() and (point_sweep / "joints.parquet").is_file()
+    rows = {(r["point"], r["direction_name"]): r for r in table.to_pylist()}
+    assert len(rows) == 4
+    for direction in ("push1", "push2"):
+        ee, link2 = rows["ee", direction], rows["link2", direction]
+        assert (ee["push_link"], ee["isolated_link"], ee["isolation_correct"]) == (3, 3, True)
+        assert link2["push_link"] == 2 and link2["isolation_correct"] == (link2["isolated_link"] == 2)
+    long = load_joint_results(point_sweep).to_pylist()
+    assert len(long) == 4 * 3 and {r["point"] for r in long} == {"ee", "link2"}
+    from detector.sweep.report import summarize_sweep, sweep_table
+
+    facts = {"points": 4, "run": 4, "skipped": 0, "failed": 0, "wall_time_s": 1.0, "workers": 1}
+    summary = summarize_sweep(table, facts)
+    momentum = summary["detectors"]["momentum"]
+    assert set(momentum["by_point"]) == {"ee", "link2"}
+    assert set(momentum["minimal_magnitude_caught_everywhere_n"]) == {
+        "push1 at ee",
+        "push1 at link2",
+        "push2 at ee",
+        "push2 at link2",
+    }
+    assert sweep_table(summary).splitlines()[0].endswith("| isolated to the push's link |")
+
+
+@pytest.mark.xfail(
+    strict=True, reason="the 3-joint episode loop still applies every push at the end-effector (issue 12)"
+)
+def test_a_push_on_link_2_is_isolated_to_link_2(point_sweep: Path) -> None:
+    for r in load_results(point_sweep).to_pylist():
+        if r["point"] == "link2":
+            assert r["isolated_link"] == 2 and "3" not in r["joints"].split(","), r  # joint 3 feels nothing
 
 
 def test_killed_sweep_resumes_to_the_same_table(small_sweep: Path, tmp_path: Path) -> None:
@@ -75,7 +145,6 @@ def test_killed_sweep_resumes_to_the_same_table(small_sweep: Path, tmp_path: Pat
 
 def test_resume_refuses_another_grid(small_sweep: Path, tmp_path: Path) -> None:
     import shutil
-    from dataclasses import replace
 
     out = tmp_path / "copy"
     shutil.copytree(small_sweep, out)
@@ -151,6 +220,8 @@ def test_dask_local_cluster_gives_the_same_rows(small_sweep: Path, tmp_path: Pat
         ({"gamma": "-1"}, "must be finite and >= 0"),
         ({"model_error": "-1,0.3"}, "must be finite and > -1"),
         ({"seed": -1}, "must be a whole number >= 0"),
+        ({"points": "ee,link9"}, "unknown contact point 'link9'; the arm of paper-collision has link1, link2"),
+        ({"points": "ee,ee"}, r"points repeat: \['ee', 'ee'\]"),
     ],
 )
 def test_bad_sweeps_are_refused_before_any_work(overrides: dict, message: str) -> None:

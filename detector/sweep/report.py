@@ -35,9 +35,18 @@ def _rows(table) -> list[dict]:
     return [r for r in table.to_pylist() if r["error"] is None and r["diverged_at_s"] is None]
 
 
+def _direction_key(r: dict, several_points: bool) -> str:
+    """The key of "smallest push caught everywhere": the direction, and the contact point when several are
+    swept (``push1 at link2``)."""
+    point = r.get("point") or "ee"
+    return f"{r['direction_name']} at {point}" if several_points else r["direction_name"]
+
+
 def summarize_sweep(table, facts: dict[str, Any]) -> dict[str, Any]:
     """Per detector: detection rate, median delay, smallest magnitude caught at every onset and duration
-    (per direction), false alarms per episode; per crossed setting the same by value; and run facts.
+    (per direction, and per contact point when several are swept), isolation rate (the detected pushes
+    isolated to the push's link), false alarms per episode; per crossed setting and per contact point the
+    same by value; and run facts.
 
     Failed points (their episode raised: broken physics, an input refused) and episodes in which the
     detector diverged count apart (``failed_episodes``, ``diverged_episodes``), never as missed pushes or
@@ -47,16 +56,18 @@ def summarize_sweep(table, facts: dict[str, Any]) -> dict[str, Any]:
     failures = [{"index": r["index"], "error": r["error"]} for r in all_rows if r["error"] is not None]
     n_failed = len({f["index"] for f in failures})
     detectors: dict[str, Any] = {}
+    points = sorted({r.get("point") or "ee" for r in rows})
+    several = len(points) > 1
     for name in sorted({r["detector"] for r in all_rows if r["detector"] is not None}):
         mine = [r for r in rows if r["detector"] == name]
         diverged = sum(r["detector"] == name and r["diverged_at_s"] is not None for r in all_rows if r["error"] is None)
         pushed = [r for r in mine if r["magnitude_n"] > 0]
         caught = [r for r in pushed if r["detected"] and not r["alarm_at_onset"]]
         minimal = {}
-        for direction in sorted({r["direction_name"] for r in pushed}):
+        for direction in sorted({_direction_key(r, several) for r in pushed}):
             by_mag: dict[float, list[bool]] = {}
             for r in pushed:
-                if r["direction_name"] == direction:
+                if _direction_key(r, several) == direction:
                     by_mag.setdefault(r["magnitude_n"], []).append(bool(r["detected"] and not r["alarm_at_onset"]))
             # The smallest magnitude from which on every larger one is caught at every point, too.
             mags = sorted(by_mag)
@@ -76,6 +87,15 @@ def summarize_sweep(table, facts: dict[str, Any]) -> dict[str, Any]:
                     }
                     for v in values
                 ]
+        by_point = {}
+        if several:
+            for point in points:
+                here = [r for r in pushed if (r.get("point") or "ee") == point]
+                by_point[point] = {
+                    "detection_rate": _rate(here),
+                    "isolation_rate": _isolation_rate(here),
+                    "median_force_estimate_error_n": _median([r.get("force_estimate_error_n") for r in here]),
+                }
         delays = [r["delay_ms"] for r in caught]
         detectors[name] = {
             "episodes": len(mine),
@@ -83,11 +103,25 @@ def summarize_sweep(table, facts: dict[str, Any]) -> dict[str, Any]:
             "median_delay_ms": float(np.median(delays)) if delays else None,
             "minimal_magnitude_caught_everywhere_n": minimal,
             "false_alarms_per_episode": float(np.mean([r["false_alarms"] for r in mine])) if mine else None,
+            "isolation_rate": _isolation_rate(pushed),
+            "median_force_estimate_error_n": _median([r.get("force_estimate_error_n") for r in pushed]),
             "diverged_episodes": diverged,
             "failed_episodes": n_failed,
             "by_setting": by_setting,
+            "by_point": by_point,
         }
     return {"facts": facts, "failures": failures, "detectors": detectors}
+
+
+def _isolation_rate(rows: list[dict]) -> float | None:
+    """Of the pushes detected (not already in alarm), the fraction isolated to the push's own link."""
+    caught = [r for r in rows if r["detected"] and not r["alarm_at_onset"] and r.get("isolation_correct") is not None]
+    return float(np.mean([bool(r["isolation_correct"]) for r in caught])) if caught else None
+
+
+def _median(values: list) -> float | None:
+    finite = [v for v in values if v is not None and np.isfinite(v)]
+    return float(np.median(finite)) if finite else None
 
 
 def _rate(rows: list[dict]) -> float | None:
@@ -104,6 +138,9 @@ def sweep_table(summary: dict[str, Any]) -> str:
     columns = ["detector", "episodes", "detection rate", "median delay [ms]", "false alarms / episode"]
     columns += ["diverged", "failed"]
     columns += [f"smallest push caught everywhere, {d} [N]" for d in directions]
+    several = any(det.get("by_point") for det in summary["detectors"].values())
+    if several:  # a sweep over contact points: isolation is a result too (the paper's sweeps have one point)
+        columns.append("isolated to the push's link")
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for name, det in summary["detectors"].items():
         rate = "-" if det["detection_rate"] is None else f"{det['detection_rate']:.0%}"
@@ -113,6 +150,9 @@ def sweep_table(summary: dict[str, Any]) -> str:
         fa = det["false_alarms_per_episode"]
         counts = [str(det["episodes"]), rate, delay, "-" if fa is None else f"{fa:.2f}"]
         row = [name, *counts, str(det.get("diverged_episodes", 0)), str(det.get("failed_episodes", 0)), *cells]
+        if several:
+            iso = det.get("isolation_rate")
+            row.append("-" if iso is None else f"{iso:.0%}")
         lines.append("| " + " | ".join(row) + " |")
     facts = summary["facts"]
     rate = facts.get("episodes_per_min")

@@ -1,8 +1,9 @@
-"""Parameter sweeps: many episodes over push magnitude, onset, duration and direction.
+"""Parameter sweeps: many episodes over push magnitude, onset, duration, direction and contact point.
 
 A sweep is a grid (or a seeded random sample of it) over
 
-- the push: magnitude [N], onset [s], duration [s] and direction (unit vectors or named sets);
+- the push: magnitude [N], onset [s], duration [s], direction (unit vectors or named sets) and the
+  contact point it acts at (``points``: named points of the arm, ``ee`` by default, ``link2`` ...);
 - optionally the detectors' settings (residual gain k, adaptation rate gamma, thresholds) and the
   detectors' model error;
 
@@ -17,7 +18,11 @@ this grid's (any other file there is reported and left out, a truncated one is r
 new, empty or a sweep of this program (its marker, :mod:`detector.io._outdir`) and is locked for the whole
 sweep; a sweep of another grid there is refused, and so is the same grid without ``resume``. At the end
 ``OUT/results.parquet`` holds one row per point and detector, sorted, with the point's parameters, the
-push metrics, false alarms, wall time and seed; a failed point is a row with its error (the sweep goes on).
+push metrics (detection, isolation, identification), false alarms, wall time and seed; a failed point is a
+row with its error (the sweep goes on). What is per joint is in long format in ``OUT/joints.parquet``: one
+row per point, detector and joint (n rows for an n-joint arm), with the point's parameters, the joint's
+peak residual in the push window, its threshold, whether it crossed, and its contact-free envelope
+(:func:`write_tables`).
 """
 
 from __future__ import annotations
@@ -45,6 +50,8 @@ from detector.exceptions import ConfigError, TestbedError
 from detector.io._atomic import replaced
 from detector.io._outdir import check_output, claim, read_marker, remove_stale, remove_stale_files, write_marker
 from detector.io.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, with_model_error
+from detector.model.dynamics import as_serial_arm
+from detector.robot.description import EE
 from detector.sim.pushes import PAPER_PUSHES, Push
 
 __all__ = [
@@ -58,6 +65,8 @@ __all__ = [
     "run_point",
     "run_sweep",
     "load_results",
+    "load_joint_results",
+    "write_tables",
     "scan_points",
     "check_sweep_output",
     "grid_hash",
@@ -158,6 +167,7 @@ class SweepConfig:
         onsets: push onsets [s].
         durations: push durations [s].
         directions: (name, unit vector) pairs, world axes.
+        points: the contact points the push acts at, by name (``ee``, ``link1`` ... of the scenario's arm).
         duration_s: episode length [s].
         detectors: the scenario's detectors to run (by name); empty for all.
         k: residual gains [1/s] to cross with (every detector's k); empty: the scenario's.
@@ -173,6 +183,7 @@ class SweepConfig:
     onsets: tuple[float, ...] = tuple(float(v) for v in np.linspace(2.0, 36.0, 10))
     durations: tuple[float, ...] = (0.35, 1.0)
     directions: tuple[tuple[str, tuple[float, float, float]], ...] = DIRECTION_SETS["paper"]
+    points: tuple[str, ...] = (EE,)
     duration_s: float = 40.0
     detectors: tuple[str, ...] = ()
     k: tuple[float, ...] = ()
@@ -194,6 +205,14 @@ class SweepConfig:
             object.__setattr__(self, name, values)
         if not self.directions:
             raise ConfigError("sweep: directions is empty")
+        object.__setattr__(self, "points", tuple(self.points))
+        if not self.points:
+            raise ConfigError("sweep: points is empty")
+        for p in self.points:
+            if not isinstance(p, str) or not p.strip():
+                raise ConfigError(f"sweep: points must be contact point names (ee, link1 ...), got {p!r}")
+        if len(set(self.points)) != len(self.points):
+            raise ConfigError(f"sweep: points repeat: {list(self.points)}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise ConfigError(f"sweep: duration_s must be > 0, got {self.duration_s!r}")
         late = [(o, d) for o in self.onsets for d in self.durations if o + d > self.duration_s]
@@ -223,6 +242,13 @@ class SweepConfig:
         if self.scenario not in scenarios:
             raise ConfigError(f"sweep: unknown scenario {self.scenario!r}; choose from {', '.join(scenarios)}")
         scenario = scenarios[self.scenario]
+        arm = as_serial_arm(scenario.episode.arm)
+        names = [p.name for p in arm.points]
+        unknown_points = [p for p in self.points if p not in names]
+        if unknown_points:
+            raise ConfigError(
+                f"sweep: unknown contact point {unknown_points[0]!r}; the arm of {self.scenario} has {', '.join(names)}"
+            )
         if self.detectors:
             names = [d.name for d in scenario.detectors]
             unknown = [d for d in self.detectors if d not in names]
@@ -249,6 +275,7 @@ class SweepPoint:
     thresholds: float | None
     model_error: float | None
     seed: int
+    point: str = EE
 
     @property
     def force_n(self) -> tuple[float, float, float]:
@@ -258,6 +285,7 @@ class SweepPoint:
 def sweep_points(config: SweepConfig) -> list[SweepPoint]:
     """The points of the sweep, in grid order (the sample, if any, sorted by grid index)."""
     axes = (
+        config.points,  # outermost: a sweep of the end-effector alone keeps the indices it had without the axis
         config.directions,
         config.durations,
         config.magnitudes,
@@ -273,11 +301,12 @@ def sweep_points(config: SweepConfig) -> list[SweepPoint]:
         chosen = sorted(np.random.default_rng(config.seed).choice(len(grid), config.sample, replace=False).tolist())
     points = []
     for i in chosen:
-        (name, vec), dur, mag, onset, k, gamma, thr, err = grid[i]
+        point, (name, vec), dur, mag, onset, k, gamma, thr, err = grid[i]
         key = f"{config.seed}|{name}|{vec}|{dur!r}|{mag!r}|{onset!r}|{k!r}|{gamma!r}|{thr!r}|{err!r}"
-        points.append(
-            SweepPoint(i, mag, onset, dur, name, vec, k, gamma, thr, err, zlib.crc32(key.encode()) & 0x7FFFFFFF)
-        )
+        if point != EE:  # the end-effector's points keep the seeds (and so the sensor noise) they had before
+            key += f"|{point}"
+        seed = zlib.crc32(key.encode()) & 0x7FFFFFFF
+        points.append(SweepPoint(i, mag, onset, dur, name, vec, k, gamma, thr, err, seed, point))
     return points
 
 
@@ -285,7 +314,7 @@ def _point_scenario(scenario: Scenario, config: SweepConfig, point: SweepPoint) 
     episode = replace(
         scenario.episode,
         duration_s=config.duration_s,
-        pushes=(Push(point.onset_s, point.duration_s, point.force_n),),
+        pushes=(Push(point.onset_s, point.duration_s, point.force_n, point.point),),
         seed=point.seed,
     )
     detectors = []
@@ -296,13 +325,16 @@ def _point_scenario(scenario: Scenario, config: SweepConfig, point: SweepPoint) 
         if point.gamma is not None and hasattr(cfg, "gamma"):
             cfg = replace(cfg, gamma=point.gamma)
         arm = with_model_error(episode.arm, point.model_error) if point.model_error is not None else d.arm
-        thresholds = (point.thresholds,) * 3 if point.thresholds is not None else d.thresholds
+        thresholds = point.thresholds if point.thresholds is not None else d.thresholds  # one for every joint
         # One detector running away must not cost the point the others' rows: it is recorded instead.
         detectors.append(replace(d, config=cfg, arm=arm, thresholds=thresholds, on_divergence="record"))
     return replace(scenario, episode=episode, detectors=tuple(detectors))
 
 
-_COMMON = ("index", "magnitude_n", "onset_s", "duration_s", "direction_name", "k", "gamma", "thresholds", "model_error")
+_COMMON = ("index", "magnitude_n", "onset_s", "duration_s", "direction_name", "point")
+_COMMON += ("k", "gamma", "thresholds", "model_error")
+_PER_JOINT = ("peak_residual", "threshold", "crossed", "contact_free_max_abs_residual")
+"""The per-joint quantities: list columns (n entries) of a point file, one row per joint in joints.parquet."""
 
 
 def run_point(scenario: Scenario, config: SweepConfig, point: SweepPoint, record_dir: str | None = None) -> list[dict]:
@@ -345,13 +377,18 @@ def run_point(scenario: Scenario, config: SweepConfig, point: SweepPoint, record
                 "delay_ms": push.delay_ms,
                 "alarm_at_onset": push.alarm_at_onset,
                 "joints": ",".join(map(str, push.joints)),
-                "peak_residual_1": push.peak_residual[0],
-                "peak_residual_2": push.peak_residual[1],
-                "peak_residual_3": push.peak_residual[2],
+                "push_link": push.link,
+                "isolated_link": push.isolated_link,
+                "isolation_correct": push.isolation_correct,
                 "force_estimate_error_n": push.force_estimate_error_N,
+                "force_estimate_error_isolated_n": push.force_estimate_error_isolated_N,
                 "false_alarms": m.false_alarms.count,
                 "false_alarm_time_s": m.false_alarms.total_time_s,
                 "diverged_at_s": trace.diverged_at_s,
+                "peak_residual": list(push.peak_residual),
+                "threshold": list(m.thresholds),
+                "crossed": [j + 1 in push.joints for j in range(len(push.peak_residual))],
+                "contact_free_max_abs_residual": list(m.contact_free_max_abs_residual),
             }
         )
     return rows
@@ -394,12 +431,14 @@ def _write_point(points_dir: Path, point: SweepPoint, rows: list[dict], grid: st
     import pyarrow.parquet as pq
 
     meta = json.dumps({"grid": grid, "index": point.index, "point": _point_record(point)})
-    table = pa.Table.from_pylist(rows, schema=_schema().with_metadata({_META_KEY: meta.encode()}))
+    table = pa.Table.from_pylist(rows, schema=_schema(with_joints=True).with_metadata({_META_KEY: meta.encode()}))
     with replaced(points_dir / f"point-{point.index:06d}.parquet") as tmp:
         pq.write_table(table, tmp)
 
 
-def _schema():
+def _schema(with_joints: bool = False):
+    """results.parquet: one row per point and detector (``with_joints``: a point file, which adds the
+    per-joint lists of :data:`_PER_JOINT`)."""
     import pyarrow as pa
 
     f64, i64, s, b = pa.float64(), pa.int64(), pa.string(), pa.bool_()
@@ -409,6 +448,7 @@ def _schema():
         ("onset_s", f64),
         ("duration_s", f64),
         ("direction_name", s),
+        ("point", s),
         ("k", f64),
         ("gamma", f64),
         ("thresholds", f64),
@@ -424,14 +464,27 @@ def _schema():
         ("delay_ms", f64),
         ("alarm_at_onset", b),
         ("joints", s),
-        ("peak_residual_1", f64),
-        ("peak_residual_2", f64),
-        ("peak_residual_3", f64),
+        ("push_link", i64),
+        ("isolated_link", i64),
+        ("isolation_correct", b),
         ("force_estimate_error_n", f64),
+        ("force_estimate_error_isolated_n", f64),
         ("false_alarms", i64),
         ("false_alarm_time_s", f64),
         ("diverged_at_s", f64),
     ]
+    if with_joints:  # the point files: each per-joint quantity as a list of n
+        fields += [(name, pa.list_(b if name == "crossed" else f64)) for name in _PER_JOINT]
+    return pa.schema(fields)
+
+
+def _joint_schema():
+    """joints.parquet: the point's parameters, detector and joint (1-based), then one value per quantity."""
+    import pyarrow as pa
+
+    wide = {f.name: f.type for f in _schema()}
+    fields = [(name, wide[name]) for name in (*_COMMON, "detector")] + [("joint", pa.int64())]
+    fields += [(name, pa.bool_() if name == "crossed" else pa.float64()) for name in _PER_JOINT]
     return pa.schema(fields)
 
 
@@ -535,12 +588,8 @@ def _stored(out_dir: Path) -> dict | None:
         raise ConfigError(f"{path}: not valid JSON ({exc}): cannot tell which grid the points are") from exc
 
 
-def load_results(out_dir: str | Path, config: SweepConfig | None = None):
-    """All finished points' rows, sorted by point index and detector.
-
-    Only the points of ``config``'s grid (by default the grid of ``OUT/sweep.json``) are read; without
-    either, every ``point-NNNNNN.parquet`` file.
-    """
+def _load_points(out_dir: str | Path, config: SweepConfig | None):
+    """Every finished point's rows with their per-joint lists, sorted by point index and detector."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -551,10 +600,56 @@ def load_results(out_dir: str | Path, config: SweepConfig | None = None):
         files = sorted(scan_points(out_dir, config).values())
     else:
         files = sorted(p for p in _point_files(out_dir / "points") if _POINT_FILE.fullmatch(p.name))
+    schema = _schema(with_joints=True)
     if not files:
-        return pa.Table.from_pylist([], schema=_schema())
-    table = pa.concat_tables([pq.read_table(f, schema=_schema()) for f in files])
+        return pa.Table.from_pylist([], schema=schema)
+    table = pa.concat_tables([pq.read_table(f, schema=schema) for f in files])
     return table.sort_by([("index", "ascending"), ("detector", "ascending")])
+
+
+def load_results(out_dir: str | Path, config: SweepConfig | None = None):
+    """All finished points' rows (one per point and detector; ``results.parquet``), sorted by point index
+    and detector.
+
+    Only the points of ``config``'s grid (by default the grid of ``OUT/sweep.json``) are read; without
+    either, every ``point-NNNNNN.parquet`` file.
+    """
+    return _load_points(out_dir, config).select(_schema().names)
+
+
+def _joint_rows(table) -> Any:
+    """The long table of a point-file table: one row per point, detector and joint (failed points: none)."""
+    import pyarrow as pa
+
+    rows = []
+    for r in table.to_pylist():
+        if r["detector"] is None or r["peak_residual"] is None:
+            continue
+        key = {name: r[name] for name in (*_COMMON, "detector")}
+        for j in range(len(r["peak_residual"])):
+            rows.append({**key, "joint": j + 1, **{name: r[name][j] for name in _PER_JOINT}})
+    return pa.Table.from_pylist(rows, schema=_joint_schema())
+
+
+def load_joint_results(out_dir: str | Path, config: SweepConfig | None = None):
+    """The per-joint results in long format (``joints.parquet``): one row per point, detector and joint,
+    with the point's parameters, ``peak_residual`` [N m] (signed, in the push window), ``threshold`` [N m],
+    ``crossed`` and ``contact_free_max_abs_residual`` [N m]; sorted by point index, detector and joint."""
+    return _joint_rows(_load_points(out_dir, config))
+
+
+def write_tables(out_dir: str | Path, config: SweepConfig | None = None):
+    """Write ``results.parquet`` and ``joints.parquet`` into ``out_dir`` (each whole or not at all) from its
+    finished points; returns the results table (:func:`load_results`)."""
+    import pyarrow.parquet as pq
+
+    out_dir = Path(out_dir)
+    table = _load_points(out_dir, config)
+    results = table.select(_schema().names)
+    for name, content in (("results.parquet", results), ("joints.parquet", _joint_rows(table))):
+        with replaced(out_dir / name) as tmp:
+            pq.write_table(content, tmp)
+    return results
 
 
 def _check_existing(out_dir: Path, config: SweepConfig, resume: bool) -> None:
@@ -790,7 +885,8 @@ def load_sweep_config(path: str | Path | None = None, overrides: dict[str, Any] 
 
     Keys (all optional): ``scenario``, ``magnitudes``, ``onsets``, ``durations``, ``k``, ``gamma``,
     ``thresholds``, ``model_error`` (each a list of numbers or a ``"start:stop:count"`` string),
-    ``directions`` (a set name, a ``"x,y,z;..."`` string or a list of [x, y, z]), ``duration_s``,
+    ``directions`` (a set name, a ``"x,y,z;..."`` string or a list of [x, y, z]), ``points`` (contact
+    point names: a list or a comma string, ``"ee,link2"``), ``duration_s``,
     ``detectors`` (list of names), ``sample`` and ``seed``. ``overrides`` take the same keys as strings.
     """
     from detector.io.scenario import read_toml
@@ -829,6 +925,11 @@ def load_sweep_config(path: str | Path | None = None, overrides: dict[str, Any] 
                 kwargs[key] = parse_directions(";".join(",".join(repr(float(x)) for x in v) for v in value))
             else:
                 raise ConfigError(f"{where}: must be a set name, 'x,y,z;...' or a list of [x, y, z], got {value!r}")
+        elif key == "points":
+            names = value.split(",") if isinstance(value, str) else value
+            if not isinstance(names, list) or not names or not all(isinstance(n, str) and n.strip() for n in names):
+                raise ConfigError(f"{where}: must be contact point names (ee, link1 ...), got {value!r}")
+            kwargs[key] = tuple(n.strip() for n in names)
         elif key == "detectors":
             names = value.split(",") if isinstance(value, str) else value
             if not isinstance(names, list) or not all(isinstance(n, str) and n.strip() for n in names):
