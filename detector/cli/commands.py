@@ -392,6 +392,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         "onsets": args.onsets,
         "durations": args.durations,
         "directions": args.directions,
+        "points": args.points,
         "duration_s": args.duration,
         "detectors": args.detectors,
         "k": args.k,
@@ -412,11 +413,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     written: dict = {}
 
     def report(facts: dict) -> None:  # while the sweep still holds its directory
-        table = sw.load_results(out, config)
-        import pyarrow.parquet as pq
-
-        with replaced(out / "results.parquet") as tmp:
-            pq.write_table(table, tmp)
+        table = sw.write_tables(out, config)  # results.parquet and joints.parquet
         summary = summarize_sweep(table, facts)
         summary["config"] = config.to_dict()
         with replaced(out / "summary.json") as tmp:
@@ -444,9 +441,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         reason = getattr(exc, "strerror", None) or exc
         raise TestbedError(
             f"cannot write the sweep figures into {str(out / 'figures')!r}: {reason}; the results are written "
-            f"(points/, results.parquet, summary.json in {out}/)"
+            f"(points/, results.parquet, joints.parquet, summary.json in {out}/)"
         ) from exc
-    print(f"wrote {out}/ (points/, results.parquet, summary.json, figures/)")
+    print(f"wrote {out}/ (points/, results.parquet, joints.parquet, summary.json, figures/)")
     if facts["failed"]:
         errors = [e for e in table.column("error").to_pylist() if e]
         print(f"collision-testbed: {facts['failed']} point(s) failed; the first: {errors[0]}", file=sys.stderr)
@@ -657,6 +654,9 @@ def _parser() -> argparse.ArgumentParser:
         "--directions",
         metavar="SET|X,Y,Z;...",
         help="push directions: paper (its two pushes, default), axes (+-x, +-y, +-z) or vectors",
+    )
+    sweep.add_argument(
+        "--points", metavar="NAMES", help="contact points the push acts at: comma list (default ee; link1, link2 ...)"
     )
     sweep.add_argument("--duration", type=float, metavar="S", help="episode length [s] (default 40)")
     sweep.add_argument("--detectors", metavar="NAMES", help="comma list of the scenario's detectors (default all)")
