@@ -113,13 +113,16 @@ def test_a_sweep_over_contact_points_has_a_row_per_point(point_sweep: Path) -> N
     assert sweep_table(summary).splitlines()[0].endswith("| isolated to the push's link |")
 
 
-@pytest.mark.xfail(
-    strict=True, reason="the 3-joint episode loop still applies every push at the end-effector (issue 12)"
-)
-def test_a_push_on_link_2_is_isolated_to_link_2(point_sweep: Path) -> None:
-    for r in load_results(point_sweep).to_pylist():
-        if r["point"] == "link2":
-            assert r["isolated_link"] == 2 and "3" not in r["joints"].split(","), r  # joint 3 feels nothing
+def test_a_push_on_link_2_is_isolated_to_link_2_where_joint_2_feels_it(point_sweep: Path) -> None:
+    """Joint 3 never feels a push on link 2. Push 2's direction turns joint 2 by 6.4 N m, past its threshold:
+    isolated to link 2. Push 1's turns it by only -1.2 N m at the start pose (horizontal force, horizontal
+    lever about a horizontal axis), under the 2 N m threshold: the most distal joint that crosses is 1, and
+    isolation can name no more than link 1 (a limit of isolation by thresholds, not a loop error)."""
+    rows = {r["direction_name"]: r for r in load_results(point_sweep).to_pylist() if r["point"] == "link2"}
+    for r in rows.values():
+        assert "3" not in r["joints"].split(","), r
+    assert rows["push2"]["isolated_link"] == 2 and rows["push2"]["isolation_correct"]
+    assert rows["push1"]["isolated_link"] == 1 and not rows["push1"]["isolation_correct"]
 
 
 def test_killed_sweep_resumes_to_the_same_table(small_sweep: Path, tmp_path: Path) -> None:

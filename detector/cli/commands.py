@@ -405,7 +405,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     sw.check_first_point(config)
     sw.check_sweep_output(out, config, args.resume)
     print(f"sweep of {n_points} points on {config.scenario} into {out}/", file=sys.stderr)
-    _compile_notice("auto")
+    _compile_notice()
     written: dict = {}
 
     def report(facts: dict) -> None:  # while the sweep still holds its directory
@@ -451,7 +451,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from detector.cli.bench import run_bench
 
-    _compile_notice("compiled")
+    _compile_notice()
     workers = tuple(int(w) for w in args.workers.split(",")) if args.workers else None
     say = None if args.json else print
     figures = run_bench(repeats=args.repeats, workers=workers, out=say)

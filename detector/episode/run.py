@@ -15,14 +15,14 @@ from dataclasses import dataclass, field, replace
 import mujoco
 import numpy as np
 
-from detector._validate import fail, non_negative, positive, positive_int, show, vector
+from detector._validate import fail, non_negative, positive, positive_int, show
 from detector.control.controller import ControllerGains
 from detector.control.trajectory import CartesianPath, EllipsePath, JointTrajectory, sample_path
 from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector
 from detector.episode import loop
 from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT, ChunkInputs, Logs, LoopState, MjViews, StepConfig
 from detector.evaluation.metrics import DetectorMetrics, evaluate
-from detector.evaluation.thresholds import PAPER_THRESHOLDS
+from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
 from detector.exceptions import DivergenceError, InvalidParameterError, SensorError
 from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.robot.arm import ArmParams
@@ -51,15 +51,11 @@ Arm = ArmParams | SerialArm
 
 
 def _thresholds(owner: str, value: object, n: int) -> tuple[float, ...]:
-    """Per-joint thresholds [N m] of an n-joint arm from one number or n (the paper's uniform three
-    stand for n equal ones), each > 0."""
-    if isinstance(value, tuple | list) and n != len(value) and len(set(value)) == 1:
+    """Per-joint thresholds [N m] of an n-joint arm: one number or n, each > 0; the paper's uniform three
+    (the default) stand for n equal ones."""
+    if isinstance(value, tuple | list) and n != len(value) and len(value) == 3 and len(set(value)) == 1:
         value = value[0]
-    thresholds = vector(owner, "thresholds", value, n, broadcast=True)
-    for i, v in enumerate(thresholds):
-        if v <= 0.0:
-            raise fail(owner, f"thresholds[{i}]", f"must be > 0, got {show(v)}")
-    return thresholds
+    return validate_thresholds(owner, value, n)
 
 
 @dataclass(frozen=True)
