@@ -1,5 +1,9 @@
 """The detector family: one abstract interface, one module per detector (as mink's ``tasks/``).
 
+Each module holds its config (a frozen dataclass), its state (a NamedTuple of arrays) and its compiled
+block loop, for any number of joints; :class:`Detector` is the interface (``update`` one sample, ``run`` a
+block), and :class:`PythonDetector` runs any object with ``update(q, qd, tau)`` beside the built-ins.
+
 =========== ============================= =========================================================
 name        class                         what
 =========== ============================= =========================================================
@@ -10,12 +14,15 @@ adaptive    :class:`AdaptiveResidual`     acceleration-free adaptive residual wi
 """
 
 from detector.detectors.adaptive import AdaptiveConfig, AdaptiveResidual
-from detector.detectors.detector import Detector
+from detector.detectors.detector import CompiledDetector, Detector, Divergence, PythonDetector
 from detector.detectors.momentum import MomentumConfig, MomentumObserver
 from detector.detectors.paper import PaperAdaptiveResidual, PaperConfig
 
 __all__ = [
     "Detector",
+    "CompiledDetector",
+    "PythonDetector",
+    "Divergence",
     "MomentumConfig",
     "MomentumObserver",
     "PaperConfig",

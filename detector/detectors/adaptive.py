@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from detector._validate import non_negative, positive, vector
-from detector.detectors.detector import Detector, check_step, gain_vector
-from detector.exceptions import DivergenceError, InvalidParameterError
+from detector._validate import non_negative, positive
+from detector.detectors.detector import CompiledDetector, check_step, first_gain, gain_vector, joint_vector, log_row
+from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
-__all__ = ["AdaptiveConfig", "AdaptiveResidual", "adaptive_divergence"]
+__all__ = [
+    "AdaptiveConfig",
+    "AdaptiveResidual",
+    "AdaptiveSettings",
+    "AdaptiveState",
+    "adaptive_divergence",
+    "adaptive_run",
+]
 
 _DENORMAL_FLUSH = 1e-150  # far above the denormal range (2e-308), far below anything physical
 
@@ -50,7 +59,7 @@ class AdaptiveConfig:
         divergence_limit: |X_hat| entries beyond this count as diverged [parameter units].
     """
 
-    k: float | tuple[float, float, float] = 50.0
+    k: float | tuple[float, ...] = 50.0
     gamma: float = 30.0
     lambda0: float = 1.0
     gate_ratio: float = 0.8
@@ -65,7 +74,7 @@ class AdaptiveConfig:
 
     def __post_init__(self) -> None:
         owner = "AdaptiveConfig"
-        object.__setattr__(self, "k", tuple(gain_vector(owner, "k", self.k)))
+        object.__setattr__(self, "k", gain_vector(owner, "k", self.k))
         for name in ("lambda0", "gate_ratio", "rearm_after_s", "noise_window_s", "divergence_limit"):
             object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
         for name in ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas"):
@@ -75,16 +84,180 @@ class AdaptiveConfig:
 def adaptive_divergence(config: AdaptiveConfig, dt_s: float, t_s: float, index: int, name: str, value: float) -> str:
     """What to tell the user when the adaptation runs away: when, which parameter, its value and the gains.
 
-    One message for both step loops (the reference detector and :mod:`detector.episode.loop`).
+    The :class:`Divergence` record's message, and the :class:`DivergenceError`'s of :meth:`update`.
     """
     return (
         f"the adaptive residual diverged at t = {t_s:.3f} s: X_hat[{index}] ({name}) = {value:.3g}, beyond the "
         f"divergence limit {config.divergence_limit:g} (gamma = {config.gamma:g} 1/s, lambda0 = "
-        f"{config.lambda0:g}, k = {config.k[0]:g}, dt = {dt_s:g} s): lower gamma or raise lambda0"
+        f"{config.lambda0:g}, k = {first_gain(config.k):g}, dt = {dt_s:g} s): lower gamma or raise lambda0"
     )
 
 
-class AdaptiveResidual(Detector):
+class AdaptiveSettings(NamedTuple):
+    """The constants of :class:`AdaptiveConfig` for the compiled step, with dt [s], the gains k (n,) [1/s]
+    and the detection thresholds T (n,) [N m] the gate and the dead zone are relative to."""
+
+    dt: float
+    k: np.ndarray
+    thresholds: np.ndarray
+    gamma: float
+    lambda0: float
+    gate_ratio: float
+    holdoff_s: float
+    rearm_after_s: float
+    warmup_s: float
+    leakage: float
+    dead_zone: float
+    noise_sigmas: float
+    noise_window_s: float
+    limit: float
+
+
+class AdaptiveState(NamedTuple):
+    """The residual's state.
+
+    Attributes:
+        x: X_hat (c,); x0: the nominal X, target of the leakage (c,).
+        phi: the filtered regressor Phi (n x c); z: the filtered torque (n,) [N m].
+        r_last: the previous residual (n,) [N m]; noise_var: the running sigma_j^2 (n,) [(N m)^2].
+        timers: [time of the last suspect sample, start of the current suspicion (NaN: none)] [s].
+        y_p, y_beta: Y_p and Y_beta over the base parameters of the current and the previous sample,
+            (2 x n x c), the sample of global index g in slot ``g % 2``.
+        tau0: the previous sample's torque (n,) [N m].
+        y_std: scratch standard regressor (n x 11 n); r, s: scratch (n,); gram, factor: scratch (n x n).
+    """
+
+    x: np.ndarray
+    x0: np.ndarray
+    phi: np.ndarray
+    z: np.ndarray
+    r_last: np.ndarray
+    noise_var: np.ndarray
+    timers: np.ndarray
+    y_p: np.ndarray
+    y_beta: np.ndarray
+    tau0: np.ndarray
+    y_std: np.ndarray
+    r: np.ndarray
+    s: np.ndarray
+    gram: np.ndarray
+    factor: np.ndarray
+
+
+@kernels.inline
+def _gate(settings, timers, t, suspect):
+    """Open unless a collision is suspected: always open in the warm-up, closed for ``holdoff_s`` after the
+    last suspect sample, re-opened once a suspicion has lasted ``rearm_after_s`` (a payload, not a contact)."""
+    if t <= settings.warmup_s:
+        return True
+    if suspect:
+        if math.isnan(timers[1]):
+            timers[1] = t
+        timers[0] = t
+    if t - timers[0] >= settings.holdoff_s:
+        timers[1] = math.nan
+        return True
+    return (not math.isnan(timers[1])) and t - timers[1] >= settings.rearm_after_s
+
+
+@kernels.jit
+def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, parameters, log_every):
+    """The filtered-regressor residual and its gated adaptation over a block (global indices ``start ..``).
+
+    For every sample after the first (the equations of :class:`AdaptiveResidual`; subscript 0 = the previous
+    sample):
+
+    1. ``Phi += K[(Y_p - Y_p0) + dt (Y_beta0 - Phi)]`` (entries below 1e-150 flushed to 0: decaying entries
+       would sink into denormals, which slow the arithmetic severalfold), ``z += K dt (tau0 - z)``,
+       ``r = Phi X_hat - z``;
+    2. ``sigma^2 += dt / noise_window (0.5 (r - r_last)^2 - sigma^2)``;
+    3. adapt if the gate is open (at ``t = (g + 1) dt``) and some ``|r_j| > max(dead_zone T_j,
+       noise_sigmas sigma_j)``: ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r + leakage (X_hat - X0))``,
+       the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`).
+
+    Returns ``(sample, parameter, value)`` of the first adapted sample with an entry of X_hat beyond the
+    limit or not finite, else (-1, -1, 0).
+    """
+    dt, k, thr = settings.dt, settings.k, settings.thresholds
+    x, x0, phi, z, r_last, noise_var = state.x, state.x0, state.phi, state.z, state.r_last, state.noise_var
+    y_p, y_beta, tau0, y_std, r, s = state.y_p, state.y_beta, state.tau0, state.y_std, state.r, state.s
+    gram, factor, timers, cols = state.gram, state.factor, state.timers, model.columns
+    n, c = q.shape[1], cols.shape[0]
+    rate = dt / settings.noise_window_s
+    for i in range(q.shape[0]):
+        g = start + i
+        cur, prev = g % 2, (g + 1) % 2
+        kernels.chain(model.kinematics, q[i], qd[i], model.rot, model.org, model.chain)
+        kernels.momentum_regressor(model.chain, y_std)
+        for j in range(n):
+            for b in range(c):
+                y_p[cur, j, b] = y_std[j, cols[b]]
+        kernels.beta_regressor(model.chain, qd[i], y_std)
+        for j in range(n):
+            for b in range(c):
+                y_beta[cur, j, b] = y_std[j, cols[b]]
+        adapt = False
+        bad = -1
+        if g == 0:
+            for j in range(n):
+                residual[i, j] = 0.0
+        else:
+            suspect = False
+            lively = False  # some residual is outside its dead zone
+            for j in range(n):
+                kj = k[j]
+                acc = 0.0
+                for b in range(c):
+                    v = phi[j, b] + kj * ((y_p[cur, j, b] - y_p[prev, j, b]) + dt * (y_beta[prev, j, b] - phi[j, b]))
+                    if abs(v) < 1e-150:
+                        v = 0.0
+                    phi[j, b] = v
+                z[j] += kj * dt * (tau0[j] - z[j])
+                for b in range(c):
+                    acc += phi[j, b] * x[b]
+                rj = acc - z[j]
+                r[j] = rj
+                residual[i, j] = rj
+                step = rj - r_last[j]
+                noise_var[j] += rate * (0.5 * step * step - noise_var[j])
+                r_last[j] = rj
+                if abs(rj) > settings.gate_ratio * thr[j]:
+                    suspect = True
+                if abs(rj) > max(settings.dead_zone * thr[j], settings.noise_sigmas * math.sqrt(noise_var[j])):
+                    lively = True
+            adapt = _gate(settings, timers, (g + 1) * dt, suspect) and lively
+            if adapt:
+                for a in range(n):
+                    for a2 in range(a, n):  # symmetric: the upper triangle, mirrored
+                        acc = 0.0
+                        for b in range(c):
+                            acc += phi[a, b] * phi[a2, b]
+                        gram[a, a2] = acc + (settings.lambda0 if a == a2 else 0.0)
+                        gram[a2, a] = gram[a, a2]
+                    s[a] = r[a]
+                if not kernels.solve_spd(gram, s, factor):
+                    s[:] = math.nan  # only a non-finite Phi makes the Gram matrix indefinite: diverge
+                gamma, leak, limit = settings.gamma, settings.leakage, settings.limit
+                for b in range(c):
+                    step = 0.0
+                    for j in range(n):
+                        step += phi[j, b] * s[j]
+                    x[b] -= dt * (gamma * step + leak * (x[b] - x0[b]))
+                    if bad < 0 and not abs(x[b]) <= limit:
+                        bad = b
+        for j in range(n):
+            tau0[j] = tau[i, j]
+        adapting[i] = adapt
+        if bad >= 0:
+            return i, bad, x[bad]
+        row = log_row(start, i, log_every)
+        if row >= 0 and parameters.shape[0] > 0:
+            for b in range(c):
+                parameters[row, b] = x[b]
+    return -1, -1, 0.0
+
+
+class AdaptiveResidual(CompiledDetector):
     """Momentum residual through a filtered regressor, with normalized gradient adaptation of X_hat.
 
     With ``p = Y_p X`` and ``beta = Y_beta X`` (no acceleration), the filtered regressor Phi (n x c) and
@@ -102,99 +275,68 @@ class AdaptiveResidual(Detector):
     .. math:: \\hat X \\leftarrow \\hat X - \\Delta t\\,\\gamma\\,\\Phi^T(\\Phi\\Phi^T + \\lambda_0 I)^{-1} r,
 
     is taken only while no collision is suspected (the gate in :class:`AdaptiveConfig`) and some residual
-    is outside its noise-aware dead zone (so that sensor noise does not drive it).
+    is outside its noise-aware dead zone (so that sensor noise does not drive it). The compiled step is
+    :func:`adaptive_run`.
 
     Args:
-        model: nominal model; its ``parameters()`` are the initial X_hat and the target of the leakage.
+        model: nominal model (any n); its ``parameters()`` are the initial X_hat and the target of the leakage.
         dt_s: sample time [s].
         config: settings.
-        thresholds: detection thresholds T_j [N m] the gate is relative to.
+        thresholds: detection thresholds T_j [N m] the gate is relative to: one number or one per joint.
     """
 
     name = "adaptive"
+    _kernel = staticmethod(adaptive_run)
 
     def __init__(
         self,
         model: AnalyticModel,
         dt_s: float,
         config: AdaptiveConfig | None = None,
-        thresholds: tuple[float, float, float] = (2.0, 2.0, 2.0),
+        thresholds: float | tuple[float, ...] = 2.0,
     ) -> None:
         super().__init__(model, dt_s)
-        self.config = config if config is not None else AdaptiveConfig()
-        check_step("AdaptiveConfig", "gamma", np.array([self.config.gamma]), dt_s)
-        self.thresholds = np.array(vector("AdaptiveResidual", "thresholds", thresholds, broadcast=True))
-        if np.any(self.thresholds <= 0.0):
-            raise InvalidParameterError(f"AdaptiveResidual.thresholds must be > 0, got {self.thresholds.tolist()}")
-        self._k = np.array(self.config.k)
-        check_step("AdaptiveConfig", "k", self._k, dt_s)
-        self._x0 = model.parameters()
-        self._x = self._x0.copy()
-        c = model.base.size
-        self._phi = np.zeros((model.n, c))
-        self._z = np.zeros(model.n)
-        self._r_last = np.zeros(model.n)
-        self._noise_var = np.zeros(model.n)
-        self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._last_suspect_s = -np.inf
-        self._suspect_since_s: float | None = None
-        self._adapting = False
+        self.config = cfg = config if config is not None else AdaptiveConfig()
+        n, c = model.n, model.base.size
+        check_step("AdaptiveConfig", "gamma", np.array([cfg.gamma]), self.dt_s)
+        self.thresholds = joint_vector("AdaptiveResidual", "thresholds", thresholds, n)
+        k = joint_vector("AdaptiveConfig", "k", cfg.k, n)
+        check_step("AdaptiveConfig", "k", k, self.dt_s)
+        self.n_parameters = c
+        self._settings = AdaptiveSettings(
+            self.dt_s,
+            k,
+            self.thresholds.copy(),
+            cfg.gamma,
+            cfg.lambda0,
+            cfg.gate_ratio,
+            cfg.holdoff_s,
+            cfg.rearm_after_s,
+            cfg.warmup_s,
+            cfg.leakage,
+            cfg.dead_zone,
+            cfg.noise_sigmas,
+            cfg.noise_window_s,
+            cfg.divergence_limit,
+        )
+        z = np.zeros
+        self._state = AdaptiveState(
+            x=model.parameters(),
+            x0=model.parameters(),
+            phi=z((n, c)),
+            z=z(n),
+            r_last=z(n),
+            noise_var=z(n),
+            timers=np.array([-np.inf, np.nan]),
+            y_p=z((2, n, c)),
+            y_beta=z((2, n, c)),
+            tau0=z(n),
+            y_std=z((n, model.n_standard)),
+            r=z(n),
+            s=z(n),
+            gram=z((n, n)),
+            factor=z((n, n)),
+        )
 
-    @property
-    def parameters(self) -> np.ndarray:
-        return self._x.copy()
-
-    @property
-    def adapting(self) -> bool:
-        return self._adapting
-
-    def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        t_sample = self.time_s
-        y_p = self.model.momentum_regressor(q, qd)
-        y_beta = self.model.beta_regressor(q, qd)
-        if self._previous is None:
-            self._previous = (y_p, y_beta, tau.copy())
-            self._advance()
-            return np.zeros(self.model.n)
-        y_p0, y_beta0, tau0 = self._previous
-        k = self._k[:, None]
-        self._phi += k * ((y_p - y_p0) + self.dt_s * (y_beta0 - self._phi))
-        # Entries that only decay would sink into denormals, which slow the arithmetic severalfold.
-        self._phi[np.abs(self._phi) < _DENORMAL_FLUSH] = 0.0
-        self._z += self._k * self.dt_s * (tau0 - self._z)
-        r = self._phi @ self._x - self._z
-        self._previous = (y_p, y_beta, tau.copy())
-        self._advance()
-        cfg = self.config
-        self._noise_var += self.dt_s / cfg.noise_window_s * (0.5 * (r - self._r_last) ** 2 - self._noise_var)
-        self._r_last = r
-        zone = np.maximum(cfg.dead_zone * self.thresholds, cfg.noise_sigmas * np.sqrt(self._noise_var))
-        self._adapting = self._gate(r) and bool(np.any(np.abs(r) > zone))
-        if self._adapting:
-            gram = self._phi @ self._phi.T + self.config.lambda0 * np.eye(self.model.n)
-            step = self._phi.T @ np.linalg.solve(gram, r)
-            self._x -= self.dt_s * (self.config.gamma * step + self.config.leakage * (self._x - self._x0))
-            self._check(t_sample)
-        return r
-
-    def _gate(self, r: np.ndarray) -> bool:
-        """Open unless a collision is suspected: hold-off after suspicion, re-arm after a long one."""
-        t = self.time_s
-        if t <= self.config.warmup_s:
-            return True
-        if np.any(np.abs(r) > self.config.gate_ratio * self.thresholds):
-            if self._suspect_since_s is None:
-                self._suspect_since_s = t
-            self._last_suspect_s = t
-        if t - self._last_suspect_s >= self.config.holdoff_s:
-            self._suspect_since_s = None
-            return True
-        return self._suspect_since_s is not None and t - self._suspect_since_s >= self.config.rearm_after_s
-
-    def _check(self, t_sample: float) -> None:
-        bad = ~np.isfinite(self._x) | (np.abs(self._x) > self.config.divergence_limit)
-        if np.any(bad):
-            i = int(np.flatnonzero(bad)[0])
-            raise DivergenceError(
-                adaptive_divergence(self.config, self.dt_s, t_sample, i, self.model.base.names[i], self._x[i])
-            )
+    def _message(self, t_s: float, index: int, value: float) -> str:
+        return adaptive_divergence(self.config, self.dt_s, t_s, index, self.model.base.names[index], value)

@@ -1,24 +1,89 @@
-"""The interface every collision detector implements."""
+"""The interface every collision detector implements, and the machinery the compiled ones share.
+
+A detector takes the sensed joint positions q [rad], velocities qd [rad/s] and the applied torque tau
+[N m], one sample at a time (:meth:`Detector.update`) or a block of consecutive samples at once
+(:meth:`Detector.run`), and estimates the external joint torque, ``r -> tau_ext`` [N m].
+
+- A detector written in plain Python subclasses :class:`Detector` and implements ``update`` alone (or is
+  any object with ``update(q, qd, tau)``, wrapped in :class:`PythonDetector`); the default ``run`` loops
+  over ``update`` in Python, so it runs wherever the built-in detectors run, at its own speed.
+- The built-in detectors derive from :class:`CompiledDetector`: each module holds its config (a frozen
+  dataclass), its state (a ``NamedTuple`` of numpy arrays) and its compiled block loop; ``run`` calls that
+  loop once per block and ``update`` calls it on a block of one sample, so there is one implementation of
+  each update.
+"""
 
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from detector._validate import fail, positive, show, vector
+from detector._validate import fail, finite, positive, show
+from detector.exceptions import DivergenceError, InvalidParameterError
+from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
-__all__ = ["Detector", "gain_vector", "check_step"]
+__all__ = [
+    "Detector",
+    "CompiledDetector",
+    "PythonDetector",
+    "Divergence",
+    "ModelArrays",
+    "model_arrays",
+    "gain_vector",
+    "joint_vector",
+    "check_step",
+    "logged_rows",
+]
 
 
-def gain_vector(owner: str, name: str, value: float | tuple[float, ...]) -> np.ndarray:
-    """A per-joint positive gain from a number or 3 numbers (K = diag(k), eq. 3.6)."""
-    gains = np.array(vector(owner, name, value, broadcast=True))
-    for i, g in enumerate(gains):
+# ---------------------------------------------------------------- validation helpers
+def _entries(owner: str, name: str, value: object) -> tuple[float, ...]:
+    """A number or a sequence of numbers, as a tuple; a number gives a 1-tuple."""
+    if isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool):
+        return (finite(owner, name, value),)
+    if isinstance(value, str | bytes):
+        raise fail(owner, name, f"must be a number or one per joint, got {show(value)}")
+    try:
+        items = tuple(value)  # type: ignore[arg-type]
+    except TypeError as exc:
+        raise fail(owner, name, f"must be a number or one per joint, got {show(value)}") from exc
+    if not items:
+        raise fail(owner, name, "must be a number or one per joint, got []")
+    return tuple(finite(owner, f"{name}[{i}]", v) for i, v in enumerate(items))
+
+
+def gain_vector(owner: str, name: str, value: float | tuple[float, ...]) -> float | tuple[float, ...]:
+    """A positive gain as the user wrote it: one number (every joint, K = k I) or one per joint (K = diag(k),
+    eq. 3.6). The number of joints is the model's, checked by :func:`joint_vector` when a detector is built."""
+    entries = _entries(owner, name, value)
+    scalar = len(entries) == 1 and not isinstance(value, tuple | list | np.ndarray)
+    for i, g in enumerate(entries):
         if g <= 0.0:
-            raise fail(owner, f"{name}[{i}]", f"must be > 0, got {show(g)}")
-    return gains
+            raise fail(owner, name if scalar else f"{name}[{i}]", f"must be > 0, got {show(g)}")
+    return entries[0] if scalar else entries
+
+
+def joint_vector(owner: str, name: str, value: float | tuple[float, ...], n: int) -> np.ndarray:
+    """The n-vector of a per-joint setting given as one number or n numbers, each > 0."""
+    entries = _entries(owner, name, value)
+    if len(entries) == 1 and not isinstance(value, tuple | list | np.ndarray):
+        entries = entries * n
+    if len(entries) != n:
+        raise fail(owner, name, f"must have one entry per joint ({n}), got {show(value)}")
+    for i, v in enumerate(entries):
+        if v <= 0.0:
+            raise fail(owner, f"{name}[{i}]", f"must be > 0, got {show(v)}")
+    return np.array(entries, dtype=float)
+
+
+def first_gain(value: float | tuple[float, ...]) -> float:
+    """The gain of joint 1, for messages: ``k`` itself when one number was given."""
+    return float(value) if isinstance(value, int | float) else float(value[0])
 
 
 def check_step(owner: str, name: str, gains: np.ndarray, dt_s: float) -> None:
@@ -30,33 +95,70 @@ def check_step(owner: str, name: str, gains: np.ndarray, dt_s: float) -> None:
         )
 
 
+def logged_rows(start: int, m: int, log_every: int) -> int:
+    """How many of the global sample indices ``start .. start + m - 1`` are multiples of ``log_every``."""
+    return (start + m + log_every - 1) // log_every - (start + log_every - 1) // log_every
+
+
+# ---------------------------------------------------------------- what a run reports
+@dataclass(frozen=True)
+class Divergence:
+    """An adaptive detector's parameters left its divergence limit (or became non-finite).
+
+    Attributes:
+        sample: index of the sample within the block of the :meth:`Detector.run` call it happened in.
+        time_s: the detector's time of that sample [s] (its global index times dt).
+        parameter: index of the first offending entry of X_hat (-1 if the detector does not say).
+        name: that base parameter's name ("" if unknown).
+        value: its value [parameter units] (NaN if unknown).
+        message: what to tell the user: when, which parameter, its value and what to change.
+    """
+
+    sample: int
+    time_s: float
+    parameter: int
+    name: str
+    value: float
+    message: str
+
+
+# ---------------------------------------------------------------- the interface
 class Detector(abc.ABC):
-    """A residual-based collision detector fed one step of sensor data at a time.
+    """A residual-based collision detector fed sensor data one sample, or one block of samples, at a time.
 
     Every detector reports its residual in one convention: an estimate of the external joint torque,
     ``r -> tau_ext`` (+J^T F) [N m]. It sees only what a real robot gives: the sensed q, qd and the torque
     applied by the motors, never the simulator's state.
 
     Args:
-        model: the detector's own nominal model (may differ from the simulated arm).
+        model: the detector's own nominal model (may differ from the simulated arm); None for a detector
+            that has none (its evaluation then cannot isolate or identify a contact from it).
         dt_s: the detector's sample time [s].
     """
 
     name: str = "detector"
 
-    def __init__(self, model: AnalyticModel, dt_s: float) -> None:
+    def __init__(self, model: AnalyticModel | None, dt_s: float) -> None:
         self.model = model
         self.dt_s = positive(type(self).__name__, "dt_s", dt_s)
-        self.time_s = 0.0
         self.samples = 0
+        self._divergence: Divergence | None = None
+
+    @property
+    def time_s(self) -> float:
+        """The time of the next sample [s]: ``samples * dt_s``."""
+        return self.samples * self.dt_s
 
     @abc.abstractmethod
     def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Take the sample (q [rad], qd [rad/s], tau [N m]) and return the residual r [N m]."""
+        """Take the sample (q [rad], qd [rad/s], tau [N m]) and return the residual r [N m] (n-vector).
+
+        Raises:
+            DivergenceError: an adaptive detector's parameters ran away (then and at every later call).
+        """
 
     def _advance(self) -> None:
         self.samples += 1
-        self.time_s = self.samples * self.dt_s
 
     @property
     def parameters(self) -> np.ndarray | None:
@@ -67,3 +169,306 @@ class Detector(abc.ABC):
     def adapting(self) -> bool:
         """Whether the last update adapted the parameters."""
         return False
+
+    @property
+    def divergence(self) -> Divergence | None:
+        """The divergence that stopped this detector, or None while it runs."""
+        return self._divergence
+
+    def logged_rows(self, m: int, log_every: int = 1) -> int:
+        """The rows of X_hat the next :meth:`run` of ``m`` samples writes: its size of ``parameters`` is
+        ``(detector.logged_rows(m, log_every), detector.parameters.size)``."""
+        return logged_rows(self.samples, m, log_every)
+
+    def run(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        tau: np.ndarray,
+        residual: np.ndarray,
+        adapting: np.ndarray,
+        parameters: np.ndarray | None = None,
+        log_every: int = 1,
+    ) -> Divergence | None:
+        """Take m consecutive samples and write what the detector makes of them.
+
+        Args:
+            q, qd, tau: the sensed positions [rad], velocities [rad/s] and applied torques [N m], m x n each.
+            residual: m x n, receives r [N m] of every sample (NaN from a divergence on).
+            adapting: m (bool or uint8), receives whether each sample adapted the parameters.
+            parameters: for adaptive detectors, receives X_hat after each sample whose global index (counted
+                from the detector's first sample ever) is a multiple of ``log_every``, in order, one per row:
+                :meth:`logged_rows` rows of ``parameters.size`` columns (NaN from a divergence on). None: not
+                logged.
+            log_every: the period of the X_hat log [samples].
+
+        Returns:
+            None, or the :class:`Divergence` that stopped the detector; every later call returns the same
+            record without running (and fills its outputs with NaN and False).
+
+        This default loops over :meth:`update` in Python; the built-in detectors run a compiled loop.
+        """
+        m, _ = _check_block(self, q, qd, tau, residual, adapting, parameters, log_every)
+        if self._divergence is not None:
+            _fill_stopped(residual, adapting, parameters, 0)
+            return self._divergence
+        row = 0
+        for i in range(m):
+            before = self.samples
+            index = before
+            try:
+                residual[i] = self.update(q[i], qd[i], tau[i])
+            except DivergenceError as exc:
+                if self.samples == before:
+                    self._advance()
+                self._divergence = Divergence(i, index * self.dt_s, -1, "", float("nan"), str(exc))
+                _fill_stopped(residual, adapting, parameters, i, row)
+                return self._divergence
+            if self.samples == before:  # an update that does not count its samples itself
+                self._advance()
+            adapting[i] = self.adapting
+            if parameters is not None and index % log_every == 0:
+                x = self.parameters
+                if x is not None:
+                    parameters[row] = x
+                row += 1
+        return None
+
+
+def _check_block(
+    det: Detector,
+    q: np.ndarray,
+    qd: np.ndarray,
+    tau: np.ndarray,
+    residual: np.ndarray,
+    adapting: np.ndarray,
+    parameters: np.ndarray | None,
+    log_every: int,
+) -> tuple[int, int]:
+    """The block's (m, n), or one line naming the array that does not fit."""
+    owner = f"{type(det).__name__}.run"
+    if isinstance(log_every, bool) or not isinstance(log_every, int | np.integer) or log_every < 1:
+        raise fail(owner, "log_every", f"must be a whole number >= 1, got {show(log_every)}")
+    if not isinstance(q, np.ndarray) or q.ndim != 2:
+        raise fail(owner, "q", f"must be an m x n array, got {show(np.shape(q))}")
+    m, n = q.shape
+    if det.model is not None and n != det.model.n:
+        raise fail(owner, "q", f"must have one column per joint of the model ({det.model.n}), got {n}")
+    for name, a in (("q", q), ("qd", qd), ("tau", tau), ("residual", residual)):
+        if not isinstance(a, np.ndarray) or a.shape != (m, n) or a.dtype != np.float64:
+            raise fail(owner, name, f"must be a float64 array of shape {(m, n)}, got {_describe(a)}")
+        if not a.flags.c_contiguous:
+            raise fail(owner, name, "must be C-contiguous (np.ascontiguousarray)")
+    if not residual.flags.writeable:
+        raise fail(owner, "residual", "must be writeable")
+    if not isinstance(adapting, np.ndarray) or adapting.shape != (m,) or adapting.dtype not in (np.bool_, np.uint8):
+        raise fail(owner, "adapting", f"must be a bool or uint8 array of shape {(m,)}, got {_describe(adapting)}")
+    if parameters is not None:
+        x = det.parameters
+        rows = det.logged_rows(m, log_every)
+        c = x.size if x is not None else parameters.shape[-1] if parameters.ndim == 2 else 0
+        if (
+            not isinstance(parameters, np.ndarray)
+            or parameters.dtype != np.float64
+            or parameters.ndim != 2
+            or parameters.shape[0] < rows
+            or parameters.shape[1] != c
+            or not parameters.flags.c_contiguous
+        ):
+            shape = (rows, c)
+            raise fail(
+                owner,
+                "parameters",
+                f"must be a C-contiguous float64 array of shape {shape}, got {_describe(parameters)}",
+            )
+    return m, n
+
+
+def _describe(a: object) -> str:
+    if isinstance(a, np.ndarray):
+        return f"{a.dtype} {a.shape}"
+    return type(a).__name__
+
+
+def _fill_stopped(
+    residual: np.ndarray, adapting: np.ndarray, parameters: np.ndarray | None, sample: int, row: int = 0
+) -> None:
+    """What a stopped detector writes from ``sample`` (and X_hat row ``row``) on: NaN and False."""
+    residual[sample:] = np.nan
+    adapting[sample:] = False
+    if parameters is not None:
+        parameters[row:] = np.nan
+
+
+class PythonDetector(Detector):
+    """Any object with ``update(q, qd, tau) -> r`` as a :class:`Detector`, run sample by sample in Python.
+
+    Its ``parameters`` and ``adapting`` are read from the object when it has them (None and False
+    otherwise). A :class:`DivergenceError` it raises stops it like a built-in detector.
+
+    Args:
+        detector: the object; its ``update`` gets 1-D arrays of n entries and returns n numbers [N m].
+        dt_s: its sample time [s].
+        model: its nominal model, if it has one (used by the evaluation to isolate and identify a contact).
+        name: the label in outputs (default the object's ``name`` attribute, else its class name).
+    """
+
+    def __init__(self, detector: Any, dt_s: float, model: AnalyticModel | None = None, name: str | None = None) -> None:
+        if not callable(getattr(detector, "update", None)):
+            raise InvalidParameterError(
+                f"PythonDetector needs an object with update(q, qd, tau), got {type(detector).__name__}"
+            )
+        super().__init__(model, dt_s)
+        self.detector = detector
+        self.name = name or str(getattr(detector, "name", type(detector).__name__))
+
+    def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        if self._divergence is not None:
+            raise DivergenceError(self._divergence.message)
+        r = np.asarray(self.detector.update(q, qd, tau), dtype=float)
+        if r.shape != np.shape(q):
+            raise InvalidParameterError(
+                f"{type(self.detector).__name__}.update returned shape {r.shape}, expected {np.shape(q)}"
+            )
+        self._advance()
+        return r
+
+    @property
+    def parameters(self) -> np.ndarray | None:
+        x = getattr(self.detector, "parameters", None)
+        return None if x is None else np.asarray(x, dtype=float)
+
+    @property
+    def adapting(self) -> bool:
+        return bool(getattr(self.detector, "adapting", False))
+
+
+# ---------------------------------------------------------------- the compiled detectors' shared part
+class ModelArrays(NamedTuple):
+    """A detector's nominal model as the arrays its compiled step reads, with the scratch of its chain pass.
+
+    Attributes:
+        kinematics: the chain's geometry (:class:`detector.model.kernels.Kinematics`).
+        standard: the 11 n standard parameters pi (``AnalyticModel.standard_parameters()``).
+        columns: the base parameters' columns of the standard regressors (int64), in the order of X.
+        rot, org, chain: scratch of :func:`detector.model.kernels.chain` (n x 3 x 3, n x 3, n x (2n+2) x 6).
+    """
+
+    kinematics: kernels.Kinematics
+    standard: np.ndarray
+    columns: np.ndarray
+    rot: np.ndarray
+    org: np.ndarray
+    chain: np.ndarray
+
+
+def model_arrays(model: AnalyticModel) -> ModelArrays:
+    """The :class:`ModelArrays` of a model (copies: the detector's model cannot change under it)."""
+    n = model.n
+    kin = model.kinematics
+    return ModelArrays(
+        kinematics=kernels.Kinematics(*(np.ascontiguousarray(a, dtype=float).copy() for a in kin)),
+        standard=np.ascontiguousarray(model.standard_parameters(), dtype=float),
+        columns=np.array(model.base.columns, dtype=np.int64),
+        rot=np.zeros((n, 3, 3)),
+        org=np.zeros((n, 3)),
+        chain=np.zeros((n, kernels.chain_rows(n), 6)),
+    )
+
+
+@kernels.inline
+def log_row(start, i, log_every):
+    """The X_hat row of block sample i (global index ``start + i``), or -1 if that sample is not logged."""
+    g = start + i
+    if g % log_every != 0:
+        return -1
+    return g // log_every - (start + log_every - 1) // log_every
+
+
+class CompiledDetector(Detector):
+    """A detector whose block loop is compiled: ``run`` calls it once per block, ``update`` on one sample.
+
+    A subclass sets, in its ``__init__``, ``self._settings`` (a NamedTuple of its constants) and
+    ``self._state`` (a NamedTuple of arrays), and defines
+
+    - ``_kernel``: its compiled loop ``(model, settings, state, start, q, qd, tau, residual, adapting,
+      parameters, log_every) -> (sample, parameter, value)``, which returns ``sample = -1`` unless the
+      parameters diverged at that sample of the block;
+    - ``_message(t_s, index, value)``: the divergence message, for adaptive ones;
+    - ``n_parameters``: the size of X_hat (0 for none) and, if adaptive, ``_x``, the state array of X_hat.
+    """
+
+    _kernel: Callable[..., tuple[int, int, float]]
+    n_parameters: int = 0
+
+    def __init__(self, model: AnalyticModel, dt_s: float) -> None:
+        if not isinstance(model, AnalyticModel):
+            raise InvalidParameterError(f"{type(self).__name__} needs an AnalyticModel, got {type(model).__name__}")
+        super().__init__(model, dt_s)
+        n = model.n
+        self._arrays = model_arrays(model)
+        self._q1, self._qd1, self._tau1, self._r1 = (np.zeros((1, n)) for _ in range(4))
+        self._a1 = np.zeros(1, dtype=np.bool_)
+        self._no_log = np.zeros((0, max(self.n_parameters, 1)))
+        self._adapting = False
+
+    @property
+    def adapting(self) -> bool:
+        return self._adapting
+
+    def _message(self, t_s: float, index: int, value: float) -> str:  # pragma: no cover - fixed detectors
+        raise NotImplementedError
+
+    def _block(self, q, qd, tau, residual, adapting, parameters, log_every) -> Divergence | None:
+        start = self.samples
+        log = self._no_log if parameters is None else parameters
+        sample, index, value = self._kernel(
+            self._arrays, self._settings, self._state, start, q, qd, tau, residual, adapting, log, log_every
+        )
+        m = q.shape[0]
+        if sample < 0:
+            self.samples = start + m
+            if m:
+                self._adapting = bool(adapting[m - 1])
+            return None
+        self.samples = start + sample + 1
+        self._adapting = False
+        t_s = (start + sample) * self.dt_s
+        name = self.model.base.names[index]
+        self._divergence = Divergence(sample, t_s, index, name, value, self._message(t_s, index, value))
+        _fill_stopped(residual, adapting, parameters, sample, logged_rows(start, sample, log_every))
+        return self._divergence
+
+    def run(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        tau: np.ndarray,
+        residual: np.ndarray,
+        adapting: np.ndarray,
+        parameters: np.ndarray | None = None,
+        log_every: int = 1,
+    ) -> Divergence | None:
+        _check_block(self, q, qd, tau, residual, adapting, parameters, log_every)
+        if self._divergence is not None:
+            _fill_stopped(residual, adapting, parameters, 0)
+            return self._divergence
+        return self._block(q, qd, tau, residual, adapting, parameters, log_every)
+
+    run.__doc__ = Detector.run.__doc__
+
+    def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        if self._divergence is not None:
+            raise DivergenceError(self._divergence.message)
+        self._q1[0], self._qd1[0], self._tau1[0] = q, qd, tau
+        divergence = self._block(self._q1, self._qd1, self._tau1, self._r1, self._a1, None, 1)
+        if divergence is not None:
+            raise DivergenceError(divergence.message)
+        return self._r1[0].copy()
+
+    update.__doc__ = Detector.update.__doc__
+
+    @property
+    def parameters(self) -> np.ndarray | None:
+        x = getattr(self._state, "x", None)
+        return None if x is None else x.copy()

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from detector.detectors.detector import Detector, check_step, gain_vector
+from detector.detectors.detector import CompiledDetector, check_step, gain_vector, joint_vector
+from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
-__all__ = ["MomentumConfig", "MomentumObserver"]
+__all__ = ["MomentumConfig", "MomentumObserver", "MomentumSettings", "MomentumState", "momentum_run"]
 
 
 @dataclass(frozen=True)
@@ -17,40 +19,78 @@ class MomentumConfig:
     """Settings of the momentum observer.
 
     Attributes:
-        k: observer gain K = diag(k) [1/s] (eq. 3.6), one number or one per joint; the residual follows
-            ``r_dot = K (tau_ext - r)``, time constant 1/k. This project recommends 50.
+        k: observer gain K = diag(k) [1/s] (eq. 3.6), one number (every joint) or one per joint; the
+            residual follows ``r_dot = K (tau_ext - r)``, time constant 1/k. This project recommends 50.
     """
 
-    k: float | tuple[float, float, float] = 50.0
+    k: float | tuple[float, ...] = 50.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "k", tuple(gain_vector("MomentumConfig", "k", self.k)))
+        object.__setattr__(self, "k", gain_vector("MomentumConfig", "k", self.k))
 
 
-class MomentumObserver(Detector):
+class MomentumSettings(NamedTuple):
+    """The observer's constants: sample time dt [s] and gains k (n,) [1/s]."""
+
+    dt: float
+    k: np.ndarray
+
+
+class MomentumState(NamedTuple):
+    """The observer's state, all (n,): the momentum at the first sample p0 [kg m^2/s], the running sum
+    ``integral = sum (tau - beta_hat + r) dt`` [kg m^2/s], and the scratch p and beta of the sample."""
+
+    p0: np.ndarray
+    integral: np.ndarray
+    p: np.ndarray
+    beta: np.ndarray
+
+
+@kernels.jit
+def momentum_run(model, settings, state, start, q, qd, tau, residual, adapting, parameters, log_every):
+    """The observer over a block of samples (global indices ``start ..``); never diverges.
+
+    ``r_k = K [p_hat_k - p_hat_0 - sum_{j<k} (tau_j - beta_hat_j + r_j) dt]`` (eq. 3.7 discretized), with
+    ``p_hat`` (eq. 3.2) and ``beta_hat`` (eq. 3.3) from :func:`detector.model.kernels.momentum_beta`.
+    """
+    dt, k = settings.dt, settings.k
+    p0, integral, p, beta = state.p0, state.integral, state.p, state.beta
+    for i in range(q.shape[0]):
+        kernels.chain(model.kinematics, q[i], qd[i], model.rot, model.org, model.chain)
+        kernels.momentum_beta(model.chain, model.standard, qd[i], p, beta)
+        first = start + i == 0
+        for j in range(q.shape[1]):
+            if first:
+                p0[j] = p[j]
+            r = k[j] * (p[j] - p0[j] - integral[j])
+            residual[i, j] = r
+            integral[j] += dt * (tau[i, j] - beta[j] + r)
+        adapting[i] = False
+    return -1, -1, 0.0
+
+
+class MomentumObserver(CompiledDetector):
     """Discrete generalized-momentum residual, no acceleration needed.
 
     .. math:: r_k = K\\Big[\\hat p_k - \\hat p_0 - \\sum_{j<k} (\\tau_j - \\hat\\beta_j + r_j)\\,\\Delta t\\Big]
 
     with ``p_hat = M_hat(q) qd`` (eq. 3.2) and ``beta_hat = G_hat + tau_f_hat - C_hat^T qd`` (eq. 3.3), so
     that with an exact model ``r_dot = K (tau_ext - r)`` (eqs. 3.5, 3.7).
+
+    Args:
+        model: the observer's nominal model (any n).
+        dt_s: sample time [s].
+        config: settings (one gain per joint of the model, or one for all).
     """
 
     name = "momentum"
+    _kernel = staticmethod(momentum_run)
 
     def __init__(self, model: AnalyticModel, dt_s: float, config: MomentumConfig | None = None) -> None:
         super().__init__(model, dt_s)
         self.config = config if config is not None else MomentumConfig()
-        self._k = np.array(self.config.k)
-        check_step("MomentumConfig", "k", self._k, dt_s)
-        self._p0: np.ndarray | None = None
-        self._integral = np.zeros(model.n)
-
-    def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        p = self.model.momentum(q, qd)
-        if self._p0 is None:
-            self._p0 = p
-        r = self._k * (p - self._p0 - self._integral)
-        self._integral += self.dt_s * (tau - self.model.beta(q, qd) + r)
-        self._advance()
-        return r
+        k = joint_vector("MomentumConfig", "k", self.config.k, model.n)
+        check_step("MomentumConfig", "k", k, self.dt_s)
+        n = model.n
+        self._settings = MomentumSettings(self.dt_s, k)
+        self._state = MomentumState(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from detector._validate import positive
-from detector.detectors.detector import Detector, check_step, gain_vector
-from detector.exceptions import DivergenceError
+from detector.detectors.detector import CompiledDetector, check_step, first_gain, gain_vector, joint_vector, log_row
+from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
-__all__ = ["PaperConfig", "PaperAdaptiveResidual", "paper_divergence"]
+__all__ = ["PaperConfig", "PaperAdaptiveResidual", "PaperSettings", "PaperState", "paper_divergence", "paper_run"]
 
 
 @dataclass(frozen=True)
@@ -25,13 +26,13 @@ class PaperConfig:
         divergence_limit: |X_hat| entries beyond this count as diverged [parameter units].
     """
 
-    k: float | tuple[float, float, float] = 0.2
+    k: float | tuple[float, ...] = 0.2
     lambda1: float = 1.5
     lambda2: float = 1.1
     divergence_limit: float = 1e4
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "k", tuple(gain_vector("PaperConfig", "k", self.k)))
+        object.__setattr__(self, "k", gain_vector("PaperConfig", "k", self.k))
         for name in ("lambda1", "lambda2", "divergence_limit"):
             object.__setattr__(self, name, positive("PaperConfig", name, getattr(self, name)))
 
@@ -39,17 +40,104 @@ class PaperConfig:
 def paper_divergence(config: PaperConfig, dt_s: float, t_s: float, index: int, name: str, value: float) -> str:
     """What to tell the user when eq. 3.9 runs away: when, which parameter, its value and the gains.
 
-    One message for both step loops (the reference detector and :mod:`detector.episode.loop`).
+    The :class:`Divergence` record's message, and the :class:`DivergenceError`'s of :meth:`update`.
     """
     return (
         f"the paper's adaptive residual diverged at t = {t_s:.3f} s: X_hat[{index}] ({name}) = {value:.3g}, "
-        f"beyond the divergence limit {config.divergence_limit:g} (k = {config.k[0]:g}, lambda1 = "
+        f"beyond the divergence limit {config.divergence_limit:g} (k = {first_gain(config.k):g}, lambda1 = "
         f"{config.lambda1:g}, lambda2 = {config.lambda2:g}, dt = {dt_s:g} s); its lambda2^-1 Y^T r_dot step "
         "grows with k: lower k or raise lambda2"
     )
 
 
-class PaperAdaptiveResidual(Detector):
+class PaperSettings(NamedTuple):
+    """The constants of eq. 3.8-3.9: dt [s], k (n,) [1/s], lambda1, lambda2 and the divergence limit."""
+
+    dt: float
+    k: np.ndarray
+    lambda1: float
+    lambda2: float
+    limit: float
+
+
+class PaperState(NamedTuple):
+    """The residual's state: X_hat (c,), the paper's r_hat (n,) [N m], the previous sample q0, qd0, tau0
+    (n,) and the scratch of an update (qdd and r_dot (n,), the standard regressor Y (n x 11 n))."""
+
+    x: np.ndarray
+    r_hat: np.ndarray
+    q0: np.ndarray
+    qd0: np.ndarray
+    tau0: np.ndarray
+    qdd: np.ndarray
+    r_dot: np.ndarray
+    y: np.ndarray
+
+
+@kernels.jit
+def paper_run(model, settings, state, start, q, qd, tau, residual, adapting, parameters, log_every):
+    """Eqs. 3.8-3.9 over a block of samples (global indices ``start ..``), forward Euler.
+
+    At every sample after the first, with ``qdd = (qd_k - qd_{k-1}) / dt`` and ``Y = Y(q_{k-1}, qd_{k-1},
+    qdd)`` over the base parameters (columns ``model.columns`` of the standard regressor, eq. 2.3):
+
+    .. math::
+
+        \\dot{\\hat r} = K(\\tau_{k-1} - Y \\hat X - \\hat r), \\quad
+        \\hat X \\leftarrow \\hat X + \\Delta t\\,(\\lambda_1^{-1} Y^T \\hat r + \\lambda_2^{-1} Y^T \\dot{\\hat r}),
+        \\quad \\hat r \\leftarrow \\hat r + \\Delta t\\,\\dot{\\hat r}
+
+    and ``r = -r_hat`` is written. Returns ``(sample, parameter, value)`` of the first sample at which an
+    entry of X_hat is beyond the limit or not finite (or r_hat is not finite: parameter 0), else (-1, -1, 0).
+    """
+    dt, k, l1, l2, limit = settings.dt, settings.k, settings.lambda1, settings.lambda2, settings.limit
+    x, r_hat, q0, qd0, tau0 = state.x, state.r_hat, state.q0, state.qd0, state.tau0
+    qdd, r_dot, y, cols = state.qdd, state.r_dot, state.y, model.columns
+    n, c = q.shape[1], cols.shape[0]
+    for i in range(q.shape[0]):
+        adapted = start + i > 0
+        bad = -1
+        if adapted:
+            for j in range(n):
+                qdd[j] = (qd[i, j] - qd0[j]) / dt
+            kernels.chain(model.kinematics, q0, qd0, model.rot, model.org, model.chain)
+            kernels.id_regressor(model.chain, qd0, qdd, y)
+            for j in range(n):
+                acc = 0.0
+                for b in range(c):
+                    acc += y[j, cols[b]] * x[b]
+                r_dot[j] = k[j] * (tau0[j] - acc - r_hat[j])
+            for b in range(c):
+                col = cols[b]
+                g1 = 0.0
+                g2 = 0.0
+                for j in range(n):
+                    g1 += y[j, col] * r_hat[j]
+                    g2 += y[j, col] * r_dot[j]
+                x[b] = x[b] + dt * (g1 / l1 + g2 / l2)
+                if bad < 0 and not abs(x[b]) <= limit:
+                    bad = b
+            finite = True
+            for j in range(n):
+                r_hat[j] = r_hat[j] + dt * r_dot[j]
+                if not np.isfinite(r_hat[j]):
+                    finite = False
+            if bad < 0 and not finite:
+                bad = 0
+        for j in range(n):
+            q0[j], qd0[j], tau0[j] = q[i, j], qd[i, j], tau[i, j]
+            residual[i, j] = -r_hat[j]
+        adapting[i] = adapted
+        if bad >= 0:
+            return i, bad, x[bad]
+        row = log_row(start, i, log_every)
+        if row >= 0 and parameters.shape[0] > 0:
+            for b in range(c):
+                parameters[row, b] = x[b]
+    return -1, -1, 0.0
+
+
+class PaperAdaptiveResidual(CompiledDetector):
     """Eq. 3.8 with X_hat adapted by eq. 3.9 at every sample, collision or not (the paper does not gate).
 
     .. math::
@@ -57,60 +145,39 @@ class PaperAdaptiveResidual(Detector):
         \\dot{\\hat r} = K(\\tau - Y(q, \\dot q, \\ddot q)\\hat X - \\hat r)                 \\quad(3.5, 3.8) \\\\
         \\dot{\\hat X} = \\lambda_1^{-1} Y^T \\hat r + \\lambda_2^{-1} Y^T \\dot{\\hat r}    \\quad(3.9)
 
-    integrated with forward Euler. The acceleration comes from differences of the sensed velocity,
-    ``qdd_k = (qd_{k+1} - qd_k) / dt``, paired with the sample (q_k, qd_k, tau_k) it belongs to, so each
-    update lags the newest sample by one step; with an exact model and MuJoCo's explicit Euler this makes
-    ``tau - Y X`` exactly ``-tau_ext``.
+    integrated with forward Euler (:func:`paper_run`). The acceleration comes from differences of the
+    sensed velocity, ``qdd_k = (qd_{k+1} - qd_k) / dt``, paired with the sample (q_k, qd_k, tau_k) it
+    belongs to, so each update lags the newest sample by one step; with an exact model and MuJoCo's explicit
+    Euler this makes ``tau - Y X`` exactly ``-tau_ext``.
 
     Sign: since ``Y X = tau + tau_ext`` (eq. 2.1), ``r_hat -> -tau_ext`` (the paper's eq. 3.8 writes
     ``tau_ext = tau - Y X``, the opposite sign). Internally the paper's ``r_hat`` is kept, so eq. 3.9 is as
-    written; :meth:`update` reports ``-r_hat`` like every other detector.
+    written; the detector reports ``-r_hat`` like every other detector.
+
+    Args:
+        model: the nominal model (any n); its ``parameters()`` are the initial X_hat.
+        dt_s: sample time [s].
+        config: settings.
 
     Raises:
-        DivergenceError: X_hat becomes non-finite or exceeds ``divergence_limit`` (at 1 kHz this happens
-            for larger k: the ``lambda_2^-1 Y^T r_dot`` step grows like ``k lambda_max(Y^T Y) / lambda_2``).
+        DivergenceError: (from :meth:`update`; :meth:`run` returns a :class:`Divergence`) X_hat becomes
+            non-finite or exceeds ``divergence_limit`` (at 1 kHz this happens for larger k: the
+            ``lambda_2^-1 Y^T r_dot`` step grows like ``k lambda_max(Y^T Y) / lambda_2``).
     """
 
     name = "paper"
+    _kernel = staticmethod(paper_run)
 
     def __init__(self, model: AnalyticModel, dt_s: float, config: PaperConfig | None = None) -> None:
         super().__init__(model, dt_s)
         self.config = config if config is not None else PaperConfig()
-        self._k = np.array(self.config.k)
-        check_step("PaperConfig", "k", self._k, dt_s)
-        self._x = model.parameters()
-        self._r_hat = np.zeros(model.n)
-        self._previous: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._adapted = False
+        k = joint_vector("PaperConfig", "k", self.config.k, model.n)
+        check_step("PaperConfig", "k", k, self.dt_s)
+        cfg, n = self.config, model.n
+        self.n_parameters = model.base.size
+        self._settings = PaperSettings(self.dt_s, k, cfg.lambda1, cfg.lambda2, cfg.divergence_limit)
+        z = np.zeros
+        self._state = PaperState(model.parameters(), z(n), z(n), z(n), z(n), z(n), z(n), z((n, model.n_standard)))
 
-    @property
-    def parameters(self) -> np.ndarray:
-        return self._x.copy()
-
-    @property
-    def adapting(self) -> bool:
-        return self._adapted
-
-    def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        if self._previous is not None:
-            q0, qd0, tau0 = self._previous
-            qdd = (qd - qd0) / self.dt_s
-            y = self.model.regressor(q0, qd0, qdd)
-            r_dot = self._k * (tau0 - y @ self._x - self._r_hat)
-            self._x = self._x + self.dt_s * (
-                y.T @ self._r_hat / self.config.lambda1 + y.T @ r_dot / self.config.lambda2
-            )
-            self._r_hat = self._r_hat + self.dt_s * r_dot
-            self._adapted = True
-            self._check()
-        self._previous = (q.copy(), qd.copy(), tau.copy())
-        self._advance()
-        return -self._r_hat
-
-    def _check(self) -> None:
-        bad = ~np.isfinite(self._x) | (np.abs(self._x) > self.config.divergence_limit)
-        if np.any(bad) or not np.all(np.isfinite(self._r_hat)):
-            i = int(np.flatnonzero(bad)[0]) if np.any(bad) else 0
-            raise DivergenceError(
-                paper_divergence(self.config, self.dt_s, self.time_s, i, self.model.base.names[i], self._x[i])
-            )
+    def _message(self, t_s: float, index: int, value: float) -> str:
+        return paper_divergence(self.config, self.dt_s, t_s, index, self.model.base.names[index], value)
