@@ -121,10 +121,10 @@ class AdaptiveState(NamedTuple):
         phi: the filtered regressor Phi (n x c); z: the filtered torque (n,) [N m].
         r_last: the previous residual (n,) [N m]; noise_var: the running sigma_j^2 (n,) [(N m)^2].
         timers: [time of the last suspect sample, start of the current suspicion (NaN: none)] [s].
-        y_p, y_beta: Y_p and Y_beta over the base parameters of the current and the previous sample,
-            (2 x n x c), the sample of global index g in slot ``g % 2``.
+        y_p, y_beta: the standard Y_p and Y_beta (2 x n x 11 n) of the current and the previous sample, the
+            sample of global index g in slot ``g % 2`` (read at the base columns: no copy per sample).
         tau0: the previous sample's torque (n,) [N m].
-        y_std: scratch standard regressor (n x 11 n); r, s: scratch (n,); gram, factor: scratch (n x n).
+        r, s: scratch (n,); gram, factor: scratch (n x n).
     """
 
     x: np.ndarray
@@ -137,7 +137,6 @@ class AdaptiveState(NamedTuple):
     y_p: np.ndarray
     y_beta: np.ndarray
     tau0: np.ndarray
-    y_std: np.ndarray
     r: np.ndarray
     s: np.ndarray
     gram: np.ndarray
@@ -180,7 +179,7 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
     """
     dt, k, thr = settings.dt, settings.k, settings.thresholds
     x, x0, phi, z, r_last, noise_var = state.x, state.x0, state.phi, state.z, state.r_last, state.noise_var
-    y_p, y_beta, tau0, y_std, r, s = state.y_p, state.y_beta, state.tau0, state.y_std, state.r, state.s
+    y_p, y_beta, tau0, r, s = state.y_p, state.y_beta, state.tau0, state.r, state.s
     gram, factor, timers, cols = state.gram, state.factor, state.timers, model.columns
     n, c = q.shape[1], cols.shape[0]
     rate = dt / settings.noise_window_s
@@ -188,14 +187,8 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
         g = start + i
         cur, prev = g % 2, (g + 1) % 2
         kernels.chain(model.kinematics, q[i], qd[i], model.rot, model.org, model.chain)
-        kernels.momentum_regressor(model.chain, y_std)
-        for j in range(n):
-            for b in range(c):
-                y_p[cur, j, b] = y_std[j, cols[b]]
-        kernels.beta_regressor(model.chain, qd[i], y_std)
-        for j in range(n):
-            for b in range(c):
-                y_beta[cur, j, b] = y_std[j, cols[b]]
+        kernels.momentum_regressor(model.chain, y_p[cur])
+        kernels.beta_regressor(model.chain, qd[i], y_beta[cur])
         adapt = False
         bad = -1
         if g == 0:
@@ -208,7 +201,10 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                 kj = k[j]
                 acc = 0.0
                 for b in range(c):
-                    v = phi[j, b] + kj * ((y_p[cur, j, b] - y_p[prev, j, b]) + dt * (y_beta[prev, j, b] - phi[j, b]))
+                    col = cols[b]
+                    v = phi[j, b] + kj * (
+                        (y_p[cur, j, col] - y_p[prev, j, col]) + dt * (y_beta[prev, j, col] - phi[j, b])
+                    )
                     if abs(v) < 1e-150:
                         v = 0.0
                     phi[j, b] = v
@@ -328,10 +324,9 @@ class AdaptiveResidual(CompiledDetector):
             r_last=z(n),
             noise_var=z(n),
             timers=np.array([-np.inf, np.nan]),
-            y_p=z((2, n, c)),
-            y_beta=z((2, n, c)),
+            y_p=z((2, n, model.n_standard)),
+            y_beta=z((2, n, model.n_standard)),
             tau0=z(n),
-            y_std=z((n, model.n_standard)),
             r=z(n),
             s=z(n),
             gram=z((n, n)),
