@@ -24,6 +24,10 @@ SOURCES = (
     _HERE / "episode" / "loop.py",
     _HERE / "episode" / "_legacy_kernels.py",
     _HERE / "cli" / "bench.py",
+    _HERE / "detectors" / "momentum.py",
+    _HERE / "detectors" / "paper.py",
+    _HERE / "detectors" / "adaptive.py",
+    _HERE / "detectors" / "detector.py",
 )
 
 

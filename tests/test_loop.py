@@ -196,3 +196,39 @@ def test_cache_is_invalidated_by_any_compiled_source(tmp_path, monkeypatch) -> N
     files[1].write_text("x = 2\n")
     assert locator.get_source_stamp() != before
     assert all(path.is_file() for path in SOURCES)
+
+
+USER_DETECTOR = '''
+import numpy as np
+
+
+class PlainMomentum:
+    """The momentum observer (eqs. 3.2-3.7) in plain numpy, as a user would write a detector."""
+
+    def __init__(self, model, dt_s):
+        self.model, self.dt = model, dt_s
+        self.p0, self.integral = None, np.zeros(model.n)
+
+    def update(self, q, qd, tau):
+        p, beta = self.model.momentum(q, qd), self.model.beta(q, qd)
+        if self.p0 is None:
+            self.p0 = p
+        r = 50.0 * (p - self.p0 - self.integral)
+        self.integral = self.integral + self.dt * (tau - beta + r)
+        return r
+'''
+
+
+def test_a_users_plain_python_detector_runs_beside_the_built_in_ones(tmp_path, monkeypatch) -> None:
+    from detector.detectors import PythonConfig
+
+    (tmp_path / "user_detector.py").write_text(USER_DETECTOR)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    cfg = EpisodeConfig(duration_s=1.5, pushes=(Push(0.5, 0.5, (-25.0, 5.0, 0.0)),))
+    specs = [DetectorSpec("momentum"), DetectorSpec("python", PythonConfig("user_detector:PlainMomentum"), name="mine")]
+    res = run_episode(cfg, specs)
+    mine, builtin = res.detectors["mine"], res.detectors["momentum"]
+    np.testing.assert_allclose(mine.residual, builtin.residual, atol=1e-9)
+    assert mine.metrics.pushes[0].detected and mine.metrics.pushes[0].delay_ms == builtin.metrics.pushes[0].delay_ms
+    with pytest.raises(InvalidParameterError, match="cannot import 'user_detector:Nothing'"):
+        run_episode(cfg, [DetectorSpec("python", PythonConfig("user_detector:Nothing"))])

@@ -10,6 +10,7 @@ name        class                         what
 momentum    :class:`MomentumObserver`     fixed-parameter generalized-momentum residual (eqs. 3.2-3.7)
 paper       :class:`PaperAdaptiveResidual` the paper's residual and adaptation, as written (3.8, 3.9)
 adaptive    :class:`AdaptiveResidual`     acceleration-free adaptive residual with a collision gate
+python      :class:`PythonDetector`       a user's detector in plain Python (:mod:`.python`), by import path
 =========== ============================= =========================================================
 """
 
@@ -17,6 +18,7 @@ from detector.detectors.adaptive import AdaptiveConfig, AdaptiveResidual
 from detector.detectors.detector import CompiledDetector, Detector, Divergence, PythonDetector
 from detector.detectors.momentum import MomentumConfig, MomentumObserver
 from detector.detectors.paper import PaperAdaptiveResidual, PaperConfig
+from detector.detectors.python import PythonConfig, load_python_detector
 
 __all__ = [
     "Detector",
@@ -29,6 +31,8 @@ __all__ = [
     "PaperAdaptiveResidual",
     "AdaptiveConfig",
     "AdaptiveResidual",
+    "PythonConfig",
+    "load_python_detector",
     "DETECTOR_KINDS",
 ]
 
@@ -36,5 +40,6 @@ DETECTOR_KINDS = {
     "momentum": (MomentumObserver, MomentumConfig),
     "paper": (PaperAdaptiveResidual, PaperConfig),
     "adaptive": (AdaptiveResidual, AdaptiveConfig),
+    "python": (PythonDetector, PythonConfig),
 }
 """The detectors by the name users see, with their config classes."""

@@ -18,7 +18,7 @@ import numpy as np
 from detector._validate import fail, non_negative, positive, positive_int, show
 from detector.control.controller import ControllerGains
 from detector.control.trajectory import CartesianPath, EllipsePath, JointTrajectory, sample_path
-from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector
+from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector, PythonConfig, load_python_detector
 from detector.episode import loop
 from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT, ChunkInputs, Logs, LoopState, MjViews, StepConfig
 from detector.evaluation.metrics import DetectorMetrics, evaluate
@@ -104,6 +104,8 @@ def build_detector(spec: DetectorSpec, dt_s: float) -> Detector:
     """Instantiate the detector a spec describes, on its own nominal model."""
     cls = DETECTOR_KINDS[spec.kind][0]
     model = AnalyticModel(spec.arm)
+    if isinstance(spec.config, PythonConfig):
+        return load_python_detector(spec.config, model, dt_s, spec.name)
     if cls is AdaptiveResidual:
         return AdaptiveResidual(model, dt_s, spec.config, thresholds=spec.thresholds)  # type: ignore[arg-type]
     return cls(model, dt_s, spec.config)  # type: ignore[call-arg]
@@ -486,27 +488,6 @@ def _desired_rows(plan: _Plan, times: np.ndarray) -> np.ndarray:
     return rows
 
 
-def _run_detector(det: Detector, stream, m: int, i0: int, residual, adapting, params, every: int):
-    """The detector over the chunk's m samples (global indices i0 ...): its own ``run`` if it has one
-    (the built-ins' is compiled), else its ``update``, sample by sample, at its own speed. X_hat goes to
-    ``params`` at the samples whose index is a multiple of ``every``. Returns None or, when it diverged,
-    (the sample within the chunk, the message)."""
-    run = getattr(det, "run", None)
-    if run is not None:
-        return run(stream.q[:m], stream.qd[:m], stream.tau[:m], residual, adapting, params, every)
-    row = 0
-    for i in range(m):
-        try:
-            residual[i] = det.update(stream.q[i], stream.qd[i], stream.tau[i])
-        except DivergenceError as exc:
-            return (i, str(exc))
-        adapting[i] = det.adapting
-        if params is not None and (i0 + i) % every == 0:
-            params[row] = det.parameters
-            row += 1
-    return None
-
-
 def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
     """The episode, chunk by chunk: the compiled step loop, then each detector over its samples."""
     config, sim, dt, n = plan.config, plan.sim, plan.dt, plan.n
@@ -591,23 +572,18 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
         i0 = int(st.counters[1]) - m
         det_q[i0 : i0 + m] = stream.q[:m]
         for j, det in enumerate(dets):
-            if diverged[j] is not None:
-                det_r[j][i0 : i0 + m] = np.nan
-                continue
+            # Each detector over the chunk's samples, in its own loop (compiled for the built-in ones);
+            # X_hat goes to the rows of the samples whose index is a multiple of log_every.
             x = det_x[j]
-            first, last = -(-i0 // plan.log_every), -(-(i0 + m) // plan.log_every)
-            params = x[first:last] if x is not None else None
-            out = _run_detector(
-                det, stream, m, i0, det_r[j][i0 : i0 + m], det_gate[j][i0 : i0 + m], params, plan.log_every
-            )
-            if out is not None:
-                i_bad, message = out
+            first = -(-i0 // plan.log_every)
+            params = x[first : first + det.logged_rows(m, plan.log_every)] if x is not None else None
+            rows = slice(i0, i0 + m)
+            s_ = stream
+            out = det.run(s_.q[:m], s_.qd[:m], s_.tau[:m], det_r[j][rows], det_gate[j][rows], params, plan.log_every)
+            if out is not None and diverged[j] is None:
                 if plan.specs[j].on_divergence == "stop":
-                    raise DivergenceError(message)
-                diverged[j] = ((i0 + i_bad) * dt * plan.decimation, message)
-                det_r[j][i0 + i_bad : i0 + m] = np.nan
-                if x is not None:
-                    x[-(-(i0 + i_bad) // plan.log_every) :] = np.nan
+                    raise DivergenceError(out.message)
+                diverged[j] = (out.time_s, out.message)
         if st.status[0] != loop.OK:
             _raise_status(plan, st.status)
         if progress is not None:

@@ -213,7 +213,7 @@ def default_detectors(arm: ArmParams | None = None) -> tuple[DetectorSpec, ...]:
     """``momentum``, ``paper`` and ``adaptive`` at their defaults: the paper's gains for ``paper``, this
     project's recommended ones for the others, thresholds +-2 N m (section 5)."""
     nominal = arm if arm is not None else ArmParams()
-    return tuple(DetectorSpec(kind, arm=nominal) for kind in DETECTOR_KINDS)
+    return tuple(DetectorSpec(kind, arm=nominal) for kind in ("momentum", "paper", "adaptive"))
 
 
 @dataclass(frozen=True)
@@ -378,13 +378,19 @@ def _attribute(
     return ConfigError(f"{reader.source}: [{reader.where or 'top level'}] {exc}")
 
 
+def _field_default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    return f.default_factory()  # type: ignore[misc]
+
+
 def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[str, ...] = ()) -> Any:
     """Build ``cls`` (a frozen dataclass) from the keys of ``reader`` matching its fields, over ``base``."""
     kwargs = {}
     for f in fields(cls):
         if f.name in skip or not reader.has(f.name):
             continue
-        default = getattr(base if base is not None else cls(), f.name)
+        default = getattr(base, f.name) if base is not None else _field_default(f)
         if isinstance(default, tuple):
             kwargs[f.name] = reader.numbers(f.name, len(default), allow_scalar=f.name in _BROADCAST)
         elif isinstance(default, bool):

@@ -32,8 +32,8 @@ Each sum is linear in ``pi_i`` through ``I u = K(u) pi``; the 10-vector ``s^T K(
 The standard parameter vector is ``pi = [pi_1 .. pi_n, f_v1 .. f_vn]`` (11 n numbers; per link
 ``[m, m c (3), I_O (6)]`` in Pinocchio's order).
 
-A per-state *chain* array (n x (2n + 2) x 6) holds, for each body i, the rows ``0..n-1`` = s_i0..s_i,n-1
-(zero beyond i), ``n..2n-1`` = X_i v_0..v_n-1 (the velocity of body j in body i's coordinates, ``v_i``
+A per-state *chain* array (n x (2n + 2) x 6) holds, for each body i, the rows ``0..i`` = s_i0..s_ii
+(rows beyond i are not used), ``n..n+i`` = X_i v_0..v_i (the velocity of body j in body i's coordinates, ``v_i``
 itself at ``n + i``), ``2n`` = its acceleration at zero joint acceleration and ``2n + 1`` = ``X_i a_g``.
 
 Written for speed without a second copy: no allocation per call (every output goes to an array the
@@ -209,6 +209,7 @@ def poses(kin, q, rot, org):
     for i in range(n):
         c, s = math.cos(q[i]), math.sin(q[i])
         ax, ay, az = axis[i, 0], axis[i, 1], axis[i, 2]
+        z_axis = ax == 0.0 and ay == 0.0 and az == 1.0  # the DH case: Rot = Rz(q), 12 products fewer
         k = 1.0 - c
         r00, r01, r02 = c + k * ax * ax, k * ax * ay - s * az, k * ax * az + s * ay
         r10, r11, r12 = k * ax * ay + s * az, c + k * ay * ay, k * ay * az - s * ax
@@ -229,9 +230,14 @@ def poses(kin, q, rot, org):
                 b1 += rot[i - 1, r, 2] * off_rot[i, 2, 1]
                 b2 = rot[i - 1, r, 0] * off_rot[i, 0, 2] + rot[i - 1, r, 1] * off_rot[i, 1, 2]
                 b2 += rot[i - 1, r, 2] * off_rot[i, 2, 2]
-            rot[i, r, 0] = b0 * r00 + b1 * r10 + b2 * r20
-            rot[i, r, 1] = b0 * r01 + b1 * r11 + b2 * r21
-            rot[i, r, 2] = b0 * r02 + b1 * r12 + b2 * r22
+            if z_axis:
+                rot[i, r, 0] = b0 * c + b1 * s
+                rot[i, r, 1] = -b0 * s + b1 * c
+                rot[i, r, 2] = b2
+            else:
+                rot[i, r, 0] = b0 * r00 + b1 * r10 + b2 * r20
+                rot[i, r, 1] = b0 * r01 + b1 * r11 + b2 * r21
+                rot[i, r, 2] = b0 * r02 + b1 * r12 + b2 * r22
 
 
 @inline
@@ -247,29 +253,41 @@ def _world_axis(kin, rot, j):
 
 @jit
 def chain(kin, q, qd, rot, org, ch):
-    """Fill the chain array ``ch`` of state (q, qd), and the poses ``rot``/``org`` (world) on the way."""
+    """Fill the chain array ``ch`` of state (q, qd), and the poses ``rot``/``org`` (world) on the way.
+
+    Only what the kernels read is written: for body i, the rows of joints j <= i (the rows j > i are left
+    as they are).
+    """
     poses(kin, q, rot, org)
     n = q.shape[0]
     vj, ab, gb = n, 2 * n, 2 * n + 1
     g = kin.gravity
+    # World axes z_j, computed once, kept in the last body's velocity rows until that body overwrites them
+    # (after its own Jacobian columns, the last to need them, are done): no scratch array to allocate.
+    last = n - 1
+    for j in range(n):
+        zx, zy, zz = _world_axis(kin, rot, j)
+        ch[last, vj + j, 0], ch[last, vj + j, 1], ch[last, vj + j, 2] = zx, zy, zz
     for i in range(n):
-        for j in range(n):
-            for m in range(6):
-                ch[i, j, m] = 0.0
+        r00, r01, r02 = rot[i, 0, 0], rot[i, 0, 1], rot[i, 0, 2]
+        r10, r11, r12 = rot[i, 1, 0], rot[i, 1, 1], rot[i, 1, 2]
+        r20, r21, r22 = rot[i, 2, 0], rot[i, 2, 1], rot[i, 2, 2]
         for j in range(i + 1):
             # s_ij = [R_i^T z_j; R_i^T (z_j x (o_i - o_j))]
             dx, dy, dz = org[i, 0] - org[j, 0], org[i, 1] - org[j, 1], org[i, 2] - org[j, 2]
-            zx, zy, zz = _world_axis(kin, rot, j)
+            zx, zy, zz = ch[last, vj + j, 0], ch[last, vj + j, 1], ch[last, vj + j, 2]
             lx, ly, lz = zy * dz - zz * dy, zz * dx - zx * dz, zx * dy - zy * dx
-            for m in range(3):
-                ch[i, j, m] = rot[i, 0, m] * zx + rot[i, 1, m] * zy + rot[i, 2, m] * zz
-                ch[i, j, 3 + m] = rot[i, 0, m] * lx + rot[i, 1, m] * ly + rot[i, 2, m] * lz
-        # X_i v_j = sum_{l <= j} s_il qd_l (for j > i the sum stops at i; unused)
+            ch[i, j, 0] = r00 * zx + r10 * zy + r20 * zz
+            ch[i, j, 1] = r01 * zx + r11 * zy + r21 * zz
+            ch[i, j, 2] = r02 * zx + r12 * zy + r22 * zz
+            ch[i, j, 3] = r00 * lx + r10 * ly + r20 * lz
+            ch[i, j, 4] = r01 * lx + r11 * ly + r21 * lz
+            ch[i, j, 5] = r02 * lx + r12 * ly + r22 * lz
+        # X_i v_j = sum_{l <= j} s_il qd_l
         for m in range(6):
             acc = 0.0
-            for j in range(n):
-                if j <= i:
-                    acc += ch[i, j, m] * qd[j]
+            for j in range(i + 1):
+                acc += ch[i, j, m] * qd[j]
                 ch[i, vj + j, m] = acc
         # a0_i = sum_{j <= i} (X_i v_j) x s_ij qd_j
         a0 = a1 = a2 = a3 = a4 = a5 = 0.0
@@ -284,9 +302,10 @@ def chain(kin, q, qd, rot, org, ch):
             a5 += c[5] * w
         ch[i, ab, 0], ch[i, ab, 1], ch[i, ab, 2] = a0, a1, a2
         ch[i, ab, 3], ch[i, ab, 4], ch[i, ab, 5] = a3, a4, a5
-        for m in range(3):
-            ch[i, gb, m] = 0.0
-            ch[i, gb, 3 + m] = rot[i, 0, m] * g[0] + rot[i, 1, m] * g[1] + rot[i, 2, m] * g[2]
+        ch[i, gb, 0] = ch[i, gb, 1] = ch[i, gb, 2] = 0.0
+        ch[i, gb, 3] = r00 * g[0] + r10 * g[1] + r20 * g[2]
+        ch[i, gb, 4] = r01 * g[0] + r11 * g[1] + r21 * g[2]
+        ch[i, gb, 5] = r02 * g[0] + r12 * g[1] + r22 * g[2]
 
 
 # ---------------------------------------------------------------- dynamics
