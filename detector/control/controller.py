@@ -1,4 +1,13 @@
-"""The computed-torque controller of the paper (eq. 4.1)."""
+r"""The computed-torque controller of the paper (eq. 4.1), compiled once for any n.
+
+.. math:: \tau = \hat M(q)\,[\ddot q_d + K_p (q_d - q) + K_d(\dot q_d - \dot q)]
+          + \hat C(q, \dot q)\dot q + \hat G(q) + \hat\tau_f
+
+is the controller's model's inverse dynamics at the commanded acceleration
+``u = qdd_d + K_p (q_d - q) + K_d (qd_d - qd)``, so :func:`computed_torque` is one Newton-Euler pass
+(:func:`detector.model.kernels.rnea`) at u: O(n), no M to form or solve. The episode calls it from its
+compiled loop; :class:`ComputedTorqueController` calls the same function from Python.
+"""
 
 from __future__ import annotations
 
@@ -7,9 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from detector._validate import positive
+from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
+from detector.model.kernels import jit
 
-__all__ = ["ControllerGains", "ComputedTorqueController"]
+__all__ = ["ControllerGains", "ComputedTorqueController", "computed_torque"]
 
 
 @dataclass(frozen=True)
@@ -30,22 +41,62 @@ class ControllerGains:
         object.__setattr__(self, "kd", positive("ControllerGains", "kd", self.kd))
 
 
+@jit
+def computed_torque(kin, pi, ch, rot, org, q, qd, q_des, qd_des, qdd_des, kp, kd, cmd, tau):
+    """Eq. 4.1: ``tau`` (n) [N m] from the sensed (q, qd) and the desired (q_des, qd_des, qdd_des).
+
+    Args:
+        kin: the controller model's :class:`detector.model.kernels.Kinematics`.
+        pi: its standard parameters (11 n, with the viscous friction of tau_f).
+        ch, rot, org: scratch chain (n, 2n + 2, 6) and poses (n, 3, 3), (n, 3); left filled at (q, qd).
+        kp, kd: the gains of eq. 4.2 [1/s^2], [1/s].
+        cmd: (n) receives the commanded acceleration u [rad/s^2].
+        tau: (n) receives the torque.
+    """
+    for j in range(q.shape[0]):
+        cmd[j] = qdd_des[j] + kp * (q_des[j] - q[j]) + kd * (qd_des[j] - qd[j])
+    kernels.chain(kin, q, qd, rot, org, ch)
+    kernels.rnea(ch, pi, qd, cmd, tau)
+
+
 class ComputedTorqueController:
     """Feedback linearization (eq. 4.1) on the controller's own nominal model and the sensed state.
 
-    .. math:: \\tau = \\hat M(q)[\\ddot q_d + K_p (q_d - q) + K_d(\\dot q_d - \\dot q)]
-              + \\hat C(q, \\dot q)\\dot q + \\hat G(q) + \\hat\\tau_f
-
-    which is the model's inverse dynamics at the commanded acceleration.
+    Args:
+        model: the controller's model (M_hat, C_hat, G_hat, tau_f_hat of eq. 4.1).
+        gains: k_p, k_d of eq. 4.2 (the paper's by default).
     """
 
     def __init__(self, model: AnalyticModel, gains: ControllerGains | None = None) -> None:
         self.model = model
         self.gains = gains if gains is not None else ControllerGains()
+        n = model.n
+        self._pi = model.standard_parameters()
+        self._chain = np.zeros((n, kernels.chain_rows(n), 6))
+        self._rot, self._org = np.zeros((n, 3, 3)), np.zeros((n, 3))
+        self._cmd = np.zeros(n)
 
     def __call__(
         self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray, qdd_des: np.ndarray
     ) -> np.ndarray:
         """Joint torque [N m] from the sensed (q, qd) and the desired (q_d, qd_d, qdd_d)."""
-        command = qdd_des + self.gains.kp * (q_des - q) + self.gains.kd * (qd_des - qd)
-        return self.model.inverse_dynamics(q, qd, command)
+        tau = np.zeros(self.model.n)
+        vec = [np.ascontiguousarray(v, dtype=float) for v in (q, qd, q_des, qd_des, qdd_des)]
+        computed_torque(
+            self.model.kinematics,
+            self._pi,
+            self._chain,
+            self._rot,
+            self._org,
+            *vec,
+            self.gains.kp,
+            self.gains.kd,
+            self._cmd,
+            tau,
+        )
+        return tau
+
+    @property
+    def commanded_acceleration(self) -> np.ndarray:
+        """The commanded acceleration u [rad/s^2] of the last call."""
+        return self._cmd.copy()

@@ -21,11 +21,24 @@ from typing import Protocol
 
 import numpy as np
 
-from detector._validate import non_negative, positive, vector
+from detector._validate import non_negative, positive, positive_int, vector
+from detector.control import ik
 from detector.exceptions import InvalidParameterError, TrajectoryError
 from detector.model.dynamics import AnalyticModel
+from detector.robot.arm import ArmParams
 
-__all__ = ["CartesianPath", "EllipsePath", "HoldPath", "JointTrajectory", "ik_elbow", "sample_path"]
+__all__ = [
+    "CartesianPath",
+    "EllipsePath",
+    "HoldPath",
+    "JointTrajectory",
+    "METHODS",
+    "check_times",
+    "elbow_geometry",
+    "ik_elbow",
+    "non_finite_path",
+    "sample_path",
+]
 
 
 class CartesianPath(Protocol):
@@ -124,119 +137,207 @@ def sample_path(path: CartesianPath, times: np.ndarray) -> np.ndarray:
     return np.array([np.concatenate([np.asarray(v, dtype=float) for v in path(float(t))]) for t in times])
 
 
-def ik_elbow(model: AnalyticModel, p: np.ndarray, shoulder: float, elbow: float) -> np.ndarray | None:
-    """Closed-form inverse kinematics of the elbow arm (alpha = (±pi/2, 0, any), a_1 = 0).
+def elbow_geometry(params: object) -> np.ndarray | None:
+    """``[sigma, a_2, a_3, d_2 + d_3, d_1]`` of an elbow arm for :func:`detector.control.ik.elbow_ik`, else None.
 
-    With ``sigma = sign(alpha_1)``, ``D = d_2 + d_3`` (lateral offset), ``R = a_2 c_2 + a_3 c_23`` and
-    ``Z = a_2 s_2 + a_3 s_23``, the forward kinematics is
-    ``x = R c_1 + sigma D s_1``, ``y = R s_1 - sigma D c_1``, ``z = d_1 + sigma Z``.
+    The elbow arm is the paper's structure: a 3-joint DH arm (:class:`ArmParams`) with
+    ``|alpha_1| = pi/2``, ``alpha_2 = 0``, ``a_1 = 0`` and non-zero ``a_2``, ``a_3``.
+    """
+    if not isinstance(params, ArmParams) or params.n != 3:
+        return None
+    alpha, a, d = params.dh_alpha, params.dh_a, params.dh_d
+    if abs(abs(alpha[0]) - math.pi / 2) > 1e-12 or alpha[1] != 0.0 or a[0] != 0.0 or a[1] == 0.0 or a[2] == 0.0:
+        return None
+    return np.array([math.copysign(1.0, alpha[0]), a[1], a[2], d[1] + d[2], d[0]])
+
+
+def _elbow_or_raise(model: AnalyticModel) -> np.ndarray:
+    geom = elbow_geometry(model.params)
+    if geom is None:
+        prm = model.params
+        got = f"dh_alpha={prm.dh_alpha}, dh_a={prm.dh_a}" if isinstance(prm, ArmParams) else f"the arm {prm.name!r}"
+        raise InvalidParameterError(
+            "closed-form IK needs an elbow arm (3 DH joints) with |dh_alpha[0]| = pi/2, dh_alpha[1] = 0, "
+            f"dh_a[0] = 0 and dh_a[1], dh_a[2] != 0, got {got}"
+        )
+    return geom
+
+
+def ik_elbow(model: AnalyticModel, p: np.ndarray, shoulder: float, elbow: float) -> np.ndarray | None:
+    """Closed-form inverse kinematics of the elbow arm (:func:`detector.control.ik.elbow_ik`).
 
     Args:
-        model: supplies the DH values.
+        model: supplies the DH values; its arm must be an elbow arm (:func:`elbow_geometry`).
         p: end-effector position [m], world.
-        shoulder: +1 or -1, the sign of R (which side of the base axis the arm reaches over).
+        shoulder: +1 or -1, the sign of ``R = a_2 c_2 + a_3 c_23`` (which side of the base axis the arm
+            reaches over).
         elbow: +1 or -1, the sign of sin(q_3).
 
     Returns:
-        q [rad] with each angle in (-pi, pi], or None when p is out of reach.
+        q [rad] with each angle in [-pi, pi], or None when p is out of reach.
+
+    Raises:
+        InvalidParameterError: the arm is not an elbow arm.
     """
-    prm = model.params
-    sigma = math.copysign(1.0, prm.dh_alpha[0])
-    a2, a3 = prm.dh_a[1], prm.dh_a[2]
-    lateral = prm.dh_d[1] + prm.dh_d[2]
-    x, y, z = p
-    rr = x * x + y * y - lateral * lateral
-    if rr < 0.0:
-        return None
-    r = shoulder * math.sqrt(rr)
-    q1 = math.atan2(y, x) - math.atan2(-sigma * lateral, r)
-    zz = sigma * (z - prm.dh_d[0])
-    c3 = (r * r + zz * zz - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
-    if abs(c3) > 1.0:
-        return None
-    q3 = elbow * math.acos(c3)
-    q2 = math.atan2(zz, r) - math.atan2(a3 * math.sin(q3), a2 + a3 * math.cos(q3))
-    return np.array([math.remainder(q1, 2 * math.pi), math.remainder(q2, 2 * math.pi), q3])
+    geom = _elbow_or_raise(model)
+    q = np.zeros(3)
+    x, y, z = (float(v) for v in p)
+    return q if ik.elbow_ik(geom, float(shoulder), float(elbow), x, y, z, q) else None
+
+
+def check_times(duration_s: float, dt_s: float) -> np.ndarray:
+    """The times a ``check`` walks: ``0, dt_s, 2 dt_s, ...`` up to ``duration_s``, then ``duration_s`` itself."""
+    duration_s = non_negative("check", "duration_s", duration_s)
+    dt_s = positive("check", "dt_s", dt_s)
+    return np.append(np.arange(math.floor(duration_s / dt_s) + 1) * dt_s, duration_s)
+
+
+METHODS = ("auto", "elbow", "dls")
+"""Inverse kinematics of :class:`JointTrajectory`: the closed form where the arm has one, or DLS."""
 
 
 class JointTrajectory:
-    """Desired joint motion (q_d, qd_d, qdd_d) from an end-effector path (paper section 4.5).
+    """Desired joint motion (q_d, qd_d, qdd_d) from an end-effector path (paper section 4.5), any n.
 
-    ``q_d`` by closed-form inverse kinematics on the branch that contains ``q0``; ``qd_d = J^-1 p_dot``
-    and ``qdd_d = J^-1 (p_ddot - J_dot qd_d)`` by inverse differential kinematics from the path's analytic
-    derivatives. Calls must come in time order (as a control loop makes them): each angle is taken as the
-    2 pi multiple nearest the previous one, so joints may turn beyond ±pi without a jump.
+    ``q_d`` by inverse kinematics on the branch that contains ``q0``: the closed form of the paper's elbow
+    arm (as the paper's code), or damped least squares iterated from the previous sample to ``tol_m``;
+    ``qd_d = J^+ p_dot`` and ``qdd_d = J^+ (p_ddot - J_dot qd_d)`` (plus, for a redundant arm, the
+    null-space term that keeps ``qdd_d`` the derivative of ``qd_d``) from the path's analytic
+    derivatives. Every sample is :func:`detector.control.ik.desired_sample`, compiled; see that module for
+    the equations and for what this does on a redundant arm (no self-motion is commanded). Calls must come
+    in time order (as a control loop makes them): each sample starts from the previous one, so joints may
+    turn beyond ±pi without a jump.
 
     Args:
-        model: the kinematic model (the controller's; only DH values are used).
+        model: the kinematic model (the controller's).
         path: the end-effector path; it must start at the end-effector position of ``q0``.
         q0: the initial joint configuration [rad] (the paper's (pi/2, 0, pi/2)).
         min_singular_value: smallest singular value of J [m] accepted before the point counts as singular.
+        method: ``auto`` (the closed form on an elbow arm, else DLS), ``elbow`` or ``dls``.
+        tol_m: DLS convergence tolerance on the end-effector position [m].
+        max_iter: DLS iterations allowed per sample (from the previous sample they take 2 to 4).
+        damping_m: DLS damping lambda_0 [m]; it bounds the step near a singularity.
 
     Raises:
-        InvalidParameterError: the DH structure is not the elbow arm's (closed-form IK does not apply).
-        TrajectoryError: the path does not start at the end-effector of ``q0``, or a point is out of reach
-            or singular (from :meth:`__call__` and :meth:`check`), naming the time and the point.
+        InvalidParameterError: a bad setting, or ``method="elbow"`` on an arm that is not an elbow arm.
+        TrajectoryError: the path does not start at the end-effector of ``q0``, or a point is out of reach,
+            singular, not found by the IK or not finite (from :meth:`rows`, :meth:`__call__` and
+            :meth:`check`), naming the time and the point.
     """
 
     def __init__(
-        self, model: AnalyticModel, path: CartesianPath, q0: np.ndarray, min_singular_value: float = 1e-3
+        self,
+        model: AnalyticModel,
+        path: CartesianPath,
+        q0: np.ndarray,
+        min_singular_value: float = 1e-3,
+        *,
+        method: str = "auto",
+        tol_m: float = 1e-12,
+        max_iter: int = 100,
+        damping_m: float = 1e-3,
     ) -> None:
-        prm = model.params
-        if abs(abs(prm.dh_alpha[0]) - math.pi / 2) > 1e-12 or prm.dh_alpha[1] != 0.0 or prm.dh_a[0] != 0.0:
-            raise InvalidParameterError(
-                "closed-form IK needs an elbow arm with |dh_alpha[0]| = pi/2, dh_alpha[1] = 0 and dh_a[0] = 0, "
-                f"got dh_alpha={prm.dh_alpha}, dh_a={prm.dh_a}"
-            )
+        if method not in METHODS:
+            raise InvalidParameterError(f"JointTrajectory.method must be one of {', '.join(METHODS)}, got {method!r}")
         if not (math.isfinite(min_singular_value) and min_singular_value > 0.0):
             raise InvalidParameterError(f"min_singular_value must be > 0, got {min_singular_value!r}")
+        tol_m = positive("JointTrajectory", "tol_m", tol_m)
+        max_iter = positive_int("JointTrajectory", "max_iter", max_iter)
+        damping_m = positive("JointTrajectory", "damping_m", damping_m)
         self.model = model
+        self.n = model.n
         self.path = path
-        self.q0 = np.asarray(q0, dtype=float).copy()
-        self.min_singular_value = min_singular_value
+        self.q0 = np.array(vector("JointTrajectory", "q0", q0, n=model.n), dtype=float)
+        self.min_singular_value = float(min_singular_value)
+        geom = _elbow_or_raise(model) if method == "elbow" else None
+        if method == "auto":
+            geom = elbow_geometry(model.params)
+        self.method = "elbow" if geom is not None else "dls"
         p0 = np.asarray(path(0.0)[0], dtype=float)
         ee0 = model.ee_position(self.q0)
-        if np.linalg.norm(p0 - ee0) > 1e-6:
+        if not np.linalg.norm(p0 - ee0) <= 1e-6:
             raise TrajectoryError(
                 f"the path starts at p(0) = {np.round(p0, 6).tolist()} m but q0 = {np.round(self.q0, 6).tolist()} "
                 f"puts the end-effector at {np.round(ee0, 6).tolist()} m; the arm starts at rest at q0"
             )
-        _, q2, q3 = self.q0
-        # The branch of q0: the sign of R = a_2 c_2 + a_3 c_23 and of sin q_3.
-        reach = prm.dh_a[1] * math.cos(q2) + prm.dh_a[2] * math.cos(q2 + q3)
-        self.shoulder = 1.0 if reach >= 0.0 else -1.0
-        self.elbow = 1.0 if math.sin(q3) >= 0.0 else -1.0
-        self._q_prev = self.q0.copy()
+        # The branch of q0 (closed form): the sign of R = a_2 c_2 + a_3 c_23 and of sin q_3.
+        self.shoulder: float | None = None
+        self.elbow: float | None = None
+        if geom is not None:
+            _, q2, q3 = self.q0
+            reach = geom[1] * math.cos(q2) + geom[2] * math.cos(q2 + q3)
+            self.shoulder = 1.0 if reach >= 0.0 else -1.0
+            self.elbow = 1.0 if math.sin(q3) >= 0.0 else -1.0
+            geom = np.append(geom, [self.shoulder, self.elbow])
+        ee = model.arm.ee
+        self.ik = ik.TaskSpaceIK(
+            method=ik.ELBOW if geom is not None else ik.DLS,
+            elbow=geom if geom is not None else np.zeros(7),
+            link=int(ee.link),
+            point=np.array(ee.position, dtype=float),
+            min_sv=self.min_singular_value,
+            tol_m=float(tol_m),
+            max_iter=int(max_iter),
+            damping_m=float(damping_m),
+        )
+        self._work = ik.ik_work(self.n)
+        self._state = np.zeros(3 * self.n + 1)
+        self.reset()
 
     def reset(self) -> None:
-        """Start again from q0 (before a new episode)."""
-        self._q_prev = self.q0.copy()
+        """Start again from q0 at rest at t = 0 (before a new episode)."""
+        self._state[:] = 0.0
+        self._state[: self.n] = self.q0
+
+    def rows(self, times: np.ndarray) -> np.ndarray:
+        """``(len(times), 3n)`` rows ``[q_d, qd_d, qdd_d]`` [rad, rad/s, rad/s^2], continuing from the last call.
+
+        Raises:
+            TrajectoryError: at the first bad sample (the samples before it are consumed).
+        """
+        times = np.ascontiguousarray(times, dtype=float).reshape(-1)
+        path = np.ascontiguousarray(sample_path(self.path, times), dtype=float)
+        out = np.empty((times.size, 3 * self.n))
+        bad, code = ik.desired_rows(self.model.kinematics, self.ik, times, path, self._state, out, self._work)
+        if bad >= 0:
+            raise self._error(code, float(times[bad]), path[bad])
+        return out
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        p, p_dot, p_ddot = (np.asarray(v, dtype=float) for v in self.path(t))
-        if not (np.isfinite(p).all() and np.isfinite(p_dot).all() and np.isfinite(p_ddot).all()):
-            raise TrajectoryError(non_finite_path(t, np.concatenate([p, p_dot, p_ddot])))
-        q = ik_elbow(self.model, p, self.shoulder, self.elbow)
-        if q is None:
-            raise TrajectoryError(f"path point p({t:.3f} s) = {np.round(p, 4).tolist()} m is out of the arm's reach")
-        q = q + 2 * math.pi * np.round((self._q_prev - q) / (2 * math.pi))
-        jac = self.model.ee_jacobian(q)
-        sv_min = np.linalg.svd(jac, compute_uv=False)[-1]
-        if sv_min < self.min_singular_value:
-            raise TrajectoryError(
-                f"path point p({t:.3f} s) = {np.round(p, 4).tolist()} m is singular for the arm "
-                f"(smallest singular value of J = {sv_min:.2e} m < {self.min_singular_value:g})"
-            )
-        qd = np.linalg.solve(jac, p_dot)
-        qdd = np.linalg.solve(jac, p_ddot - self.model.ee_jacobian_dot(q, qd) @ qd)
-        self._q_prev = q
-        return q, qd, qdd
+        """(q_d, qd_d, qdd_d) at time t [s] (one :meth:`rows` sample)."""
+        row = self.rows(np.array([t], dtype=float))[0]
+        n = self.n
+        return row[:n], row[n : 2 * n], row[2 * n :]
+
+    def ee_rows(self, times: np.ndarray) -> np.ndarray:
+        """The path's point at ``times``: ``(len(times), 3)`` [m], world."""
+        return sample_path(self.path, np.asarray(times, dtype=float).reshape(-1))[:, :3]
 
     def check(self, duration_s: float, dt_s: float = 0.01) -> None:
         """Walk the path over [0, duration_s] every ``dt_s`` and raise on the first bad point, then reset."""
+        times = check_times(duration_s, dt_s)
+        self.reset()
         try:
-            for k in range(math.floor(duration_s / dt_s) + 1):
-                self(k * dt_s)
-            self(duration_s)
+            self.rows(times)
         finally:
             self.reset()
+
+    def _error(self, code: int, t: float, row: np.ndarray) -> TrajectoryError:
+        """The message of status ``code`` of :func:`detector.control.ik.desired_sample` at time t."""
+        if code == ik.NOT_FINITE:
+            return TrajectoryError(non_finite_path(t, row))
+        point = f"path point p({t:.3f} s) = {np.round(row[:3], 4).tolist()} m"
+        value = float(self._work.diag[0])
+        if code == ik.SINGULAR:
+            return TrajectoryError(
+                f"{point} is singular for the arm (smallest singular value of J = {value:.2e} m "
+                f"< {self.min_singular_value:g})"
+            )
+        if code == ik.UNREACHABLE:
+            short = "" if math.isnan(value) else f" (the closest the numerical IK gets is {value:.3g} m from it)"
+            return TrajectoryError(f"{point} is out of the arm's reach{short}")
+        return TrajectoryError(
+            f"{point}: the numerical IK did not converge in {self.ik.max_iter} iterations from the previous "
+            f"sample (residual {value:.1e} m > tol_m = {self.ik.tol_m:g}, smallest singular value of J there "
+            f"{float(self._work.diag[1]):.2e} m): the path leaves what the arm reaches from its branch, or jumps"
+        )
