@@ -47,8 +47,9 @@ from detector.model.kernels import jit
 __all__ = ["FourierExcitation", "ExcitationTrajectory", "fourier_sample", "fourier_rows"]
 
 _GRID_PER_HARMONIC = 256
-"""Samples per period and per harmonic on which the scale is set: the sampled peak is within
-``(pi / 256)^2 / 2 ~ 8e-5`` of the true one, inside any limit_fraction < 1."""
+"""Samples per period and per harmonic on which the scale is set: the sampled peak of the highest harmonic
+is within ``(pi / 256)^2 / 2 ~ 8e-5`` (relative) of the true one, so a joint goes at most that much past
+``limit_fraction`` of the way to a limit: inside the limit itself for any limit_fraction below 0.9999."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,7 @@ class FourierExcitation:
         harmonics: L, the number of harmonics of f (>= 2: starting at rest takes two constraints).
         amplitude_rad: each joint's largest excursion from q0 [rad] where its limits allow.
         limit_fraction: at most this fraction of the way from q0 to a position limit, and of the velocity
-            limit, in (0, 1].
+            limit, in (0, 0.99] (a margin for the sampled peak, see ``_GRID_PER_HARMONIC``).
         seed: the seed of the coefficients.
     """
 
@@ -80,8 +81,8 @@ class FourierExcitation:
         object.__setattr__(self, "harmonics", harmonics)
         object.__setattr__(self, "amplitude_rad", positive(owner, "amplitude_rad", self.amplitude_rad))
         fraction = positive(owner, "limit_fraction", self.limit_fraction)
-        if fraction > 1.0:
-            raise fail(owner, "limit_fraction", f"must be <= 1, got {show(self.limit_fraction)}")
+        if fraction > 0.99:
+            raise fail(owner, "limit_fraction", f"must be <= 0.99, got {show(self.limit_fraction)}")
         object.__setattr__(self, "limit_fraction", fraction)
         object.__setattr__(self, "seed", non_negative_int(owner, "seed", self.seed))
 

@@ -1,4 +1,10 @@
-"""The desired motion: an end-effector path and its joint-space image (paper section 4.2).
+"""The desired motion along an end-effector path: the path, and its joint-space image for any n (section 4.2).
+
+A path gives ``[p, p_dot, p_ddot]`` rows (world [m, m/s, m/s^2]) at any times; :class:`JointTrajectory`
+turns them into ``[q_d, qd_d, qdd_d]`` by inverse kinematics, compiled once in
+:mod:`detector.control.ik`: the closed form of the paper's elbow arm where the arm has that structure
+(the paper's results unchanged), damped least squares for any other arm, and ``J^+`` (the
+pseudo-inverse: right for n != 3) for the velocity and the acceleration.
 
 The paper shows its path only as a figure (Figure 1); its published implementation
 (github SwellPoem/Adaptive_Collision_Detection, ``library/excitation_trajectory.m``) uses, with
