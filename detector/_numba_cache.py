@@ -21,9 +21,6 @@ __all__ = ["SOURCES", "REGISTERED", "register"]
 _HERE = Path(__file__).resolve().parent
 SOURCES = (
     _HERE / "model" / "kernels.py",
-    _HERE / "control" / "ik.py",
-    _HERE / "control" / "excitation.py",
-    _HERE / "control" / "controller.py",
     _HERE / "episode" / "loop.py",
     _HERE / "episode" / "_legacy_kernels.py",
     _HERE / "cli" / "bench.py",
