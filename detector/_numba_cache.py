@@ -1,6 +1,6 @@
 """numba's on-disk cache, invalidated when *any* of this package's compiled sources changes.
 
-numba stamps a cached function with the hash of its own source file only, so ``fast_episode._run_chunk``
+numba stamps a cached function with the hash of its own source file only, so ``loop.run_chunk``
 would keep the old kernels of ``kernels.py`` compiled in after an edit there (or a ``git pull`` that
 changes only that file). This locator, used for the files in :data:`SOURCES` alone, stamps each with the
 hash of all of them. It is registered before any of them is compiled (``kernels`` imports this module
@@ -19,15 +19,20 @@ from numba.core import caching, config
 __all__ = ["SOURCES", "REGISTERED", "register"]
 
 _HERE = Path(__file__).resolve().parent
-SOURCES = (
-    _HERE / "model" / "kernels.py",
-    _HERE / "episode" / "loop.py",
-    _HERE / "episode" / "_legacy_kernels.py",
-    _HERE / "cli" / "bench.py",
-    _HERE / "detectors" / "momentum.py",
-    _HERE / "detectors" / "paper.py",
-    _HERE / "detectors" / "adaptive.py",
-    _HERE / "detectors" / "detector.py",
+SOURCES = tuple(
+    _HERE / name
+    for name in (
+        "model/kernels.py",
+        "control/ik.py",
+        "control/excitation.py",
+        "control/controller.py",
+        "detectors/detector.py",
+        "detectors/momentum.py",
+        "detectors/paper.py",
+        "detectors/adaptive.py",
+        "episode/loop.py",
+        "cli/bench.py",
+    )
 )
 
 

@@ -1,19 +1,21 @@
 """The benchmark behind ``collision-testbed bench``: our step loop measured against MuJoCo itself.
 
 Every figure is measured in the same process and run, and each is the median of several repetitions;
-the first, compiling run is reported apart. What is timed:
+the first, compiling run is reported apart. For the robot given (``--robot``, the paper's arm by
+default), what is timed:
 
-(a) ``mujoco_only_s``: 40 000 ``mj_step`` calls from Python on the same model with a constant control;
-(b) ``episode_s``: the full paper episode (40 s at 1 kHz, all three detectors, in-memory logging, metrics),
-    through :func:`detector.run_episode` with the compiled engine;
+(a) ``mujoco_only_s``: 40 000 ``mj_step`` calls from Python on the same robot's model, holding the
+    gravity torque of its home pose as a constant control;
+(b) ``episode_s``: the robot's ``paper-collision`` episode (40 s at 1 kHz, all three detectors, in-memory
+    logging, metrics), through :func:`detector.run_episode`;
 (c) ``ratio``: the median over the repetitions of (b) / (a), each pair timed back to back (a, b, a, b,
     ...), so that a slow spell of a shared machine lands on both sides of a pair; ``ratio_spread`` is the
     smallest and largest pair ratio, and ``ratio_trusted`` false when they lie more than
     :data:`SPREAD_LIMIT` of the median apart;
 (d) ``detector_update_us`` and ``controller_us``: the median cost of one update, replaying the sensed
-    samples of that episode through each detector's compiled kernels alone (each including the kinematics
-    and regressors it needs), and through the controller (kinematics + eq. 4.1), plus the desired-motion
-    kernel (IK and inverse differential kinematics) as ``trajectory_us``;
+    samples of that episode through each detector's own ``run`` (its compiled loop, with the kinematics
+    and regressors it needs), and through the controller's compiled eq. 4.1, plus the desired motion
+    (inverse kinematics and inverse differential kinematics, or the excitation) as ``trajectory_us``;
 (e) ``rerun_write_s`` and ``figures_s``: writing the Rerun recording and the figures of that episode;
 (f) ``sweep_episodes_per_min``: steady-state episodes per minute of a sweep on 1 and on all local
     workers (keyed by worker count).
@@ -32,10 +34,10 @@ import mujoco
 import numba
 import numpy as np
 
-from detector.episode import _legacy_kernels as kernels
-from detector.episode.run import DetectorSpec, EpisodeConfig, EpisodeResult, run_episode
-from detector.model.dynamics import AnalyticModel
-from detector.robot.arm import ArmParams
+from detector.control.controller import computed_torque
+from detector.control.motion import desired_motion
+from detector.episode.run import DetectorSpec, EpisodeResult, build_detector, run_episode
+from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.sim.simulator import load_model
 
 __all__ = [
@@ -86,12 +88,13 @@ def median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[flo
     return statistics.median(times), times
 
 
-def mujoco_only(steps: int = 40_000) -> float:
-    """Wall time [s] of ``steps`` plain ``mj_step`` calls from Python, constant control, the paper's arm."""
-    model = load_model(ArmParams())
+def mujoco_only(arm=None, steps: int = 40_000) -> float:
+    """Wall time [s] of ``steps`` plain ``mj_step`` calls from Python on ``arm``'s model (default the
+    paper's), with the gravity torque of its home pose as a constant control."""
+    model = load_model(arm)
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
-    data.ctrl[:] = (0.5, -1.0, 0.25)
+    data.ctrl[:] = AnalyticModel(arm).gravity(np.array(as_serial_arm(arm).q_home))
     step = mujoco.mj_step
     start = time.perf_counter()
     for _ in range(steps):
@@ -99,135 +102,59 @@ def mujoco_only(steps: int = 40_000) -> float:
     return time.perf_counter() - start
 
 
-TRAJECTORY, CONTROLLER, MOMENTUM, PAPER, ADAPTIVE = range(5)
-
-
 @numba.njit(cache=True)
-def _replay(kind, q, qd, tau, rows, q0, kin, min_sv, pi, cols, x0, cfg, thr, dt):
-    """Feed every sample through one component; returns a checksum, so that nothing is optimized away.
-
-    ``rows``: the path samples (p, p_dot, p_ddot) for TRAJECTORY, else the desired (q, qd, qdd) of the
-    episode (the controller's commanded acceleration is its qdd part).
-    """
-    off_pos, off_rot, gvec, ee_off, dh_ik, branch = kin
-    n, c = q.shape[0], cols.shape[0]
-    rot, org = np.zeros((3, 3, 3)), np.zeros((3, 3))
-    chain, chain_prev = np.zeros((3, kernels.CHAIN_ROWS, 6)), np.zeros((3, kernels.CHAIN_ROWS, 6))
-    y_p, y_b, y_pp, y_bp, y_id = (
-        np.zeros((3, 33)),
-        np.zeros((3, 33)),
-        np.zeros((3, 33)),
-        np.zeros((3, 33)),
-        np.zeros((3, 33)),
-    )
-    jac, jac_dot, pe, work, gram = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros(3), np.zeros((6, 3)), np.zeros((3, 3))
-    out9, v = np.zeros(9), np.zeros((3, 3))
-    p0, integral, r_hat = np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))
-    x, xs0 = x0.copy().reshape(1, c), x0.copy().reshape(1, c)
-    phi, z, noise, timers = np.zeros((1, 3, c)), np.zeros((1, 3)), np.zeros((1, 6)), np.array([[-np.inf, np.nan]])
-    q_prev = q0.copy()
+def _control_replay(kin, pi, q, qd, desired, kp, kd):
+    """Eq. 4.1 (the controller's one compiled implementation) at every replayed sample."""
+    n = q.shape[1]
+    ch, rot, org = np.zeros((n, 2 * n + 2, 6)), np.zeros((n, 3, 3)), np.zeros((n, 3))
+    cmd, tau = np.zeros(n), np.zeros(n)
     total = 0.0
-    for i in range(n):
-        if kind == TRAJECTORY:
-            kernels.desired_kernel(
-                dh_ik, off_pos, off_rot, ee_off, branch, min_sv, rows, i, q_prev, out9, rot, org, jac, jac_dot, pe, work
-            )
-            total += out9[0]
-            continue
-        kernels.chain_kernel(off_pos, off_rot, gvec, q[i], qd[i], rot, org, chain)
-        if kind == CONTROLLER:
-            kernels.rnea_kernel(chain, pi, 0, qd[i], rows[i, 6:9], v[0])
-        elif kind == MOMENTUM:
-            kernels.momentum_update(cfg, pi, 0, dt, chain, qd[i], tau[i], i == 0, p0, integral, v[0], v[1], v[2])
-        elif kind == PAPER:
-            if i > 0:
-                for j in range(3):
-                    v[1, j] = (qd[i, j] - qd[i - 1, j]) / dt
-                kernels.id_regressor_kernel(chain_prev, qd[i - 1], v[1], y_id)
-                kernels.paper_update(cfg, 0, dt, y_id, cols, tau[i - 1], x, r_hat, v[0])
-            chain_prev[:, :, :] = chain
-        else:
-            kernels.momentum_regressor_kernel(chain, y_p)
-            kernels.beta_regressor_kernel(chain, qd[i], y_b)
-            if i > 0:
-                kernels.adaptive_update(
-                    cfg,
-                    thr,
-                    0,
-                    dt,
-                    (i + 1) * dt,
-                    y_p,
-                    y_pp,
-                    y_bp,
-                    tau[i - 1],
-                    cols,
-                    x,
-                    xs0,
-                    phi,
-                    z,
-                    noise,
-                    timers,
-                    v[0],
-                    gram,
-                )
-            y_pp[:, :] = y_p
-            y_bp[:, :] = y_b
-        total += v[0, 0]
+    for k in range(q.shape[0]):
+        d = desired[k]
+        computed_torque(kin, pi, ch, rot, org, q[k], qd[k], d[:n], d[n : 2 * n], d[2 * n :], kp, kd, cmd, tau)
+        total += tau[0]
     return total
 
 
-def replay_costs(result: EpisodeResult, repeats: int = 5) -> dict[str, float]:
+def replay_costs(result: EpisodeResult, specs, repeats: int = 5) -> dict[str, float]:
     """Median cost [us per sample] of each component alone, replaying ``result``'s sensed samples.
 
-    Returns ``{"trajectory", "controller", "momentum", "paper", "adaptive"}``; each detector's figure
-    includes the kinematics and regressors it needs by itself (in an episode the detectors share them), so
-    the momentum figure is that of the observer run alone, not its share of a paper episode. Settings and
-    thresholds are those of ``result``'s first detector of each kind (the defaults where it has none).
+    Returns ``{"trajectory", "controller", <each detector's name>}``; each detector is built afresh from
+    its spec and runs the whole record through its own ``run`` (a compiled loop that computes the
+    kinematics and regressors it needs by itself).
     """
-    from detector.control.trajectory import JointTrajectory, sample_path
-    from detector.episode.loop import _kinematics, adaptive_row, paper_row
-
-    model = AnalyticModel(result.config.controller_arm)
-    trajectory = JointTrajectory(model, result.config.path, np.array(result.config.arm.q_home))
-    off_pos, off_rot, gvec, ee_off, dh_ik = _kinematics(model)
-    kin = (off_pos, off_rot, gvec, ee_off, dh_ik, np.array([float(trajectory.shoulder), float(trajectory.elbow)]))
-    specs = {}
-    for trace in result.detectors.values():
-        specs.setdefault(trace.spec.kind, trace.spec)
-    q, qd, tau = result.q_sensed, result.qd_sensed, result.tau
-    path_rows = sample_path(result.config.path, result.t)
-    desired = np.column_stack([result.q_des, result.qd_des, result.qdd_des])
-    q0 = np.array(result.config.arm.q_home)
-    pi = model.standard_parameters()[None, :]
-    cols = np.array(model.base.columns, dtype=np.int64)
-    x0 = model.parameters()
+    config = result.config
+    model = AnalyticModel(config.controller_arm)
+    q, qd, tau = (np.ascontiguousarray(a) for a in (result.q_sensed, result.qd_sensed, result.tau))
+    m = len(q)
     dt = float(result.t[1] - result.t[0])
-    adaptive = specs.get("adaptive", DetectorSpec("adaptive"))
-    thr = np.array([adaptive.thresholds])
-    configs = {
-        TRAJECTORY: np.zeros((1, 3)),
-        CONTROLLER: np.zeros((1, 3)),
-        MOMENTUM: np.array([specs.get("momentum", DetectorSpec("momentum")).config.k]),
-        PAPER: paper_row(specs.get("paper", DetectorSpec("paper")).config)[None, :],
-        ADAPTIVE: adaptive_row(adaptive.config)[None, :],
-    }
-    names = {
-        TRAJECTORY: "trajectory",
-        CONTROLLER: "controller",
-        MOMENTUM: "momentum",
-        PAPER: "paper",
-        ADAPTIVE: "adaptive",
-    }
     out = {}
-    for kind, name in names.items():
-        rows = path_rows if kind == TRAJECTORY else desired
-        cfg = configs[kind]
+    motion = desired_motion(model, config.path, np.array(as_serial_arm(config.arm).q_home))
 
-        def once(kind: int = kind, rows: np.ndarray = rows, cfg: np.ndarray = cfg) -> float:
-            return _replay(kind, q, qd, tau, rows, q0, kin, trajectory.min_singular_value, pi, cols, x0, cfg, thr, dt)
+    def trajectory() -> None:
+        motion.reset()
+        motion.rows(result.t)
 
-        once()  # compile or load, outside the timing
-        out[name] = median_time(once, repeats)[0] / len(q) * 1e6
+    trajectory()
+    out["trajectory"] = median_time(trajectory, repeats)[0] / m * 1e6
+    desired = np.column_stack([result.q_des, result.qd_des, result.qdd_des])
+    kin, pi = model.kinematics, model.standard_parameters()
+
+    def control() -> None:
+        _control_replay(kin, pi, q, qd, desired, config.gains.kp, config.gains.kd)
+
+    control()
+    out["controller"] = median_time(control, repeats)[0] / m * 1e6
+    residual, adapting = np.zeros_like(q), np.zeros(m, dtype=bool)
+    for spec in specs:
+        times = []
+        for _ in range(repeats + 1):  # the first loads (or compiles) the detector's loop, outside the timing
+            det = build_detector(spec, dt)
+            params = None if det.parameters is None else np.zeros((m, det.parameters.size))
+            start = time.perf_counter()
+            det.run(q, qd, tau, residual, adapting, params, 1)
+            times.append(time.perf_counter() - start)
+        out[spec.name] = statistics.median(times[1:]) / m * 1e6
     return out
 
 
@@ -253,8 +180,8 @@ def machine() -> dict[str, str | int]:
     }
 
 
-def sweep_throughput(workers: int, episodes_per_worker: int = 12) -> float:
-    """Steady-state episodes per minute of a sweep of paper episodes on ``workers`` local processes.
+def sweep_throughput(workers: int, episodes_per_worker: int = 12, robot: str = "arm3r") -> float:
+    """Steady-state episodes per minute of a sweep of ``robot``'s paper episodes on ``workers`` processes.
 
     Timed from the first finished episode to the last, so that starting the worker processes (and loading
     the compiled loop in each) is not counted: that is paid once per sweep, not per episode.
@@ -269,6 +196,7 @@ def sweep_throughput(workers: int, episodes_per_worker: int = 12) -> float:
         onsets=tuple(float(v) for v in np.linspace(2.0, 36.0, n)),
         durations=(1.0,),
         directions=SweepConfig().directions[:1],
+        robot=robot,
     )
     stamps: list[float] = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -277,24 +205,31 @@ def sweep_throughput(workers: int, episodes_per_worker: int = 12) -> float:
     return (len(stamps) - 1) / span * 60.0 if span > 0 else float("nan")
 
 
-def run_bench(repeats: int = 5, workers: tuple[int, ...] | None = None, out: Callable | None = None) -> dict:
-    """Every figure of the benchmark, measured in this process (see the module docstring)."""
+def run_bench(
+    repeats: int = 5, workers: tuple[int, ...] | None = None, out: Callable | None = None, robot: str = "arm3r"
+) -> dict:
+    """Every figure of the benchmark for ``robot``, measured in this process (see the module docstring)."""
     import os
     import tempfile
     from pathlib import Path
 
-    from detector.episode import loop as fast_episode
+    from detector.episode import loop
     from detector.io.figures import write_figures
     from detector.io.recording import write_recording
+    from detector.io.scenario import builtin_scenarios
 
     say = out if out is not None else (lambda *a: None)
-    compiled_before = fast_episode.is_compiled()
-    config = EpisodeConfig()
+    scenario = builtin_scenarios(robot)["paper-collision"]
+    config, specs = scenario.episode, scenario.detectors
+    arm = config.arm
+    n = as_serial_arm(arm).n
+    compiled_before = loop.is_compiled()
     start = time.perf_counter()
-    result = run_episode(config, PAPER_DETECTORS, engine="compiled")
+    result = run_episode(config, specs)
     first = time.perf_counter() - start
+    say(f"robot {robot} ({n} joints)")
     say(f"first episode (loading{'' if compiled_before else ' and compiling'} the step loop): {first:.2f} s")
-    paired = paired_ratio(mujoco_only, lambda: run_episode(config, PAPER_DETECTORS, engine="compiled"), repeats)
+    paired = paired_ratio(lambda: mujoco_only(arm), lambda: run_episode(config, specs), repeats)
     mujoco_s, episode_s = paired["a_s"], paired["b_s"]
     say(f"(a) MuJoCo only, 40000 mj_step from Python: {mujoco_s:.3f} s")
     say(f"(b) full paper episode, three detectors: {episode_s:.3f} s")
@@ -309,7 +244,7 @@ def run_bench(repeats: int = 5, workers: tuple[int, ...] | None = None, out: Cal
             "machine was busy, do not trust this ratio"
         )
     )
-    costs = replay_costs(result, repeats)
+    costs = replay_costs(result, specs, repeats)
     say("(d) per update, each alone: " + ", ".join(f"{k} {v:.2f} us" for k, v in costs.items()))
     with tempfile.TemporaryDirectory() as tmp:
         rerun_s, _ = median_time(lambda: write_recording(result, Path(tmp) / "r.rrd", "bench"), repeats)
@@ -317,11 +252,13 @@ def run_bench(repeats: int = 5, workers: tuple[int, ...] | None = None, out: Cal
     say(f"(e) Rerun recording of the 40 s run: {rerun_s:.3f} s; figures: {figures_s:.2f} s")
     counts = workers if workers is not None else tuple(sorted({1, os.cpu_count() or 1}))
     throughput = {}
-    for n in counts:
-        throughput[str(n)] = sweep_throughput(n)
-        say(f"(f) sweep on {n} worker(s): {throughput[str(n)]:.0f} episodes per minute")
+    for w in counts:
+        throughput[str(w)] = sweep_throughput(w, robot=robot)
+        say(f"(f) sweep on {w} worker(s): {throughput[str(w)]:.0f} episodes per minute")
     return {
         "machine": machine(),
+        "robot": robot,
+        "joints": n,
         "repeats": repeats,
         "compiled_before": compiled_before,
         "first_episode_s": first,
@@ -330,7 +267,7 @@ def run_bench(repeats: int = 5, workers: tuple[int, ...] | None = None, out: Cal
         "ratio": paired["ratio"],
         "ratio_spread": list(paired["spread"]),
         "ratio_trusted": paired["trusted"],
-        "detector_update_us": {k: costs[k] for k in ("momentum", "paper", "adaptive")},
+        "detector_update_us": {s.name: costs[s.name] for s in specs},
         "controller_us": costs["controller"],
         "trajectory_us": costs["trajectory"],
         "rerun_write_s": rerun_s,

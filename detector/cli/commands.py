@@ -80,12 +80,12 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     if args.config is not None:
         if args.scenario is not None:
             raise ConfigError("give a scenario name or --config FILE, not both")
-        return load_scenario(args.config)
+        return load_scenario(args.config, robot=args.robot)
     name = args.scenario or DEFAULT_SCENARIO
-    scenarios = builtin_scenarios()
+    scenarios = builtin_scenarios(args.robot)
     if name not in scenarios:
         if Path(name).suffix == ".toml" or Path(name).is_file():
-            return load_scenario(name)
+            return load_scenario(name, robot=args.robot)
         raise ConfigError(
             f"unknown scenario {name!r}; `collision-testbed scenarios` lists them: {', '.join(scenarios)}"
         )
@@ -384,6 +384,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     overrides = {
         "scenario": args.scenario,
+        "robot": args.robot,
         "magnitudes": args.magnitudes,
         "onsets": args.onsets,
         "durations": args.durations,
@@ -454,7 +455,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     _compile_notice()
     workers = tuple(int(w) for w in args.workers.split(",")) if args.workers else None
     say = None if args.json else print
-    figures = run_bench(repeats=args.repeats, workers=workers, out=say)
+    figures = run_bench(repeats=args.repeats, workers=workers, out=say, robot=args.robot)
     if args.json:
         print(json.dumps(figures, indent=2))
     else:
@@ -512,6 +513,9 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------- parser
+ROBOT_HELP = "the robot: arm3r (the paper's arm, default) or chainN (a seeded DH chain of N joints, 1 to 12)"
+
+
 def _add_scenario_args(p: argparse.ArgumentParser, pushes: bool = True) -> None:
     """The scenario and its overrides; ``pushes=False`` (calibrate) leaves out --push, --no-push and
     --thresholds, which a run without pushes that computes thresholds has no use for."""
@@ -519,6 +523,7 @@ def _add_scenario_args(p: argparse.ArgumentParser, pushes: bool = True) -> None:
         "scenario", nargs="?", help=f"a built-in scenario name or a .toml file (default: {DEFAULT_SCENARIO})"
     )
     p.add_argument("--config", metavar="FILE.toml", help="a scenario file instead of a built-in name")
+    p.add_argument("--robot", metavar="NAME", help=ROBOT_HELP + "; replaces the scenario's")
     p.add_argument(
         "--detectors",
         metavar="NAMES",
@@ -637,6 +642,7 @@ def _parser() -> argparse.ArgumentParser:
         "--out", metavar="DIR", help="output directory: new, empty or this sweep's (default: runs/sweep-<scenario>/)"
     )
     sweep.add_argument("--scenario", metavar="NAME", help="base scenario (default: paper-collision)")
+    sweep.add_argument("--robot", metavar="NAME", help=ROBOT_HELP)
     sweep.add_argument("--magnitudes", metavar="RANGE", help="push magnitudes [N] (default 5:50:10)")
     sweep.add_argument("--onsets", metavar="RANGE", help="push onsets [s] (default 2:36:10)")
     sweep.add_argument("--durations", metavar="RANGE", help="push durations [s] (default 0.35,1)")
@@ -679,6 +685,7 @@ def _parser() -> argparse.ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     bench.add_argument("--repeats", type=int, default=5, help="repetitions of each timing (default 5)")
     bench.add_argument("--workers", metavar="N,M", help="worker counts for the sweep throughput (default 1 and all)")
+    bench.add_argument("--robot", metavar="NAME", default="arm3r", help=ROBOT_HELP)
     bench.set_defaults(func=_cmd_bench)
 
     check = sub.add_parser(

@@ -39,6 +39,7 @@ import numba
 import numpy as np
 from numba import types
 
+from detector.control.controller import computed_torque
 from detector.model import kernels
 
 __all__ = [
@@ -214,16 +215,23 @@ def _sense_state(mj, cfg, st, noise, row, n, k):
 
 @inline
 def _control(cfg, st, desired, row, n):
-    """The computed torque of eq. 4.1 on the controller's model:
-    ``tau = M_hat (qdd_d + k_p (q_d - q) + k_d (qd_d - qd)) + C_hat qd + G_hat + tau_f_hat``."""
-    kernels.chain(cfg.controller, st.q_s, st.qd_s, st.rot, st.org, st.chain)
-    for j in range(n):
-        st.cmd[j] = (
-            desired[row, 2 * n + j]
-            + cfg.kp * (desired[row, j] - st.q_s[j])
-            + cfg.kd * (desired[row, n + j] - st.qd_s[j])
-        )
-    kernels.rnea(st.chain, cfg.controller_pi, st.qd_s, st.cmd, st.tau)
+    """The computed torque of eq. 4.1 on the controller's model at this step's desired motion."""
+    computed_torque(
+        cfg.controller,
+        cfg.controller_pi,
+        st.chain,
+        st.rot,
+        st.org,
+        st.q_s,
+        st.qd_s,
+        desired[row, :n],
+        desired[row, n : 2 * n],
+        desired[row, 2 * n :],
+        cfg.kp,
+        cfg.kd,
+        st.cmd,
+        st.tau,
+    )
 
 
 @inline

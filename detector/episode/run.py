@@ -17,7 +17,9 @@ import numpy as np
 
 from detector._validate import fail, non_negative, positive, positive_int, show
 from detector.control.controller import ControllerGains
-from detector.control.trajectory import CartesianPath, EllipsePath, JointTrajectory, sample_path
+from detector.control.excitation import FourierExcitation
+from detector.control.motion import desired_motion
+from detector.control.trajectory import CartesianPath, EllipsePath
 from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector, PythonConfig, load_python_detector
 from detector.episode import loop
 from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT, ChunkInputs, Logs, LoopState, MjViews, StepConfig
@@ -120,7 +122,8 @@ class EpisodeConfig:
         arm: the simulated arm.
         controller_arm: the controller's nominal arm (eq. 4.1 uses M_hat, C_hat, G_hat).
         gains: k_p, k_d (section 5).
-        path: the desired end-effector path (section 4.2).
+        path: the desired motion: an end-effector path (section 4.2; followed through inverse kinematics) or a
+            joint-space :class:`FourierExcitation` (for any arm).
         pushes: the external pushes (section 4.3).
         sensors: sensor imperfections (none by default).
         detector_decimation: detectors run every this many physics steps (1 = at 1 kHz).
@@ -137,7 +140,7 @@ class EpisodeConfig:
     arm: Arm = field(default_factory=ArmParams)
     controller_arm: Arm = field(default_factory=ArmParams)
     gains: ControllerGains = field(default_factory=ControllerGains)
-    path: CartesianPath = field(default_factory=EllipsePath)
+    path: CartesianPath | FourierExcitation = field(default_factory=EllipsePath)
     pushes: tuple[Push, ...] = PAPER_PUSHES
     sensors: SensorConfig = field(default_factory=SensorConfig)
     detector_decimation: int = 1
@@ -296,7 +299,7 @@ class _Plan:
         check_schedule(config, self.dt)
         self.decimation = config.detector_decimation
         self.controller_model = AnalyticModel(config.controller_arm)
-        self.trajectory = JointTrajectory(self.controller_model, config.path, np.array(self.arm.q_home))
+        self.trajectory = desired_motion(self.controller_model, config.path, np.array(self.arm.q_home))
         self.sensors = Sensors(config.sensors, seed=config.seed)
         self.detectors = [build_detector(spec, self.dt * self.decimation) for spec in self.specs]
         self.detector_models = [d.model for d in self.detectors]
@@ -480,18 +483,11 @@ def run_episode(
     return _assemble(plan, raw, time.perf_counter() - wall_start)
 
 
-def _desired_rows(plan: _Plan, times: np.ndarray) -> np.ndarray:
-    rows = np.zeros((len(times), 3 * plan.n))
-    for i, t in enumerate(times):
-        q, qd, qdd = plan.trajectory(float(t))
-        rows[i] = np.concatenate([q, qd, qdd])
-    return rows
-
-
 def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
     """The episode, chunk by chunk: the compiled step loop, then each detector over its samples."""
     config, sim, dt, n = plan.config, plan.sim, plan.dt, plan.n
     plan.trajectory.check(config.duration_s)
+    plan.trajectory.reset()
     model, data = sim.model, sim.data
     logs = Logs(np.zeros((len(LOG_JOINT), plan.n_log, n)), np.zeros((len(LOG_CARTESIAN), plan.n_log, 3)))
     lat = config.sensors.latency_steps
@@ -563,8 +559,8 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
             plan.attach_payload()
         times = np.arange(k0, k1) * dt
         inputs = ChunkInputs(
-            desired=_desired_rows(plan, times),
-            ee_desired=sample_path(config.path, times)[:, :3],
+            desired=plan.trajectory.rows(times),
+            ee_desired=plan.trajectory.ee_rows(times),
             force=plan.force_rows(k0, k1),
             noise=plan.sensors.noise(k1 - k0),
         )

@@ -49,7 +49,7 @@ import numpy as np
 from detector.exceptions import ConfigError, TestbedError
 from detector.io._atomic import replaced
 from detector.io._outdir import check_output, claim, read_marker, remove_stale, remove_stale_files, write_marker
-from detector.io.scenario import DEFAULT_SCENARIO, Scenario, builtin_scenarios, with_model_error
+from detector.io.scenario import DEFAULT_ROBOT, DEFAULT_SCENARIO, Scenario, builtin_scenarios, with_model_error
 from detector.model.dynamics import as_serial_arm
 from detector.robot.description import EE
 from detector.sim.pushes import PAPER_PUSHES, Push
@@ -163,6 +163,7 @@ class SweepConfig:
 
     Attributes:
         scenario: the base scenario (its pushes are replaced by each point's).
+        robot: the robot it runs on (:func:`detector.robot.registry.load_robot`; the paper's arm by default).
         magnitudes: push magnitudes [N], >= 0 (0: a point without force, for the false-alarm baseline).
         onsets: push onsets [s].
         durations: push durations [s].
@@ -179,6 +180,7 @@ class SweepConfig:
     """
 
     scenario: str = DEFAULT_SCENARIO
+    robot: str = DEFAULT_ROBOT
     magnitudes: tuple[float, ...] = tuple(float(v) for v in np.linspace(5.0, 50.0, 10))
     onsets: tuple[float, ...] = tuple(float(v) for v in np.linspace(2.0, 36.0, 10))
     durations: tuple[float, ...] = (0.35, 1.0)
@@ -238,7 +240,7 @@ class SweepConfig:
         return out
 
     def resolve_scenario(self) -> Scenario:
-        scenarios = builtin_scenarios()
+        scenarios = builtin_scenarios(self.robot)
         if self.scenario not in scenarios:
             raise ConfigError(f"sweep: unknown scenario {self.scenario!r}; choose from {', '.join(scenarios)}")
         scenario = scenarios[self.scenario]
@@ -943,9 +945,9 @@ def load_sweep_config(path: str | Path | None = None, overrides: dict[str, Any] 
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ConfigError(f"{where}: must be a number [s], got {value!r}")
             kwargs[key] = float(value)
-        elif key == "scenario":
+        elif key in ("scenario", "robot"):
             if not isinstance(value, str):
-                raise ConfigError(f"{where}: must be a scenario name, got {value!r}")
+                raise ConfigError(f"{where}: must be a {key} name, got {value!r}")
             kwargs[key] = value
     config = SweepConfig(**kwargs)
     config.resolve_scenario()  # unknown scenario or detector: say so before any work
