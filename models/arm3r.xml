@@ -21,21 +21,24 @@
   <worldbody>
     <light name="top" pos="0 0 3" dir="0 0 -1"/>
     <body name="link1" pos="0 0 0" quat="1.0 0 0 0">
-      <joint name="joint1" type="hinge" axis="0 0 1" damping="2.0"/>
+      <joint name="joint1" type="hinge" axis="0 0 1.0" damping="2.0"/>
       <inertial pos="0 0 0.25" mass="15.0"
                 fullinertia="0.46249999999999997 0.46249999999999997 0.30000000000000004 0 0 0"/>
       <geom name="link1_geom" class="visual" size="0.2" fromto="0 0 0 0 0 0.5"/>
+      <site name="link1" pos="0.2 0 0.25" size="0.02"/>
       <body name="link2" pos="0 0 0.5" quat="0.7071067811865476 0.7071067811865475 0 0">
-        <joint name="joint2" type="hinge" axis="0 0 1" damping="2.0"/>
+        <joint name="joint2" type="hinge" axis="0 0 1.0" damping="2.0"/>
         <inertial pos="0.25 0 0" mass="10.0"
                   fullinertia="0.05000000000000001 0.23333333333333336 0.23333333333333336 0 0 0"/>
         <geom name="link2_geom" class="visual" size="0.1" fromto="0 0 0 0.5 0 0"/>
+        <site name="link2" pos="0.25 0.1 0" size="0.02"/>
         <body name="link3" pos="0.5 0 0" quat="1.0 0 0 0">
-          <joint name="joint3" type="hinge" axis="0 0 1" damping="2.0"/>
+          <joint name="joint3" type="hinge" axis="0 0 1.0" damping="2.0"/>
           <inertial pos="0.2 0 0" mass="5.0"
                     fullinertia="0.025000000000000005 0.07916666666666668 0.07916666666666668 0 0 0"/>
           <geom name="link3_geom" class="visual" size="0.1" fromto="0 0 0 0.4 0 0"/>
-          <site name="ee" pos="0.4 0 0" quat="1.0 0 0 0" size="0.02"/>
+          <site name="link3" pos="0.2 0.1 0" size="0.02"/>
+          <site name="ee" pos="0.4 0 0" size="0.02"/>
         </body>
       </body>
     </body>

@@ -12,37 +12,55 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from detector._validate import fail, non_negative, show, vector
 from detector.exceptions import InvalidParameterError
 from detector.robot.arm import ArmParams
+from detector.robot.description import SerialArm
 
 __all__ = ["ArmChanges"]
+
+_PER_JOINT = ("viscous_friction_rate", "coulomb_friction")
 
 
 @dataclass(frozen=True)
 class ArmChanges:
-    """What happens to the simulated arm during an episode.
+    """What happens to the simulated arm during an episode (an arm of any number n of joints).
+
+    The per-joint fields take n numbers, or one number for every joint: a single number is kept as a
+    1-tuple, a list as the user gave it, and :meth:`per_joint` expands and checks them against an arm's n
+    (the arm is not known here).
 
     Attributes:
         payload_mass_kg: mass of the payload attached at the end-effector [kg] (the issue's default 2 kg
             in the payload scenarios); 0 for none.
         payload_at_s: when it is attached [s].
         viscous_friction_rate: increase of each joint's f_v per second [N m s/rad per s], from the arm's
-            own f_v at t = 0.
+            own f_v at t = 0 (eq. 2.2's f_v drifting: wear).
         coulomb_friction: Coulomb friction of each joint [N m] (MuJoCo ``frictionloss``).
     """
 
     payload_mass_kg: float = 0.0
     payload_at_s: float = 0.0
-    viscous_friction_rate: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    coulomb_friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    viscous_friction_rate: tuple[float, ...] = (0.0,)
+    coulomb_friction: tuple[float, ...] = (0.0,)
 
     def __post_init__(self) -> None:
         owner = "ArmChanges"
         for name in ("payload_mass_kg", "payload_at_s"):
             object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
-        for name in ("viscous_friction_rate", "coulomb_friction"):
-            values = vector(owner, name, getattr(self, name), broadcast=True)
+        for name in _PER_JOINT:
+            value = getattr(self, name)
+            if isinstance(value, int | float | np.number) and not isinstance(value, bool):
+                value = (value,)
+            try:
+                size = len(value)  # type: ignore[arg-type]
+            except TypeError:
+                size = 0
+            if isinstance(value, str | bytes) or size == 0:
+                raise fail(owner, name, f"must be one number or one per joint, got {show(value)}")
+            values = vector(owner, name, value, n=size)
             for i, v in enumerate(values):
                 if v < 0.0:
                     raise fail(owner, f"{name}[{i}]", f"must be >= 0, got {show(v)}")
@@ -52,13 +70,52 @@ class ArmChanges:
     def has_payload(self) -> bool:
         return self.payload_mass_kg > 0.0
 
-    def viscous_friction_at(self, arm: ArmParams, t: float) -> tuple[float, float, float]:
-        """Each joint's f_v at time t [N m s/rad]."""
-        return tuple(f + r * t for f, r in zip(arm.viscous_friction, self.viscous_friction_rate, strict=True))  # type: ignore[return-value]
+    def per_joint(self, n: int) -> ArmChanges:
+        """These changes with both per-joint fields written out for an n-joint arm.
 
-    def arm_at(self, arm: ArmParams, t: float) -> ArmParams:
-        """The simulated arm's description at time t (payload and drifted f_v; Coulomb friction has none)."""
-        payload = arm.payload_mass + (self.payload_mass_kg if self.has_payload and t >= self.payload_at_s else 0.0)
+        Raises:
+            InvalidParameterError: a field has neither 1 nor n entries, naming the field.
+        """
+        expanded = {}
+        for name in _PER_JOINT:
+            values = getattr(self, name)
+            if len(values) == 1:
+                values = values * n
+            elif len(values) != n:
+                raise fail(
+                    "ArmChanges",
+                    name,
+                    f"must be one number or {n} (one per joint of the arm), got {len(values)}: {show(values)}",
+                )
+            expanded[name] = values
+        return replace(self, **expanded)
+
+    def viscous_friction_rates(self, n: int) -> tuple[float, ...]:
+        """:attr:`viscous_friction_rate` for an n-joint arm [N m s/rad per s]."""
+        return self.per_joint(n).viscous_friction_rate
+
+    def coulomb_frictions(self, n: int) -> tuple[float, ...]:
+        """:attr:`coulomb_friction` for an n-joint arm [N m]."""
+        return self.per_joint(n).coulomb_friction
+
+    def viscous_friction_at(self, arm: ArmParams | SerialArm, t: float) -> tuple[float, ...]:
+        """Each joint's f_v at time t [N m s/rad]: ``f_v(t) = f_v(0) + rate t``."""
+        fv0 = arm.viscous_friction
+        rates = self.viscous_friction_rates(len(fv0))
+        return tuple(f + r * t for f, r in zip(fv0, rates, strict=True))
+
+    def arm_at(self, arm: ArmParams | SerialArm, t: float) -> ArmParams | SerialArm:
+        """The simulated arm's description at time t (payload and drifted f_v; Coulomb friction has none).
+
+        An :class:`ArmParams` keeps its form (``payload_mass`` and ``viscous_friction`` replaced); a
+        :class:`SerialArm` gets the payload as a point mass at its ``ee`` point and the new f_v.
+        """
+        attached = self.has_payload and t >= self.payload_at_s
+        fv = self.viscous_friction_at(arm, t)
+        if isinstance(arm, SerialArm):
+            out = arm.with_friction(fv)
+            return out.with_payload(self.payload_mass_kg) if attached else out
+        payload = arm.payload_mass + (self.payload_mass_kg if attached else 0.0)
         if not math.isfinite(payload):  # pragma: no cover - both terms are validated
             raise InvalidParameterError(f"payload mass {payload!r}")
-        return replace(arm, payload_mass=payload, viscous_friction=self.viscous_friction_at(arm, t))
+        return replace(arm, payload_mass=payload, viscous_friction=fv)

@@ -13,9 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from detector._validate import non_negative, non_negative_int
+from detector._validate import non_negative, non_negative_int, positive_int
 from detector.exceptions import SensorError
-from detector.robot.arm import N_JOINTS
 
 __all__ = ["SensorConfig", "Sensors", "DEFAULT_NOISE"]
 
@@ -60,24 +59,27 @@ encoder (24 urad a count) with 10 urad of noise, 2 mrad/s on the velocity, 0.02 
 class Sensors:
     """Turns true readings into sensed ones; one instance per episode.
 
-    The noise of each step is one row of 9 standard normals (position, velocity, torque, 3 each) times the
-    configured standard deviations, drawn in blocks from one seeded generator, so that the reference and
-    the compiled step loops see the same noise, to the bit.
+    The noise of each step is one row of 3n standard normals (position, velocity, torque, n each) times
+    the configured standard deviations, drawn in blocks from one seeded generator, so that the reference and
+    the compiled step loops see the same noise, to the bit (for n = 3, the same draws as before n was
+    generic: ``standard_normal((4096, 9))`` a block).
 
     Args:
         config: the imperfections.
         seed: seed of the noise generator (the same seed gives the same noise, to the bit).
+        n: the number of joints of the arm.
     """
 
     _BLOCK = 4096
 
-    def __init__(self, config: SensorConfig | None = None, seed: int = 0) -> None:
+    def __init__(self, config: SensorConfig | None = None, seed: int = 0, n: int = 3) -> None:
         self.config = config if config is not None else SensorConfig()
+        self.n = positive_int("Sensors", "n", n)
         self._rng = np.random.default_rng(seed)
         c = self.config
-        self._std = np.repeat([c.position_noise_std, c.velocity_noise_std, c.torque_noise_std], N_JOINTS)
-        self._block = np.zeros((0, 3 * N_JOINTS))
-        self._row = np.zeros(3 * N_JOINTS)
+        self._std = np.repeat([c.position_noise_std, c.velocity_noise_std, c.torque_noise_std], self.n)
+        self._block = np.zeros((0, 3 * self.n))
+        self._row = np.zeros(3 * self.n)
         self._next = 0
         self._state_buffer: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=self.config.latency_steps + 1)
         self._torque_buffer: deque[np.ndarray] = deque(maxlen=self.config.latency_steps + 1)
@@ -89,11 +91,11 @@ class Sensors:
         """Encoder resolution 2 pi / counts [rad], 0 when the position is not quantized."""
         return self._quantum
 
-    def noise(self, n: int) -> np.ndarray:
-        """The next ``n`` rows of noise (n x 9: position, velocity, torque) [rad, rad/s, N m]."""
+    def noise(self, rows: int) -> np.ndarray:
+        """The next ``rows`` rows of noise (rows x 3n: position, velocity, torque) [rad, rad/s, N m]."""
         if not np.any(self._std):
-            return np.zeros((n, 3 * N_JOINTS))
-        return self._rng.standard_normal((n, 3 * N_JOINTS)) * self._std
+            return np.zeros((rows, 3 * self.n))
+        return self._rng.standard_normal((rows, 3 * self.n)) * self._std
 
     def _check(self, name: str, value: np.ndarray, time_s: float) -> None:
         if not np.all(np.isfinite(value)):
@@ -112,10 +114,11 @@ class Sensors:
         q, qd = (v.copy() for v in self._state_buffer[0])  # oldest = latency_steps old once full
         if self._quantum:
             q = np.round(q / self._quantum) * self._quantum
-        return q + self._row[:N_JOINTS], qd + self._row[N_JOINTS : 2 * N_JOINTS]
+        n = self.n
+        return q + self._row[:n], qd + self._row[n : 2 * n]
 
     def sense_torque(self, tau_true: np.ndarray, time_s: float) -> np.ndarray:
         """Sensed applied torque [N m] from the ``actuatorfrc`` reading; after :meth:`sense_state`."""
         self._check("torque", tau_true, time_s)
         self._torque_buffer.append(tau_true.copy())
-        return self._torque_buffer[0] + self._row[2 * N_JOINTS :]
+        return self._torque_buffer[0] + self._row[2 * self.n :]

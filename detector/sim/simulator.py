@@ -1,4 +1,4 @@
-"""The MuJoCo side: loading the arm's model and applying end-effector forces.
+"""The MuJoCo side: loading the arm's model and applying forces at its contact points, for any n joints.
 
 Nothing in the detector library imports this module: the detectors see only sensor readings.
 """
@@ -10,40 +10,52 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from detector.exceptions import ModelFileError, PhysicsError
-from detector.model.spatial import cross
-from detector.robot.arm import N_JOINTS, ArmParams, LinkInertia
+from detector._validate import vector
+from detector.exceptions import InvalidParameterError, ModelFileError, PhysicsError
+from detector.robot.arm import ArmParams
+from detector.robot.description import EE, LinkInertia, SerialArm
 from detector.robot.mjcf import to_mjcf
 
-__all__ = ["load_model", "ee_force_to_xfrc", "Simulator", "physics_error"]
-
-_REQUIRED = (
-    [(mujoco.mjtObj.mjOBJ_JOINT, f"joint{i + 1}") for i in range(N_JOINTS)]
-    + [(mujoco.mjtObj.mjOBJ_BODY, f"link{i + 1}") for i in range(N_JOINTS)]
-    + [(mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{i + 1}") for i in range(N_JOINTS)]
-    + [(mujoco.mjtObj.mjOBJ_SITE, "ee")]
-    + [(mujoco.mjtObj.mjOBJ_SENSOR, f"joint{i + 1}_{kind}") for kind in ("pos", "vel") for i in range(N_JOINTS)]
-    + [(mujoco.mjtObj.mjOBJ_SENSOR, f"motor{i + 1}_torque") for i in range(N_JOINTS)]
-)
+__all__ = ["load_model", "ee_force_to_xfrc", "Simulator", "physics_error", "expected_sensors"]
 
 
-def load_model(source: ArmParams | str | Path | None = None) -> mujoco.MjModel:
-    """Compile the arm's MJCF.
+def expected_sensors(n: int) -> list[str]:
+    """The sensor names, in ``sensordata`` order, of an n-joint arm: ``[q (n), qd (n), tau (n)]``."""
+    return (
+        [f"joint{i + 1}_pos" for i in range(n)]
+        + [f"joint{i + 1}_vel" for i in range(n)]
+        + [f"motor{i + 1}_torque" for i in range(n)]
+    )
+
+
+def _required(n: int) -> list[tuple[mujoco.mjtObj, str]]:
+    return (
+        [(mujoco.mjtObj.mjOBJ_JOINT, f"joint{i + 1}") for i in range(n)]
+        + [(mujoco.mjtObj.mjOBJ_BODY, f"link{i + 1}") for i in range(n)]
+        + [(mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{i + 1}") for i in range(n)]
+        + [(mujoco.mjtObj.mjOBJ_SITE, EE)]
+        + [(mujoco.mjtObj.mjOBJ_SENSOR, name) for name in expected_sensors(n)]
+    )
+
+
+def load_model(source: ArmParams | SerialArm | str | Path | None = None) -> mujoco.MjModel:
+    """Compile the arm's MJCF; the number of joints n is the model's.
 
     Args:
-        source: an :class:`ArmParams` (compiled through :func:`detector.to_mjcf`), the path of an MJCF
-            file, or None for the paper's arm.
+        source: an :class:`ArmParams` or a :class:`SerialArm` (compiled through :func:`detector.to_mjcf`),
+            the path of an MJCF file, or None for the paper's arm.
 
     Raises:
-        ModelFileError: the file cannot be read or compiled, or lacks one of the named elements the
-            testbed relies on (``joint1..3`` hinges, ``link1..3``, ``motor1..3``, the ``ee`` site and the
-            joint position, velocity and torque sensors), or its sensors are not in the expected order.
+        ModelFileError: the file cannot be read or compiled, or is not an arm of n hinges with one motor
+            each (``nq == nv == nu == n``), or lacks one of the named elements the testbed relies on
+            (``joint1..n``, ``link1..n``, ``motor1..n``, the ``ee`` site and the joint position, velocity and
+            torque sensors), or its sensors are not in the layout ``[q (n), qd (n), tau (n)]``.
     """
-    if source is None or isinstance(source, ArmParams):
-        label = "to_mjcf(ArmParams(...))"
+    if source is None or isinstance(source, ArmParams | SerialArm):
+        label = f"to_mjcf({type(source).__name__ if source is not None else 'ArmParams'}(...))"
         try:
             model = mujoco.MjModel.from_xml_string(to_mjcf(source))
-        except ValueError as exc:  # pragma: no cover - to_mjcf output always compiles for valid params
+        except ValueError as exc:  # pragma: no cover - to_mjcf output always compiles for valid arms
             raise ModelFileError(f"generated MJCF does not compile: {exc}") from exc
     else:
         label = str(source)
@@ -53,22 +65,21 @@ def load_model(source: ArmParams | str | Path | None = None) -> mujoco.MjModel:
             model = mujoco.MjModel.from_xml_path(label)
         except ValueError as exc:
             raise ModelFileError(f"model file {label!r} does not compile: {exc}") from exc
-    for obj, name in _REQUIRED:
-        if mujoco.mj_name2id(model, obj, name) < 0:
-            raise ModelFileError(f"model {label!r} has no {obj.name.removeprefix('mjOBJ_').lower()} named {name!r}")
-    if model.nq != N_JOINTS or model.nv != N_JOINTS or model.nu != N_JOINTS:
+    n = model.nu
+    if n < 1 or model.nq != n or model.nv != n:
         raise ModelFileError(
-            f"model {label!r} must have {N_JOINTS} joints and actuators, has nq={model.nq} nu={model.nu}"
+            f"model {label!r} must have one motor per joint and one hinge per joint, has nq={model.nq} "
+            f"nv={model.nv} nu={model.nu}"
         )
     if not np.all(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE):
         raise ModelFileError(f"model {label!r}: every joint must be a hinge")
-    # The step loop reads sensordata as [q (3), qd (3), tau (3)]: enforce that layout.
-    for k in range(3 * N_JOINTS):
-        if model.sensor_adr[k] != k or model.sensor_dim[k] != 1:
+    for obj, name in _required(n):
+        if mujoco.mj_name2id(model, obj, name) < 0:
+            raise ModelFileError(f"model {label!r} has no {obj.name.removeprefix('mjOBJ_').lower()} named {name!r}")
+    # The step loop reads sensordata as [q (n), qd (n), tau (n)]: enforce that layout.
+    for k, name in enumerate(expected_sensors(n)):
+        if model.nsensor <= k or model.sensor_adr[k] != k or model.sensor_dim[k] != 1:
             raise ModelFileError(f"model {label!r}: sensor {k} is not the scalar at sensordata[{k}]")
-    expected = [f"joint{i + 1}_pos" for i in range(N_JOINTS)] + [f"joint{i + 1}_vel" for i in range(N_JOINTS)]
-    expected += [f"motor{i + 1}_torque" for i in range(N_JOINTS)]
-    for k, name in enumerate(expected):
         if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_SENSOR, k) != name:
             raise ModelFileError(f"model {label!r}: sensor {k} must be {name!r}")
     return model
@@ -119,62 +130,91 @@ def physics_error(
 
 
 def ee_force_to_xfrc(force_world: np.ndarray, ee_position_world: np.ndarray, com_world: np.ndarray) -> np.ndarray:
-    """The ``xfrc_applied`` row that acts like the force F at the end-effector.
+    """The ``xfrc_applied`` row that acts like the force F at a point of a body (the end-effector, or any).
 
-    MuJoCo applies ``xfrc_applied`` at the body's centre of mass (``xipos``), so a force at the
-    end-effector carries the moment ``(p_ee - p_com) x F`` about it. The generalized force is then
-    ``J(q)^T F`` (eq. 2.4).
+    MuJoCo applies ``xfrc_applied`` at the body's centre of mass (``xipos``), so a force at a point p
+    carries the moment ``(p - p_com) x F`` about it. The generalized force is then ``J_c(q)^T F``
+    (eq. 2.4), J_c the point's position Jacobian.
 
     Args:
         force_world: F [N], world coordinates.
-        ee_position_world: p_ee [m], world.
-        com_world: centre of mass of the body the end-effector is on (link 3) [m], world.
+        ee_position_world: the point p where F acts (the end-effector by default) [m], world.
+        com_world: centre of mass of the body the point is on [m], world.
 
     Returns:
-        ``[F; (p_ee - p_com) x F]``, the 6-vector to write into ``data.xfrc_applied[body]``.
+        ``[F; (p - p_com) x F]``, the 6-vector to write into ``data.xfrc_applied[body]``.
     """
     force = np.asarray(force_world, dtype=float)
-    return np.concatenate(
-        [force, cross(np.asarray(ee_position_world, dtype=float) - np.asarray(com_world, dtype=float), force)]
-    )
+    arm = np.asarray(ee_position_world, dtype=float) - np.asarray(com_world, dtype=float)
+    return np.concatenate([force, np.cross(arm, force)])
+
+
+def _per_joint(name: str, values: object, n: int) -> tuple[float, ...]:
+    """n numbers from n, or from one number (or a 1-tuple, as :class:`ArmChanges` keeps one) for all."""
+    if isinstance(values, tuple | list | np.ndarray) and len(values) == 1:
+        values = values[0]
+    return vector("Simulator", name, values, n=n, broadcast=True)
 
 
 class Simulator:
-    """Owns the MuJoCo ``MjModel``/``MjData`` of the simulated arm and steps it at 1 kHz.
+    """Owns the MuJoCo ``MjModel``/``MjData`` of the simulated arm (n joints) and steps it at 1 kHz.
 
     One physics step is split around the control, because after a plain ``mj_step`` the position and
     velocity sensors still describe the state *before* the integration:
 
     1. :meth:`begin_step` calls ``mj_step1`` (position and velocity stages, their sensors): ``q_sensor``
        and ``qd_sensor`` now hold the state at the current time, fresh.
-    2. :meth:`apply` writes ``ctrl`` and the end-effector push into ``xfrc_applied`` (through
-       :func:`ee_force_to_xfrc`, using ``site_xpos`` and ``xipos`` from step 1), and returns the true
-       external torque ``J^T F`` from ``mj_jacSite`` as ground truth.
+    2. :meth:`apply` writes ``ctrl`` and the push into ``xfrc_applied`` of the body its contact point is on
+       (through :func:`ee_force_to_xfrc`, using ``site_xpos`` and ``xipos`` from step 1), and returns the
+       true external torque ``J_c^T F`` from ``mj_jacSite`` as ground truth.
     3. :meth:`end_step` calls ``mj_step2`` (actuation, acceleration with the applied force, the
        ``actuatorfrc`` sensor, integration): ``tau_sensor`` holds the torque applied during the step.
 
     Args:
         source: the simulated arm, as for :func:`load_model`.
+
+    Attributes:
+        n: the number of joints (from the model).
+        q_sensor, qd_sensor, tau_sensor: views of the n joint positions [rad], velocities [rad/s] and
+            applied torques [N m] in ``sensordata``.
     """
 
-    def __init__(self, source: ArmParams | str | Path | None = None) -> None:
+    def __init__(self, source: ArmParams | SerialArm | str | Path | None = None) -> None:
         self.model = load_model(source)
         self.data = mujoco.MjData(self.model)
         self.dt_s = float(self.model.opt.timestep)
-        self._ee = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "ee")
-        self._body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"link{N_JOINTS}")
-        n = N_JOINTS
+        self.n = n = int(self.model.nu)
+        self._ee = self.site_id(EE)
+        self._body = int(self.model.site_bodyid[self._ee])
         # Views, not copies: they follow the data as MuJoCo writes it.
         self.q_sensor = self.data.sensordata[0:n]
         self.qd_sensor = self.data.sensordata[n : 2 * n]
         self.tau_sensor = self.data.sensordata[2 * n : 3 * n]
         self._jacp = np.zeros((3, n))
+        self._pushed: set[int] = set()
         # A view of MuJoCo's warning counters (mjData.warning[i].number), zeroed by every reset.
         self.warning_counts = self.data.warning.number
+
+    def body_id(self, link: int) -> int:
+        """MuJoCo's id of body ``link{link}`` (``link`` 1-based, 1..n)."""
+        if isinstance(link, bool) or not isinstance(link, int | np.integer) or not 1 <= link <= self.n:
+            raise InvalidParameterError(f"link {link!r} is not one of the arm's links 1..{self.n}")
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"link{int(link)}")
+
+    def site_id(self, point: str) -> int:
+        """MuJoCo's id of the site of the contact point called ``point`` (``ee``, ``link1`` ...)."""
+        site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, point) if isinstance(point, str) else -1
+        if site < 0:
+            names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(self.model.nsite)]
+            raise InvalidParameterError(
+                f"the simulated arm has no contact point {point!r}; it has {', '.join(str(s) for s in names)}"
+            )
+        return site
 
     def reset(self, q0: np.ndarray) -> None:
         """At rest at ``q0`` [rad], time 0, no force (``mj_resetData`` then ``mj_forward``)."""
         mujoco.mj_resetData(self.model, self.data)
+        self._pushed.clear()
         self.data.qpos[:] = q0
         mujoco.mj_forward(self.model, self.data)
 
@@ -185,17 +225,29 @@ class Simulator:
     def begin_step(self) -> None:
         mujoco.mj_step1(self.model, self.data)
 
-    def apply(self, tau: np.ndarray, force_world: np.ndarray) -> np.ndarray:
-        """Command ``tau`` [N m] and push with ``force_world`` [N] at the ee; return the true J^T F [N m]."""
+    def apply(self, tau: np.ndarray, force_world: np.ndarray, site: int | None = None) -> np.ndarray:
+        """Command ``tau`` [N m] and push with ``force_world`` [N] at a site; return the true J_c^T F [N m].
+
+        Args:
+            tau: the n commanded joint torques [N m].
+            force_world: the push [N], world; zero for none.
+            site: the site it acts at (:meth:`site_id`); None for the end-effector.
+        """
         self.data.ctrl[:] = tau
+        for body in self._pushed:  # a push of the previous step elsewhere ends
+            self.data.xfrc_applied[body] = 0.0
+        self._pushed.clear()
         if np.any(force_world):
-            self.data.xfrc_applied[self._body] = ee_force_to_xfrc(
-                force_world, self.data.site_xpos[self._ee], self.data.xipos[self._body]
+            site = self._ee if site is None else site
+            body = int(self.model.site_bodyid[site])
+            self.data.xfrc_applied[body] = ee_force_to_xfrc(
+                force_world, self.data.site_xpos[site], self.data.xipos[body]
             )
-            mujoco.mj_jacSite(self.model, self.data, self._jacp, None, self._ee)
+            self._pushed.add(body)
+            mujoco.mj_jacSite(self.model, self.data, self._jacp, None, site)
             return self._jacp.T @ force_world
         self.data.xfrc_applied[self._body] = 0.0
-        return np.zeros(N_JOINTS)
+        return np.zeros(self.n)
 
     def end_step(self) -> None:
         mujoco.mj_step2(self.model, self.data)
@@ -205,14 +257,14 @@ class Simulator:
         return self.data.site_xpos[self._ee].copy()
 
     def set_link_inertia(self, link: int, inertia: LinkInertia) -> None:
-        """Give body ``link{link}`` new inertial parameters (a payload), keeping the simulation's state.
+        """Give body ``link{link}`` (1-based) new inertial parameters (a payload), keeping the state.
 
         Writes ``body_mass``, ``body_ipos`` and the principal moments and axes (``body_inertia``,
         ``body_iquat``) of the inertia about the centre of mass, then calls ``mj_setConst`` so that MuJoCo's
         derived constants follow; ``mj_setConst`` also resets ``qpos`` to ``qpos0``, so the state is saved
         and restored around it.
         """
-        body = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"link{link}")
+        body = self.body_id(link)
         moments, axes = np.linalg.eigh(np.asarray(inertia.inertia_com))
         if np.linalg.det(axes) < 0.0:
             axes[:, 0] = -axes[:, 0]  # a rotation, not a reflection
@@ -229,13 +281,16 @@ class Simulator:
             getattr(self.data, name)[:] = value
         self.data.time = time_s
 
-    def set_viscous_friction(self, values: tuple[float, float, float]) -> None:
-        """Joint damping ``f_v`` [N m s/rad] from now on (``dof_damping``)."""
-        self.model.dof_damping[:] = values
+    def set_viscous_friction(self, values: tuple[float, ...] | float) -> None:
+        """Joint damping ``f_v`` [N m s/rad] from now on (``dof_damping``): n values, or one for all."""
+        self.model.dof_damping[:] = _per_joint("viscous_friction", values, self.n)
 
-    def set_coulomb_friction(self, values: tuple[float, float, float]) -> None:
-        """Coulomb friction [N m] of each joint (``dof_frictionloss``), which no detector's model has."""
-        self.model.dof_frictionloss[:] = values
+    def set_coulomb_friction(self, values: tuple[float, ...] | float) -> None:
+        """Coulomb friction [N m] of each joint (``dof_frictionloss``), which no detector's model has.
+
+        n values, or one for all.
+        """
+        self.model.dof_frictionloss[:] = _per_joint("coulomb_friction", values, self.n)
 
     def check_physics(self, step: int, force_world: np.ndarray | None = None) -> None:
         """Raise :class:`PhysicsError` if MuJoCo warned since the reset or the state is not finite."""
