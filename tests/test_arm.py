@@ -78,3 +78,60 @@ def test_bad_params_name_the_field(field: str, value: object, message: str) -> N
 def test_link_without_direction_is_rejected() -> None:
     with pytest.raises(InvalidParameterError, match=r"dh_a\[1\] and dh_d\[1\] are both 0"):
         ArmParams(dh_a=(0.0, 0.0, 0.4))
+
+
+CHAINS = [1, 2, 6, 7]
+
+
+@pytest.mark.parametrize("n", CHAINS)
+def test_random_chain_is_seeded_and_sized(n: int) -> None:
+    from detector import random_chain
+
+    arm = random_chain(n, seed=n)
+    assert arm == random_chain(n, seed=n) and arm != random_chain(n, seed=n + 100)
+    desc = arm.description()
+    assert (arm.n, desc.n, len(desc.links), len(desc.points)) == (n, n, n, n + 1)
+    assert [p.name for p in desc.points] == [*(f"link{i + 1}" for i in range(n)), "ee"]
+
+
+@pytest.mark.parametrize("n", [3, *CHAINS])
+def test_contact_points_lie_on_the_link_surfaces_at_mid_length(n: int) -> None:
+    from detector import random_chain
+
+    arm = ArmParams() if n == 3 else random_chain(n, seed=n)
+    for i in range(arm.n):
+        point, axis = arm.contact_point(i), arm.link_axis(i)
+        along = point @ axis
+        np.testing.assert_allclose(along, arm.lengths[i] / 2.0, atol=1e-15)
+        np.testing.assert_allclose(np.linalg.norm(point - along * axis), arm.radii[i], atol=1e-15)
+    np.testing.assert_allclose(arm.description().ee.position, arm.ee_offset(), atol=0)
+
+
+@pytest.mark.parametrize("n", [3, *CHAINS])
+def test_mujoco_reads_the_masses_and_the_home_pose(n: int) -> None:
+    """MuJoCo's subtree mass and its end-effector at q_home against the DH table composed by hand."""
+    import mujoco
+
+    from detector import load_model, random_chain
+
+    arm = ArmParams() if n == 3 else random_chain(n, seed=n)
+    model = load_model(arm)
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    np.testing.assert_allclose(model.body_subtreemass[0], sum(arm.masses), atol=1e-12)
+    # Standard DH: T = prod Rz(q_i) Tz(d_i) Tx(a_i) Rx(alpha_i); the ee is the origin of DH frame n.
+    t = np.eye(4)
+    for q, d, a, alpha in zip(arm.q_home, arm.dh_d, arm.dh_a, arm.dh_alpha, strict=True):
+        cq, sq, ca, sa = math.cos(q), math.sin(q), math.cos(alpha), math.sin(alpha)
+        t = t @ np.array(
+            [[cq, -sq * ca, sq * sa, a * cq], [sq, cq * ca, -cq * sa, a * sq], [0, sa, ca, d], [0, 0, 0, 1]]
+        )
+    np.testing.assert_allclose(data.site("ee").xpos, t[:3, 3], atol=1e-14)
+
+
+def test_random_chain_refuses_a_bad_size() -> None:
+    from detector import random_chain
+
+    with pytest.raises(InvalidParameterError, match="random_chain needs a whole number of joints >= 1, got 0"):
+        random_chain(0)

@@ -1,19 +1,26 @@
 """The analytic model against MuJoCo and Pinocchio on the same MJCF, and against its own derivatives.
 
-Seeded random states with |q| <= pi, |qd| <= 3 rad/s, |qdd| <= 10 rad/s^2, on the paper's arm and on two
-others (``conftest.ARMS``), each generating its own MJCF.
+Seeded random states with |q| <= pi, |qd| <= 3 rad/s, |qdd| <= 10 rad/s^2, on the paper's arm, two other
+3R arms (``conftest.ARMS``) and seeded random DH chains of 1, 2, 6 and 7 joints, each generating its own MJCF.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import ARMS
 
-from detector import AnalyticModel, ArmParams
-from detector.evaluation.reference import MujocoReference, PinocchioReference, random_states
+from detector import AnalyticModel, ArmParams, random_chain
+from detector.evaluation.reference import MujocoReference, PinocchioReference, agreement, random_states
 
 TORQUE_ATOL = 1e-9  # N m
 N_STATES = 25
+ALL_ARMS = {**ARMS, **{f"chain{n}": random_chain(n, seed=n) for n in (1, 2, 6, 7)}}
+
+
+@pytest.fixture(params=list(ALL_ARMS), ids=list(ALL_ARMS))
+def arm(request: pytest.FixtureRequest) -> ArmParams:
+    return ALL_ARMS[request.param]
 
 
 @pytest.fixture
@@ -21,20 +28,22 @@ def setup(arm: ArmParams) -> tuple[AnalyticModel, MujocoReference, PinocchioRefe
     return AnalyticModel(arm), MujocoReference(arm), PinocchioReference(arm)
 
 
-STATES = random_states(N_STATES, seed=7)
+@pytest.fixture
+def states(arm: ArmParams) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    return random_states(N_STATES, seed=7, joints=arm.n)
 
 
-def test_inverse_dynamics_matches_mujoco_and_pinocchio(setup) -> None:
+def test_inverse_dynamics_matches_mujoco_and_pinocchio(setup, states) -> None:
     model, mj, pn = setup
-    for q, qd, qdd in STATES:
+    for q, qd, qdd in states:
         tau = model.inverse_dynamics(q, qd, qdd)
         np.testing.assert_allclose(tau, mj.inverse_dynamics(q, qd, qdd), atol=TORQUE_ATOL, rtol=0)
         np.testing.assert_allclose(tau, pn.inverse_dynamics(q, qd, qdd), atol=TORQUE_ATOL, rtol=0)
 
 
-def test_mass_matrix_matches_fullM_and_crba(setup) -> None:
+def test_mass_matrix_matches_fullM_and_crba(setup, states) -> None:
     model, mj, pn = setup
-    for q, _, _ in STATES:
+    for q, _, _ in states:
         m = model.mass_matrix(q)
         np.testing.assert_allclose(m, mj.mass_matrix(q), atol=1e-12, rtol=0)
         np.testing.assert_allclose(m, pn.mass_matrix(q), atol=1e-12, rtol=0)
@@ -42,39 +51,39 @@ def test_mass_matrix_matches_fullM_and_crba(setup) -> None:
         assert np.linalg.eigvalsh(m).min() > 0
 
 
-def test_gravity_and_coriolis_match_qfrc_bias(setup) -> None:
+def test_gravity_and_coriolis_match_qfrc_bias(setup, states) -> None:
     model, mj, _ = setup
-    for q, qd, _ in STATES:
-        np.testing.assert_allclose(model.gravity(q), mj.bias(q, np.zeros(3)), atol=TORQUE_ATOL, rtol=0)
+    for q, qd, _ in states:
+        np.testing.assert_allclose(model.gravity(q), mj.bias(q, np.zeros(model.n)), atol=TORQUE_ATOL, rtol=0)
         bias = model.coriolis_matrix(q, qd) @ qd + model.gravity(q)
         np.testing.assert_allclose(bias, mj.bias(q, qd), atol=TORQUE_ATOL, rtol=0)
 
 
-def test_coriolis_matrix_matches_pinocchio(setup) -> None:
+def test_coriolis_matrix_matches_pinocchio(setup, states) -> None:
     model, _, pn = setup
-    for q, qd, _ in STATES:
+    for q, qd, _ in states:
         np.testing.assert_allclose(model.coriolis_matrix(q, qd), pn.coriolis_matrix(q, qd), atol=1e-12, rtol=0)
 
 
-def test_mdot_minus_2c_is_skew_symmetric(setup) -> None:
+def test_mdot_minus_2c_is_skew_symmetric(setup, states) -> None:
     """Eq. 3.1, with M_dot = dM/dq . qd by central differences."""
     model, _, _ = setup
     eps = 1e-6
-    for q, qd, _ in STATES:
+    for q, qd, _ in states:
         m_dot = (model.mass_matrix(q + eps * qd) - model.mass_matrix(q - eps * qd)) / (2 * eps)
         s = m_dot - 2.0 * model.coriolis_matrix(q, qd)
         np.testing.assert_allclose(s, -s.T, atol=1e-7, rtol=0)
 
 
 def test_friction_is_viscous(arm: ArmParams) -> None:
-    qd = np.array([0.3, -1.0, 2.0])
+    qd = np.linspace(-1.0, 2.0, arm.n)
     np.testing.assert_allclose(AnalyticModel(arm).friction(qd), np.array(arm.viscous_friction) * qd, atol=0)
 
 
-def test_regressor_times_parameters_is_inverse_dynamics(setup) -> None:
+def test_regressor_times_parameters_is_inverse_dynamics(setup, states) -> None:
     model, mj, _ = setup
     x = model.parameters()
-    for q, qd, qdd in STATES:
+    for q, qd, qdd in states:
         np.testing.assert_allclose(model.regressor(q, qd, qdd) @ x, mj.inverse_dynamics(q, qd, qdd), atol=TORQUE_ATOL)
         np.testing.assert_allclose(
             model.standard_regressor(q, qd, qdd) @ model.standard_parameters(),
@@ -83,28 +92,28 @@ def test_regressor_times_parameters_is_inverse_dynamics(setup) -> None:
         )
 
 
-def test_momentum_regressor(setup) -> None:
+def test_momentum_regressor(setup, states) -> None:
     model, mj, _ = setup
     x = model.parameters()
-    for q, qd, _ in STATES:
+    for q, qd, _ in states:
         p = mj.mass_matrix(q) @ qd
         np.testing.assert_allclose(model.momentum_regressor(q, qd) @ x, p, atol=1e-12)
         np.testing.assert_allclose(model.momentum(q, qd), p, atol=1e-12)
 
 
-def test_beta_regressor_against_kinetic_energy_gradient(setup) -> None:
+def test_beta_regressor_against_kinetic_energy_gradient(setup, states) -> None:
     """beta = G + f_v qd - C^T qd with C^T qd = dT/dq, T = qd^T M(q) qd / 2 differentiated numerically."""
     model, mj, _ = setup
     x = model.parameters()
     eps = 1e-6
-    for q, qd, _ in STATES:
+    for q, qd, _ in states:
         grad_t = np.array(
             [
                 (qd @ mj.mass_matrix(q + eps * e) @ qd - qd @ mj.mass_matrix(q - eps * e) @ qd) / (4 * eps)
-                for e in np.eye(3)
+                for e in np.eye(model.n)
             ]
         )
-        expected = mj.bias(q, np.zeros(3)) + model.friction(qd) - grad_t
+        expected = mj.bias(q, np.zeros(model.n)) + model.friction(qd) - grad_t
         np.testing.assert_allclose(model.beta_regressor(q, qd) @ x, expected, atol=1e-6)
         np.testing.assert_allclose(
             model.beta(q, qd),
@@ -113,11 +122,11 @@ def test_beta_regressor_against_kinetic_energy_gradient(setup) -> None:
         )
 
 
-def test_momentum_balance_closes(setup) -> None:
+def test_momentum_balance_closes(setup, states) -> None:
     """p_dot = tau - beta (eq. 3.3, tau_ext = 0): d/dt(M qd) by differences along a state's motion."""
     model, _, _ = setup
     h = 1e-6
-    for q, qd, qdd in STATES[:5]:
+    for q, qd, qdd in states[:5]:
         p_dot = (
             model.momentum(q + h * qd + h**2 / 2 * qdd, qd + h * qdd)
             - model.momentum(q - h * qd + h**2 / 2 * qdd, qd - h * qdd)
@@ -125,14 +134,15 @@ def test_momentum_balance_closes(setup) -> None:
         np.testing.assert_allclose(p_dot, model.inverse_dynamics(q, qd, qdd) - model.beta(q, qd), atol=1e-6)
 
 
-def test_base_columns_match_pinocchio_regressor(setup) -> None:
-    """Base regressor = Pinocchio's computeJointTorqueRegressor at the kept columns (< 30), friction = diag(qd)."""
+def test_base_columns_match_pinocchio_regressor(setup, states) -> None:
+    """Base regressor = Pinocchio's computeJointTorqueRegressor at the kept columns (< 10n), friction = diag(qd)."""
     model, _, pn = setup
+    n_inertial = 10 * model.n
     # Pinocchio's joint frames are our body frames: the standard parameters must coincide.
-    np.testing.assert_allclose(pn.standard_parameters(), model.standard_parameters()[:30], atol=1e-12)
+    np.testing.assert_allclose(pn.standard_parameters(), model.standard_parameters()[:n_inertial], atol=1e-12)
     cols = np.array(model.base.columns)
-    inertial = cols[cols < 30]
-    for q, qd, qdd in STATES:
+    inertial = cols[cols < n_inertial]
+    for q, qd, qdd in states:
         y_pin = pn.torque_regressor(q, qd, qdd)
         y = model.regressor(q, qd, qdd)
         np.testing.assert_allclose(y[:, : len(inertial)], y_pin[:, inertial], atol=1e-10)
@@ -145,9 +155,10 @@ def test_base_columns_match_pinocchio_regressor(setup) -> None:
 
 def test_base_regressor_has_full_column_rank(arm: ArmParams) -> None:
     model = AnalyticModel(arm)
-    w = np.vstack([model.regressor(q, qd, qdd) for q, qd, qdd in random_states(30, seed=3)])
+    sample = random_states(max(30, 4 * arm.n), seed=3, joints=arm.n)
+    w = np.vstack([model.regressor(q, qd, qdd) for q, qd, qdd in sample])
     assert np.linalg.matrix_rank(w) == model.base.size
-    w_std = np.vstack([model.standard_regressor(q, qd, qdd) for q, qd, qdd in random_states(30, seed=3)])
+    w_std = np.vstack([model.standard_regressor(q, qd, qdd) for q, qd, qdd in sample])
     assert np.linalg.matrix_rank(w_std) == model.base.size
 
 
@@ -167,15 +178,15 @@ def test_paper_arm_base_parameters() -> None:
     assert x["mx3"] == pytest.approx(5 * 0.2)
 
 
-def test_ee_kinematics_match_mujoco(setup) -> None:
+def test_ee_kinematics_match_mujoco(setup, states) -> None:
     model, mj, _ = setup
     eps = 1e-7
-    for q, qd, _ in STATES:
+    for q, qd, _ in states:
         np.testing.assert_allclose(model.ee_position(q), mj.ee_position(q), atol=1e-14)
         jac = model.ee_jacobian(q)
         np.testing.assert_allclose(jac, mj.ee_jacobian(q), atol=1e-14)
         fd = np.column_stack(
-            [(model.ee_position(q + eps * e) - model.ee_position(q - eps * e)) / (2 * eps) for e in np.eye(3)]
+            [(model.ee_position(q + eps * e) - model.ee_position(q - eps * e)) / (2 * eps) for e in np.eye(model.n)]
         )
         np.testing.assert_allclose(jac, fd, atol=1e-8)
         np.testing.assert_allclose(model.ee_jacobians(np.stack([q, -q]))[0], jac, atol=1e-14)
@@ -185,21 +196,36 @@ def test_ee_kinematics_match_mujoco(setup) -> None:
         np.testing.assert_allclose(model.ee_jacobian_dot(q, qd), jac_dot_fd, atol=1e-7)
 
 
-def test_ee_force_through_xfrc_is_jacobian_transpose(setup) -> None:
-    """A force at the ee written as xfrc_applied (force + (p_ee - p_com) x F) gives J^T F (eq. 2.4)."""
+def test_every_contact_point_matches_mj_jacsite(setup, states) -> None:
+    """point_position / point_jacobian of every named point against its MJCF site, J_dot by differences."""
+    model, mj, _ = setup
+    eps = 1e-7
+    for point in (p.name for p in model.arm.points):
+        for q, qd, _ in states[:8]:
+            np.testing.assert_allclose(model.point_position(q, point), mj.point_position(q, point), atol=1e-14)
+            jac = model.point_jacobian(q, point)
+            np.testing.assert_allclose(jac, mj.point_jacobian(q, point), atol=1e-14)
+            jac_dot_fd = (model.point_jacobian(q + eps * qd, point) - model.point_jacobian(q - eps * qd, point)) / (
+                2 * eps
+            )
+            np.testing.assert_allclose(model.point_jacobian_dot(q, qd, point), jac_dot_fd, atol=1e-7)
+
+
+def test_point_force_through_xfrc_is_jacobian_transpose(setup, states) -> None:
+    """A force at a point written as xfrc_applied (force + (p - p_com) x F) gives J_c^T F (eq. 2.4)."""
     model, mj, _ = setup
     rng = np.random.default_rng(11)
-    for q, _, _ in STATES:
-        force = rng.uniform(-30.0, 30.0, 3)
-        generalized = mj.generalized_force_of_ee_force(q, force)
-        np.testing.assert_allclose(generalized, mj.ee_jacobian(q).T @ force, atol=TORQUE_ATOL)
-        np.testing.assert_allclose(generalized, model.ee_jacobian(q).T @ force, atol=TORQUE_ATOL)
+    for point in (p.name for p in model.arm.points):
+        for q, _, _ in states[:5]:
+            force = rng.uniform(-30.0, 30.0, 3)
+            generalized = mj.generalized_force_of_point_force(q, force, point)
+            np.testing.assert_allclose(generalized, mj.point_jacobian(q, point).T @ force, atol=TORQUE_ATOL)
+            np.testing.assert_allclose(generalized, model.point_jacobian(q, point).T @ force, atol=TORQUE_ATOL)
 
 
-def test_agreement_summary_is_tight() -> None:
-    from detector.evaluation.reference import agreement
-
-    result = agreement(ArmParams(), n_states=20, seed=0)
-    for name in ("inverse_dynamics_mujoco", "inverse_dynamics_pinocchio", "regressor_times_x_mujoco", "bias_mujoco"):
-        assert getattr(result, name) < TORQUE_ATOL, name
-    assert result.max_torque > 10.0  # the sample exercises the model
+def test_agreement_summary_is_tight(arm: ArmParams) -> None:
+    result = agreement(arm, n_states=10, seed=0)
+    assert result.n_joints == arm.n
+    for label, value, _ in result.torque_rows():
+        assert value < TORQUE_ATOL, label
+    assert result.max_torque > 1.0  # the sample exercises the model

@@ -34,7 +34,6 @@ from detector.io.scenario import (
     with_model_error,
 )
 from detector.model.dynamics import AnalyticModel
-from detector.robot.arm import ArmParams
 from detector.sim.pushes import Push
 
 __all__ = ["main", "Progress"]
@@ -482,22 +481,19 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from detector.evaluation.reference import agreement
+    from detector.robot.registry import load_robot
 
-    result = agreement(ArmParams(), n_states=args.states, seed=args.seed)
-    print(f"Analytic model vs MuJoCo and Pinocchio on the same MJCF, {args.states} random states (seed {args.seed}),")
+    name = getattr(args, "robot", "arm3r")
+    arm = load_robot(name)
+    result = agreement(arm, n_states=args.states, seed=args.seed)
+    what = "Analytic model" if name == "arm3r" else f"Analytic model of {name} ({result.n_joints} joints)"
+    print(f"{what} vs MuJoCo and Pinocchio on the same MJCF, {args.states} random states (seed {args.seed}),")
     print("|q| <= pi, |qd| <= 3 rad/s, |qdd| <= 10 rad/s^2; largest absolute difference:")
-    rows = [
-        ("inverse dynamics vs mj_inverse", result.inverse_dynamics_mujoco, "N m"),
-        ("inverse dynamics vs pinocchio.rnea + f_v qd", result.inverse_dynamics_pinocchio, "N m"),
-        ("Y(q, qd, qdd) X vs mj_inverse", result.regressor_times_x_mujoco, "N m"),
-        ("M(q) vs mj_fullM", result.mass_matrix_mujoco, "kg m^2"),
-        ("M(q) vs pinocchio.crba", result.mass_matrix_pinocchio, "kg m^2"),
-        ("C(q, qd) qd + G(q) vs qfrc_bias", result.bias_mujoco, "N m"),
-    ]
+    rows = result.torque_rows()
     for label, value, unit in rows:
         print(f"  {label:<45} {value:9.2e} {unit}")
     print(f"  (largest |tau| in the sample: {result.max_torque:.1f} N m)")
-    worst = max(value for _, value, _ in rows)
+    worst = result.worst
     if worst > 1e-9:
         print(f"FAIL: disagreement {worst:.2e} above 1e-9", file=sys.stderr)
         return 1
@@ -506,10 +502,14 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 
 def _cmd_params(args: argparse.Namespace) -> int:
-    model = AnalyticModel(ArmParams())
+    from detector.robot.registry import load_robot
+
+    name = getattr(args, "robot", "arm3r")
+    model = AnalyticModel(load_robot(name))
     base = model.base
     x = model.parameters()
-    print(f"{base.size} base parameters of the paper's arm (X of eq. 2.3):\n")
+    whose = "the paper's arm" if name == "arm3r" else f"{name} ({model.n} joints)"
+    print(f"{base.size} base parameters of {whose} (X of eq. 2.3):\n")
     print("| k | name | definition | value |")
     print("|---|---|---|---|")
     for k, (definition, value) in enumerate(zip(base.definitions(), x, strict=True)):
@@ -700,6 +700,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     check.add_argument("--states", type=int, default=100, help="number of random states (default 100)")
     check.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    check.add_argument("--robot", default="arm3r", metavar="NAME", help="arm3r (default) or chainN, N = 1 to 12")
     check.set_defaults(func=_cmd_check)
     params = sub.add_parser(
         "params",
@@ -707,6 +708,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Print the base parameters X of eq. 2.3 (found by QR of the regressor) for the paper's "
         "arm: name, definition in terms of the links' inertial parameters and friction, and value.",
     )
+    params.add_argument("--robot", default="arm3r", metavar="NAME", help="arm3r (default) or chainN, N = 1 to 12")
     params.set_defaults(func=_cmd_params)
     return parser
 

@@ -1,7 +1,7 @@
-"""The two independent references the analytic model is held to: MuJoCo and Pinocchio.
+"""The two independent references the analytic model is held to, for any serial arm: MuJoCo and Pinocchio.
 
-Both load the same MJCF (``to_mjcf(params)``) and compute, with their own algorithms, the quantities that
-:class:`detector.AnalyticModel` computes from :class:`detector.ArmParams`. The tests and the
+Both load the same MJCF (``to_mjcf(arm)``) and compute, with their own algorithms, the quantities that
+:class:`detector.AnalyticModel` computes from the arm's description. The tests and the
 ``collision-testbed check`` command use these thin wrappers, so that what the command prints is what the
 tests assert.
 """
@@ -16,22 +16,28 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from detector.model.dynamics import AnalyticModel
-from detector.robot.arm import N_JOINTS, ArmParams
+from detector.model.dynamics import AnalyticModel, as_serial_arm
+from detector.robot.arm import ArmParams
+from detector.robot.description import EE, SerialArm
 from detector.robot.mjcf import to_mjcf
 from detector.sim.simulator import ee_force_to_xfrc, load_model
 
 __all__ = ["MujocoReference", "PinocchioReference", "Agreement", "agreement", "random_states"]
 
+Arm = ArmParams | SerialArm | None
+
 
 class MujocoReference:
     """MuJoCo's own dynamics of the arm (``mj_inverse``, ``mj_fullM``, ``qfrc_bias``, ``mj_jacSite``)."""
 
-    def __init__(self, params: ArmParams | None = None) -> None:
-        self.model = load_model(params)
+    def __init__(self, arm: Arm = None) -> None:
+        self.model = load_model(arm if arm is not None else ArmParams())
         self.data = mujoco.MjData(self.model)
-        self._ee = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, "ee")
-        self._link3 = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"link{N_JOINTS}")
+        self.n = int(self.model.nv)
+
+    def site(self, point: str = EE) -> int:
+        """The id of the site of a contact point."""
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, point)
 
     def _set(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         self.data.qpos[:] = q
@@ -47,9 +53,10 @@ class MujocoReference:
         return self.data.qfrc_inverse.copy()
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """``mj_fullM`` of MuJoCo's sparse inertia after ``mj_forward``, n x n [kg m^2]."""
         self._set(q)
         mujoco.mj_forward(self.model, self.data)
-        out = np.zeros((N_JOINTS, N_JOINTS))
+        out = np.zeros((self.n, self.n))
         mujoco.mj_fullM(self.model, self.data, out)
         return out
 
@@ -59,82 +66,105 @@ class MujocoReference:
         mujoco.mj_forward(self.model, self.data)
         return self.data.qfrc_bias.copy()
 
-    def ee_position(self, q: np.ndarray) -> np.ndarray:
+    def point_position(self, q: np.ndarray, point: str = EE) -> np.ndarray:
+        """``site_xpos`` of a contact point's site [m], world."""
         self._set(q)
         mujoco.mj_kinematics(self.model, self.data)
-        return self.data.site_xpos[self._ee].copy()
+        return self.data.site_xpos[self.site(point)].copy()
 
-    def ee_jacobian(self, q: np.ndarray) -> np.ndarray:
+    def point_jacobian(self, q: np.ndarray, point: str = EE) -> np.ndarray:
+        """``mj_jacSite`` (position rows) of a contact point's site, 3 x n."""
         self._set(q)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_comPos(self.model, self.data)
-        jacp = np.zeros((3, N_JOINTS))
-        mujoco.mj_jacSite(self.model, self.data, jacp, None, self._ee)
+        jacp = np.zeros((3, self.n))
+        mujoco.mj_jacSite(self.model, self.data, jacp, None, self.site(point))
         return jacp
 
-    def generalized_force_of_ee_force(self, q: np.ndarray, force_world: np.ndarray) -> np.ndarray:
-        """The joint torque MuJoCo itself produces from an end-effector force written to ``xfrc_applied``.
+    def ee_position(self, q: np.ndarray) -> np.ndarray:
+        return self.point_position(q)
 
-        Runs ``mj_forward`` at rest with zero control and the row of :func:`ee_force_to_xfrc`, and returns
-        ``M qacc + qfrc_bias - qfrc_passive``: everything but the applied force cancels.
+    def ee_jacobian(self, q: np.ndarray) -> np.ndarray:
+        return self.point_jacobian(q)
+
+    def generalized_force_of_point_force(self, q: np.ndarray, force_world: np.ndarray, point: str = EE) -> np.ndarray:
+        """The joint torque MuJoCo itself produces from a force at a contact point written to ``xfrc_applied``.
+
+        Runs ``mj_forward`` at rest with zero control and the row of :func:`ee_force_to_xfrc` on the body
+        the point's site is on, and returns ``M qacc + qfrc_bias - qfrc_passive``: everything but the
+        applied force cancels.
         """
         self._set(q)
         mujoco.mj_kinematics(self.model, self.data)
-        row = ee_force_to_xfrc(force_world, self.data.site_xpos[self._ee], self.data.xipos[self._link3])
-        self.data.xfrc_applied[self._link3] = row
+        site = self.site(point)
+        body = int(self.model.site_bodyid[site])
+        self.data.xfrc_applied[body] = ee_force_to_xfrc(force_world, self.data.site_xpos[site], self.data.xipos[body])
         mujoco.mj_forward(self.model, self.data)
-        m = np.zeros((N_JOINTS, N_JOINTS))
+        m = np.zeros((self.n, self.n))
         mujoco.mj_fullM(self.model, self.data, m)
         return m @ self.data.qacc + self.data.qfrc_bias - self.data.qfrc_passive
 
+    def generalized_force_of_ee_force(self, q: np.ndarray, force_world: np.ndarray) -> np.ndarray:
+        return self.generalized_force_of_point_force(q, force_world)
+
 
 class PinocchioReference:
-    """Pinocchio on the model ``pinocchio.buildModelFromMJCF`` builds from the same MJCF.
+    """Pinocchio on the model ``pinocchio.buildModelFromMJCF`` builds from the same MJCF (written to a
+    temporary file: pinocchio 4.1's ``buildModelFromXML`` reads URDF only).
 
     Pinocchio's ``rnea`` ignores joint damping, so the viscous friction f_v qd is added here; its MJCF
     parser also leaves ``<option gravity>`` aside (the model keeps Pinocchio's default 9.81), so gravity
-    is set from the same ArmParams.
+    is set from the same description. Its joint frames are the MJCF bodies' frames, so its inertial
+    parameters (``toDynamicParameters``: ``[m, m c, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint
+    frame) are the first 10 n of :meth:`AnalyticModel.standard_parameters`; the last n (f_v) it has not.
     """
 
-    def __init__(self, params: ArmParams | None = None) -> None:
-        self.params = params if params is not None else ArmParams()
+    def __init__(self, arm: Arm = None) -> None:
+        self.arm = as_serial_arm(arm)
         with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "arm3r.xml"
-            path.write_text(to_mjcf(self.params))
+            path = Path(tmp) / f"{self.arm.name}.xml"
+            path.write_text(to_mjcf(arm if arm is not None else ArmParams()))
             self.model = pin.buildModelFromMJCF(str(path))
-        self.model.gravity.linear = np.array([0.0, 0.0, -self.params.gravity])
+        self.model.gravity.linear = np.array([0.0, 0.0, -self.arm.gravity])
         self.data = self.model.createData()
-        self._fv = np.array(self.params.viscous_friction)
+        self.n = self.model.nv
+        self._fv = np.array(self.arm.viscous_friction)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         return pin.rnea(self.model, self.data, q, qd, qdd) + self._fv * qd
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        m = pin.crba(self.model, self.data, q)
+        m = np.array(pin.crba(self.model, self.data, q)).reshape(self.n, self.n)
         return np.triu(m) + np.triu(m, 1).T  # crba fills the upper triangle only
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        return pin.computeCoriolisMatrix(self.model, self.data, q, qd).copy()
+        return np.array(pin.computeCoriolisMatrix(self.model, self.data, q, qd)).reshape(self.n, self.n)
 
     def torque_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """``computeJointTorqueRegressor``: 3 x 30, 10 columns per joint in its joint frame, no friction."""
-        return pin.computeJointTorqueRegressor(self.model, self.data, q, qd, qdd).copy()
+        """``computeJointTorqueRegressor``: n x 10n, 10 columns per joint in its joint frame, no friction."""
+        # Pinocchio hands back a flat row for a 1-joint arm.
+        return np.array(pin.computeJointTorqueRegressor(self.model, self.data, q, qd, qdd)).reshape(self.n, -1)
+
+    def standard_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """Pinocchio's regressor with the friction columns ``diag(qd)`` appended: n x 11n, our order."""
+        return np.hstack([self.torque_regressor(q, qd, qdd), np.diag(qd)])
 
     def standard_parameters(self) -> np.ndarray:
-        """The 30 inertial parameters Pinocchio read from the MJCF (``toDynamicParameters`` per joint)."""
+        """The 10 n inertial parameters Pinocchio read from the MJCF (``toDynamicParameters`` per joint)."""
         return np.concatenate([self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)])
 
 
 def random_states(
-    n: int, seed: int, q_max: float = np.pi, qd_max: float = 3.0, qdd_max: float = 10.0
+    n: int, seed: int, q_max: float = np.pi, qd_max: float = 3.0, qdd_max: float = 10.0, joints: int = 3
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Seeded uniform random (q, qd, qdd) with |q| <= q_max, |qd| <= qd_max, |qdd| <= qdd_max."""
+    """``n`` seeded uniform random (q, qd, qdd) of a ``joints``-joint arm, |q| <= q_max [rad],
+    |qd| <= qd_max [rad/s], |qdd| <= qdd_max [rad/s^2] (for 3 joints the same draws as before)."""
     rng = np.random.default_rng(seed)
     return [
         (
-            rng.uniform(-q_max, q_max, N_JOINTS),
-            rng.uniform(-qd_max, qd_max, N_JOINTS),
-            rng.uniform(-qdd_max, qdd_max, N_JOINTS),
+            rng.uniform(-q_max, q_max, joints),
+            rng.uniform(-qd_max, qd_max, joints),
+            rng.uniform(-qdd_max, qdd_max, joints),
         )
         for _ in range(n)
     ]
@@ -151,18 +181,50 @@ class Agreement:
     mass_matrix_pinocchio: float  # [kg m^2]
     bias_mujoco: float  # C qd + G vs qfrc_bias [N m]
     max_torque: float  # largest |tau| seen, for scale [N m]
+    standard_regressor_pinocchio: float = 0.0  # Y_std vs computeJointTorqueRegressor | diag(qd), entries
+    point_jacobian_mujoco: float = 0.0  # J_c of every contact point vs mj_jacSite [m]
+    n_joints: int = 3
+
+    def torque_rows(self) -> list[tuple[str, float, str]]:
+        """(label, value, unit) of each compared quantity, in the order ``check`` prints them."""
+        return [
+            ("inverse dynamics vs mj_inverse", self.inverse_dynamics_mujoco, "N m"),
+            ("inverse dynamics vs pinocchio.rnea + f_v qd", self.inverse_dynamics_pinocchio, "N m"),
+            ("Y(q, qd, qdd) X vs mj_inverse", self.regressor_times_x_mujoco, "N m"),
+            ("M(q) vs mj_fullM", self.mass_matrix_mujoco, "kg m^2"),
+            ("M(q) vs pinocchio.crba", self.mass_matrix_pinocchio, "kg m^2"),
+            ("C(q, qd) qd + G(q) vs qfrc_bias", self.bias_mujoco, "N m"),
+            ("Y_std vs pinocchio regressor | diag(qd)", self.standard_regressor_pinocchio, "(entries)"),
+            ("J_c of every contact point vs mj_jacSite", self.point_jacobian_mujoco, "m"),
+        ]
+
+    @property
+    def worst(self) -> float:
+        """The largest of the differences (every one is round-off when the model is right)."""
+        return max(value for _, value, _ in self.torque_rows())
 
 
-def agreement(params: ArmParams | None = None, n_states: int = 100, seed: int = 0) -> Agreement:
-    """Compare the analytic model with MuJoCo and Pinocchio over ``n_states`` seeded random states."""
-    model = AnalyticModel(params)
-    mj, pn = MujocoReference(params), PinocchioReference(params)
+def agreement(arm: Arm = None, n_states: int = 100, seed: int = 0) -> Agreement:
+    """Compare the analytic model with MuJoCo and Pinocchio over ``n_states`` seeded random states.
+
+    Args:
+        arm: the arm (an :class:`ArmParams` or a :class:`SerialArm`; None for the paper's).
+        n_states: how many random states (:func:`random_states`).
+        seed: their seed.
+    """
+    arm = arm if arm is not None else ArmParams()
+    model = AnalyticModel(arm)
+    mj, pn = MujocoReference(arm), PinocchioReference(arm)
+    points = [p.name for p in model.arm.points]
     x = model.parameters()
-    err = dict.fromkeys(Agreement.__dataclass_fields__, 0.0)
-    for q, qd, qdd in random_states(n_states, seed):
+    err = dict.fromkeys(("inverse_dynamics_mujoco", "inverse_dynamics_pinocchio", "regressor_times_x_mujoco"), 0.0)
+    err |= dict.fromkeys(("mass_matrix_mujoco", "mass_matrix_pinocchio", "bias_mujoco", "max_torque"), 0.0)
+    err |= dict.fromkeys(("standard_regressor_pinocchio", "point_jacobian_mujoco"), 0.0)
+    for q, qd, qdd in random_states(n_states, seed, joints=model.n):
         tau = model.inverse_dynamics(q, qd, qdd)
         tau_mj = mj.inverse_dynamics(q, qd, qdd)
         m = model.mass_matrix(q)
+        y_std = model.standard_regressor(q, qd, qdd)
         updates = {
             "inverse_dynamics_mujoco": np.abs(tau - tau_mj).max(),
             "inverse_dynamics_pinocchio": np.abs(tau - pn.inverse_dynamics(q, qd, qdd)).max(),
@@ -171,7 +233,11 @@ def agreement(params: ArmParams | None = None, n_states: int = 100, seed: int = 
             "mass_matrix_pinocchio": np.abs(m - pn.mass_matrix(q)).max(),
             "bias_mujoco": np.abs(model.coriolis_matrix(q, qd) @ qd + model.gravity(q) - mj.bias(q, qd)).max(),
             "max_torque": np.abs(tau_mj).max(),
+            "standard_regressor_pinocchio": np.abs(y_std - pn.standard_regressor(q, qd, qdd)).max(),
+            "point_jacobian_mujoco": max(
+                np.abs(model.point_jacobian(q, p) - mj.point_jacobian(q, p)).max() for p in points
+            ),
         }
         for key, value in updates.items():
             err[key] = max(err[key], float(value))
-    return Agreement(**err)
+    return Agreement(**err, n_joints=model.n)
