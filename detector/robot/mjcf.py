@@ -143,7 +143,7 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
     if has_limits and not joint_limits_act:
         lines.insert(
             len(header) + 4,
-            "  <!-- Joint ranges are stated but do not act (limit disabled): a hard stop is an unmodelled force. -->",
+            "    <!-- Joint ranges are stated but do not act (limit disabled): a hard stop is an unmodelled force. -->",
         )
     indent = "    "
     for i, (joint, link) in enumerate(zip(desc.joints, desc.links, strict=True)):
