@@ -26,6 +26,7 @@ from detector.io._atomic import replaced
 from detector.io._outdir import check_output_file
 from detector.io.scenario import (
     DEFAULT_SCENARIO,
+    SCENARIO_DIR,
     Scenario,
     builtin_scenarios,
     load_scenario,
@@ -85,6 +86,8 @@ def _scenario(args: argparse.Namespace) -> Scenario:
     if name not in scenarios:
         if Path(name).suffix == ".toml" or Path(name).is_file():
             return load_scenario(name, robot=args.robot)
+        if (SCENARIO_DIR / f"{name}.toml").is_file():  # a built-in one that does not fit this robot: say why
+            return load_scenario(SCENARIO_DIR / f"{name}.toml", robot=args.robot)
         raise ConfigError(
             f"unknown scenario {name!r}; `collision-testbed scenarios` lists them: {', '.join(scenarios)}"
         )

@@ -300,7 +300,8 @@ class _Plan:
         self.decimation = config.detector_decimation
         self.controller_model = AnalyticModel(config.controller_arm)
         self.trajectory = desired_motion(self.controller_model, config.path, np.array(self.arm.q_home))
-        self.sensors = Sensors(config.sensors, seed=config.seed)
+        self.sensors = Sensors(config.sensors, seed=config.seed, n=self.n)
+        self.changes = config.changes.per_joint(self.n)
         self.detectors = [build_detector(spec, self.dt * self.decimation) for spec in self.specs]
         self.detector_models = [d.model for d in self.detectors]
         self.push_points = []
@@ -364,8 +365,8 @@ class _Plan:
     def reset(self) -> None:
         """The simulated arm at rest at q0 with the episode's Coulomb friction."""
         self.sim.reset(np.array(self.arm.q_home))
-        if any(self.config.changes.coulomb_friction):
-            self.sim.set_coulomb_friction(self.config.changes.coulomb_friction)
+        if any(self.changes.coulomb_friction):
+            self.sim.set_coulomb_friction(self.changes.coulomb_friction)
 
     def attach_payload(self) -> None:
         """Give the simulated last link the payload (at ``payload_step``)."""
@@ -491,7 +492,6 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
     model, data = sim.model, sim.data
     logs = Logs(np.zeros((len(LOG_JOINT), plan.n_log, n)), np.zeros((len(LOG_CARTESIAN), plan.n_log, 3)))
     lat = config.sensors.latency_steps
-    changes = config.changes
     mj = MjViews(
         model=np.uint64(model._address),
         data=np.uint64(data._address),
@@ -521,8 +521,8 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
         push_body=np.array([b for b, _ in plan.push_points], dtype=np.int64),
         push_point=np.array([p.position for _, p in plan.push_points], dtype=float).reshape(-1, 3),
         viscous0=np.array(plan.arm.viscous_friction, dtype=float),
-        viscous_rate=np.broadcast_to(np.array(changes.viscous_friction_rate, dtype=float), (n,)).copy(),
-        drift=bool(any(changes.viscous_friction_rate)),
+        viscous_rate=np.array(plan.changes.viscous_friction_rate, dtype=float),
+        drift=bool(any(plan.changes.viscous_friction_rate)),
     )
     st = LoopState(
         state_ring=np.zeros((lat + 1, 2 * n)),

@@ -76,6 +76,10 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
+_EE_ROWS = ((0, "position", "m"), (3, "velocity", "m/s"), (6, "acceleration", "m/s$^2$"))
+_JOINT_ROWS = (("position", "rad"), ("velocity", "rad/s"), ("acceleration", "rad/s$^2$"))
+
+
 def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -> list[Path]:
     """Write the figures of ``result`` as PNGs into ``out_dir``; returns their paths."""
     out_dir = Path(out_dir)
@@ -87,20 +91,28 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
     written = []
     suffix = f" - {title}" if title else ""
 
-    # Figure 1: the desired end-effector motion.
-    path_rows = sample_path(result.config.path, result.t)[s]
+    # Figure 1: the desired motion: the end-effector path (paper Fig. 1), or the joints' excitation.
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for ax, (lo, label, unit) in zip(
-        axes, ((0, "position", "m"), (3, "velocity", "m/s"), (6, "acceleration", "m/s$^2$")), strict=True
-    ):
-        for k in range(3):
-            ax.plot(t, path_rows[:, lo + k], label=_AXES[k])
+    if hasattr(result.config.path, "sample"):
+        path_rows = sample_path(result.config.path, result.t)[s]
+        rows = [(path_rows[:, lo : lo + 3], label, unit) for lo, label, unit in _EE_ROWS]
+        labels, title, name = _AXES, "Desired end-effector motion (paper Fig. 1)", "fig01_desired_ee.png"
+    else:
+        rows = [
+            (a[s], label, unit)
+            for a, (label, unit) in zip((result.q_des, result.qd_des, result.qdd_des), _JOINT_ROWS, strict=True)
+        ]
+        labels = [f"q{j + 1}" for j in range(result.q_des.shape[1])]
+        title, name = "Desired joint motion (Fourier excitation)", "fig01_desired_joints.png"
+    for ax, (values, label, unit) in zip(axes, rows, strict=True):
+        for k in range(values.shape[1]):
+            ax.plot(t, values[:, k], label=labels[k])
         ax.set_ylabel(f"{label} [{unit}]")
-        ax.legend(loc="upper right", ncol=3)
+        ax.legend(loc="upper right", ncol=min(len(labels), 7), fontsize="small")
         ax.grid(alpha=0.3)
-    axes[0].set_title(f"Desired end-effector motion (paper Fig. 1){suffix}")
+    axes[0].set_title(f"{title}{suffix}")
     axes[-1].set_xlabel("time [s]")
-    written.append(_save(fig, out_dir / "fig01_desired_ee.png"))
+    written.append(_save(fig, out_dir / name))
 
     n_joints = _n_joints(result)
     compact = n_joints <= COMPACT_JOINTS

@@ -28,9 +28,10 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     model_error = 0.0               # error of the controller's model, as above
 
     [path]
-    type = "ellipse"                # or "hold" (point_m = [x, y, z])
-    period_s = 20.0
-    ramp_s = 1.0                    # 0: the paper's code, no smooth start
+    type = "ellipse"                # or "hold" (point_m = [x, y, z]), both for the paper's arm, or
+    period_s = 20.0                 # "excitation" (a Fourier series per joint: base_frequency_hz,
+    ramp_s = 1.0                    # harmonics, amplitude_rad, limit_fraction, seed), the default of
+                                    # other robots; ramp_s = 0: the paper's code, no smooth start
 
     [[pushes]]                      # any number; none given: the paper's two; pushes = [] for none
     onset_s = 4.0
@@ -71,6 +72,7 @@ from typing import Any
 import numpy as np
 
 from detector.control.controller import ControllerGains
+from detector.control.excitation import FourierExcitation
 from detector.control.trajectory import EllipsePath, HoldPath
 from detector.detectors import DETECTOR_KINDS
 from detector.episode.run import DetectorSpec, EpisodeConfig, check_schedule
@@ -162,6 +164,9 @@ def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmPar
     )
 
 
+_PATHS = {"ellipse": EllipsePath, "hold": HoldPath, "excitation": FourierExcitation}
+"""The desired motions a scenario's ``[path]`` names: task-space paths, or a joint-space excitation."""
+
 DEFAULT_ROBOT = "arm3r"
 """The robot of a scenario that names none: the paper's arm."""
 
@@ -169,13 +174,26 @@ DEFAULT_ROBOT = "arm3r"
 def default_pushes(arm: ArmParams) -> tuple[Push, ...]:
     """The paper's two pushes for another arm: the first at its end-effector, the second on its middle link.
 
-    The times, durations and forces are the paper's (section 4.3), so that results compare across arms;
-    the second push acts at the contact point of link ``ceil(n / 2)`` instead of the end-effector, so that
-    isolation has a link to name other than the last.
+    Onsets, durations and magnitudes are the paper's (section 4.3: 25.5 N at 4 s for 1 s, 15.8 N at 33 s for
+    0.35 s), so that results compare across arms. Their directions cannot be the paper's, which were
+    chosen for its arm: each push points where, at the home pose, it turns the joint of its own link the
+    most (along that joint's column of the contact Jacobian, ``z_L x (p - o_L)``). Isolation by thresholds
+    can only name a link whose own joint feels the push, so this is the push that tests it; a push the
+    link's joint barely feels is a sweep's business (``sweep --points``).
     """
-    middle = f"link{-(-arm.n // 2)}"
-    first, second = PAPER_PUSHES
-    return (first, replace(second, point=middle if arm.n > 1 else "ee"))
+    from detector.model.dynamics import AnalyticModel  # a model of the true arm, only for the directions
+
+    model = AnalyticModel(arm)
+    q0 = np.array(arm.q_home)
+    points = ["ee", f"link{-(-arm.n // 2)}" if arm.n > 1 else "ee"]
+    pushes = []
+    for paper, point in zip(PAPER_PUSHES, points, strict=True):
+        link = model.arm.point(point).link
+        column = model.point_jacobian(q0, point)[:, link]
+        direction = column / np.linalg.norm(column) if np.linalg.norm(column) > 1e-9 else np.array([1.0, 0.0, 0.0])
+        force = tuple(float(v) for v in np.round(direction * paper.magnitude_n, 6))
+        pushes.append(replace(paper, force_world=force, point=point))
+    return tuple(pushes)
 
 
 def _arm_from(reader: _Reader, base: ArmParams) -> ArmParams:
@@ -209,11 +227,15 @@ def _arm_from(reader: _Reader, base: ArmParams) -> ArmParams:
         raise _attribute(reader, exc) from exc
 
 
-def default_detectors(arm: ArmParams | None = None) -> tuple[DetectorSpec, ...]:
+def default_detectors(arm: ArmParams | None = None, on_divergence: str = "stop") -> tuple[DetectorSpec, ...]:
     """``momentum``, ``paper`` and ``adaptive`` at their defaults: the paper's gains for ``paper``, this
-    project's recommended ones for the others, thresholds +-2 N m (section 5)."""
+    project's recommended ones for the others, thresholds +-2 N m (section 5). ``on_divergence``: what a
+    diverging one does (the scenarios of robots other than the paper's ``record`` it: the paper's law at
+    the paper's gains was tuned for the paper's arm, and its divergence should not hide the others)."""
     nominal = arm if arm is not None else ArmParams()
-    return tuple(DetectorSpec(kind, arm=nominal) for kind in ("momentum", "paper", "adaptive"))
+    return tuple(
+        DetectorSpec(kind, arm=nominal, on_divergence=on_divergence) for kind in ("momentum", "paper", "adaptive")
+    )
 
 
 @dataclass(frozen=True)
@@ -248,8 +270,9 @@ class Scenario:
 def _plain(obj: Any) -> Any:
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         out = {f.name: _plain(getattr(obj, f.name)) for f in fields(obj)}
-        if isinstance(obj, EllipsePath | HoldPath):
-            out = {"type": "ellipse" if isinstance(obj, EllipsePath) else "hold", **out}
+        kind = next((name for name, cls in _PATHS.items() if isinstance(obj, cls)), None)
+        if kind is not None:
+            out = {"type": kind, **out}
         return out
     if isinstance(obj, tuple | list):
         return [_plain(v) for v in obj]
@@ -391,7 +414,10 @@ def _dataclass_from(reader: _Reader, cls: type, base: Any = None, skip: tuple[st
         if f.name in skip or not reader.has(f.name):
             continue
         default = getattr(base, f.name) if base is not None else _field_default(f)
-        if isinstance(default, tuple):
+        if isinstance(default, tuple) and cls is ArmChanges and isinstance(reader.raw(f.name), list):
+            # One number or one per joint: the episode checks the count against its arm.
+            kwargs[f.name] = reader.numbers(f.name, len(reader.raw(f.name)) or 1)
+        elif isinstance(default, tuple):
             kwargs[f.name] = reader.numbers(f.name, len(default), allow_scalar=f.name in _BROADCAST)
         elif isinstance(default, bool):
             kwargs[f.name] = reader.raw(f.name)
@@ -444,13 +470,22 @@ def parse_scenario(
         controller_arm = _guard(ctrl, "model_error", lambda: with_model_error(arm, error))
         ctrl.finish()
 
-    path: EllipsePath | HoldPath = EllipsePath()
+    # The paper's ellipse is drawn for the paper's arm; another arm gets a joint-space excitation.
+    paper_arm = robot_name == DEFAULT_ROBOT and arm.n == 3
+    path: EllipsePath | HoldPath | FourierExcitation = EllipsePath() if paper_arm else FourierExcitation()
     path_reader = top.table_("path")
     if path_reader:
-        kind = path_reader.string("type", "ellipse")
-        if kind not in ("ellipse", "hold"):
-            raise path_reader.error("type", f"must be 'ellipse' or 'hold', got {kind!r}")
-        path = _dataclass_from(path_reader, EllipsePath if kind == "ellipse" else HoldPath)
+        if not paper_arm and not path_reader.has("type"):
+            raise path_reader.error(
+                "type",
+                f"is needed on {robot_name}: a [path] without a type is the paper's ellipse, drawn for the paper's "
+                'arm; give type = "excitation" (the default of other robots) or a path that starts at its '
+                "end-effector",
+            )
+        kind = path_reader.string("type", "ellipse" if paper_arm else "excitation")
+        if kind not in _PATHS:
+            raise path_reader.error("type", f"must be one of {', '.join(_PATHS)}, got {kind!r}")
+        path = _dataclass_from(path_reader, _PATHS[kind], skip=("type",))
         path_reader.finish()
 
     pushes = PAPER_PUSHES if robot_name == DEFAULT_ROBOT else default_pushes(arm)
@@ -524,7 +559,11 @@ def parse_scenario(
     specs = []
     if detectors_reader is None:
         nominal = _guard(top, "model_error", lambda: with_model_error(arm, default_error))
-        specs = [replace(s, thresholds=by_name.get(s.name, default_thresholds)) for s in default_detectors(nominal)]
+        divergence = "stop" if paper_arm else "record"
+        specs = [
+            replace(s, thresholds=by_name.get(s.name, default_thresholds))
+            for s in default_detectors(nominal, divergence)
+        ]
         unknown = sorted(set(by_name) - {s.name for s in specs})
         if unknown:
             raise top.error("thresholds", f"the thresholds file names detector {unknown[0]!r}, not in this scenario")
@@ -648,17 +687,16 @@ def read_thresholds_file(path: str | Path) -> dict[str, tuple[float, float, floa
 def builtin_scenarios(robot: str | None = None) -> dict[str, Scenario]:
     """The built-in scenarios by name: the files of :data:`SCENARIO_DIR`, and ``paper-collision`` embedded;
     on the robot ``robot`` (default: the paper's arm)."""
-    out = {
-        DEFAULT_SCENARIO: Scenario()
-        if robot in (None, DEFAULT_ROBOT)
-        else parse_scenario({}, "<built-in>", DEFAULT_SCENARIO, robot=robot)
-    }
+    paper = robot in (None, DEFAULT_ROBOT)
+    out = {DEFAULT_SCENARIO: Scenario() if paper else parse_scenario({}, "<built-in>", DEFAULT_SCENARIO, robot=robot)}
     if not SCENARIO_DIR.is_dir():  # a broken installation, not an empty list
         raise ConfigError(f"the built-in scenarios are missing (no directory {str(SCENARIO_DIR)!r}): reinstall")
     for path in sorted(SCENARIO_DIR.glob("*.toml")):
         try:
             scenario = load_scenario(path, robot=robot)
-        except TestbedError as exc:  # pragma: no cover - every shipped file is tested
-            raise ConfigError(f"built-in scenario {path.name} is broken: {exc}") from exc
+        except TestbedError as exc:
+            if not paper:  # written for the paper's arm only (its path): not offered on another robot
+                continue
+            raise ConfigError(f"built-in scenario {path.name} is broken: {exc}") from exc  # pragma: no cover
         out[scenario.name] = scenario
     return out

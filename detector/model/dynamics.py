@@ -2,32 +2,11 @@ r"""The analytic model of the arm: kinematics, M, C, G, friction, inverse dynami
 
 Computed from the arm's description alone (:class:`detector.robot.SerialArm`, or an
 :class:`detector.ArmParams` through its description; never from MuJoCo or Pinocchio), for any number n of
-joints. Every equation is written once, in :mod:`detector.model.kernels`, compiled; this class is its
-Python face. Every body ``i`` has a joint screw ``S_i`` (world
-coordinates, the world-frame Jacobian column of every body ``>= i``), a world-to-body transform ``X_i`` and a
-constant spatial inertia ``I_i`` built from its 10 standard parameters ``pi_i``. With
-``s_ij = X_i S_j`` (column j of body i's body Jacobian), ``v_i = sum_{j<=i} S_j qd_j`` and the spatial
-acceleration ``a_i = sum_{j<=i} (S_j qdd_j + v_j x S_j qd_j)``:
-
-.. math::
-
-    M_{jk} &= \sum_{i \ge \max(j,k)} s_{ij}^T I_i s_{ik}                                   \\
-    \tau_j &= \sum_{i \ge j} s_{ij}^T \big(I_i (a_i - a_g) + v_i \times^* I_i v_i\big) + f_{v,j}\dot q_j
-             \quad\text{(eq. 2.1, } \tau_{ext}=0)                                          \\
-    G_j    &= -\sum_{i \ge j} s_{ij}^T I_i a_g                                             \\
-    C_{jk} &= \sum_{i \ge \max(j,k)} s_{ij}^T \big(I_i (v_k \times s_{ik}) + B(I_i, v_i) s_{ik}\big)
-             \quad\text{(Echeandia \& Wensing 2021)}                                       \\
-    p_j    &= \sum_{i \ge j} s_{ij}^T I_i v_i   \quad\text{(eq. 3.2, } p = M\dot q)          \\
-    \beta_j &= \sum_{i \ge j} s_{ij}^T \big(v_j \times^* I_i v_i - I_i a_g\big) + f_{v,j}\dot q_j
-             = G + \tau_f - C^T \dot q \quad\text{(eq. 3.3)}
-
-where ``a_g = [0; g]`` is the spatial acceleration of gravity, every quantity of the i-th term is in body i's
-coordinates, and ``B`` is :func:`detector.spatial.coriolis_factor`, which makes ``M_dot - 2C``
-skew-symmetric (eq. 3.1). The last line follows from ``p_dot_j = S_dot_j . H_j + S_j . H_dot_j`` with
-``H_j`` the momentum of the subtree from body j and ``S_dot_j = v_j x S_j``. Each sum is linear in ``pi_i``
-through :func:`detector.spatial.inertia_regressor`, which gives the regressors of eq. 2.3 (``tau = Y X``),
-of the momentum (``p = Y_p X``) and of beta (``beta = Y_beta X``) over the *standard* parameters; the
-*base* parameters X are the identifiable combinations of those (:mod:`detector.model.base_parameters`).
+joints. Every equation is written once, in :mod:`detector.model.kernels` (the equations are in its
+docstring), compiled; this class is their Python face, and the step loop and the detectors call the same
+compiled functions. The regressors over the *standard* parameters (eq. 2.3 ``tau = Y pi``, the momentum
+``p = Y_p pi`` and ``beta = Y_beta pi``) reduce to the *base* parameters X, the identifiable combinations
+of those (:mod:`detector.model.base_parameters`), by a column selection.
 
 Symbols (code -> paper): ``mass_matrix`` -> M(q), ``coriolis_matrix`` -> C(q, qd) with
 ``C(q, qd) qd`` the paper's C vector, ``gravity`` -> G(q), ``friction`` -> tau_f (eq. 2.2),
