@@ -27,7 +27,7 @@ from detector.robot.arm import N_JOINTS, ArmParams, link_inertias, random_chain
 from detector.robot.description import ContactPoint, Joint, LinkInertia, SerialArm
 from detector.robot.mjcf import MODEL_PATH, to_mjcf
 from detector.sim._mujoco_log import no_log_file
-from detector.sim.simulator import ee_force_to_xfrc, load_model
+from detector.sim.simulator import load_model
 
 no_log_file()  # MuJoCo's MUJOCO_LOG.TXT would land in the user's working directory
 
@@ -49,7 +49,6 @@ __all__ = [
     "SerialArm",
     "TestbedError",
     "TrajectoryError",
-    "ee_force_to_xfrc",
     "find_base_parameters",
     "link_inertias",
     "load_model",

@@ -271,8 +271,8 @@ def test_overrides_reach_the_episode(tmp_path: Path) -> None:
     assert p["episode"]["pushes"] == [] and p["episode"]["seed"] == 4
     assert p["episode"]["sensors"]["velocity_noise_std"] == 0.001
     assert set(p["detectors"]) == {"adaptive", "paper"}
-    assert p["detectors"]["paper"]["config"]["k"] == [0.5, 0.5, 0.5]
-    assert p["detectors"]["adaptive"]["config"]["k"] == [20.0, 20.0, 20.0]
+    assert p["detectors"]["paper"]["config"]["k"] == 0.5  # one number: the same on every joint
+    assert p["detectors"]["adaptive"]["config"]["k"] == 20.0
     assert p["detectors"]["adaptive"]["config"]["gamma"] == 10.0
     assert p["detectors"]["adaptive"]["arm"]["mass_scale"] == [1.3, 1.3, 1.3]
 
@@ -306,7 +306,7 @@ def test_malformed_toml_is_a_clear_error(tmp_path: Path, capsys) -> None:
             ["key 'pushes[0].duration_s': must be > 0, got -2.0"],
         ),
         ("[sensors]\nvelocity_noise_std = -0.1\n", ["key 'sensors.velocity_noise_std': must be >= 0, got -0.1"]),
-        ("[path]\ntype = 'circle'\n", ["key 'path.type': must be 'ellipse' or 'hold'"]),
+        ("[path]\ntype = 'circle'\n", ["key 'path.type': must be one of ellipse, hold, excitation"]),
         ("[detectors]\n", ["key 'detectors': is an empty table"]),
         ("seed = 1.5\n", ["key 'seed': must be a whole number"]),
     ],

@@ -55,22 +55,60 @@ def test_detectors_at_a_lower_rate() -> None:
 
 
 def test_sensor_latency_quantization_and_noise() -> None:
-    q = np.array([0.1, 0.2, 0.3])
-    sensors = Sensors(SensorConfig(latency_steps=2, encoder_counts_per_rev=1000), seed=0)
+    """What the controller and the detectors see: the reading of ``latency`` steps before (the first until
+    the buffer fills), quantized to 2 pi / counts, plus the seeded noise of Sensors.noise."""
     quantum = 2 * math.pi / 1000
-    outs = [sensors.sense_state(q + k, np.full(3, float(k)), 0.0) for k in range(4)]
-    # Two steps old (the first sample repeats until the buffer fills), quantized to 2 pi / 1000.
-    np.testing.assert_allclose(outs[3][1], np.full(3, 1.0), atol=0)
-    np.testing.assert_allclose(outs[0][1], np.zeros(3), atol=0)
-    np.testing.assert_allclose(outs[3][0], np.round((q + 1) / quantum) * quantum, atol=1e-15)
-    noisy = Sensors(SensorConfig(velocity_noise_std=0.5), seed=1)
-    samples = np.array([noisy.sense_state(q, np.zeros(3), 0.0)[1] for _ in range(4000)])
-    assert samples.std() == pytest.approx(0.5, rel=0.05)
+    lat = SensorConfig(latency_steps=2, encoder_counts_per_rev=1000)
+    res = run_episode(EpisodeConfig(duration_s=0.3, pushes=(), sensors=lat), [DetectorSpec("momentum")])
+    np.testing.assert_allclose(res.q_sensed[2:], np.round(res.q[:-2] / quantum) * quantum, atol=1e-15)
+    np.testing.assert_array_equal(res.q_sensed[:2], np.round(res.q[[0, 0]] / quantum) * quantum)
+    np.testing.assert_array_equal(res.qd_sensed[2:], res.qd[:-2])
+    noisy = SensorConfig(velocity_noise_std=0.5, torque_noise_std=0.1)
+    res = run_episode(EpisodeConfig(duration_s=0.3, pushes=(), sensors=noisy, seed=1), [DetectorSpec("momentum")])
+    noise = Sensors(noisy, seed=1).noise(300)
+    np.testing.assert_allclose(res.qd_sensed - res.qd, noise[:, 3:6], atol=1e-12)
+    np.testing.assert_array_equal(res.q_sensed, res.q)
+    assert (res.qd_sensed - res.qd).std() == pytest.approx(0.5, rel=0.1)
 
 
 def test_nan_from_a_sensor_is_an_error() -> None:
-    with pytest.raises(SensorError, match=r"joint 2 velocity sensor read nan at t = 1\.500 s"):
-        Sensors().sense_state(np.zeros(3), np.array([0.0, np.nan, 0.0]), 1.5)
+    """A non-finite reading stops the loop at that step with the channel and joint; the episode says so in
+    one line. (MuJoCo's own readings are finite while its state is: the readings are replaced here.)"""
+    from detector.episode import loop
+    from detector.episode.run import _loop_records, _Plan, _raise_status
+
+    plan = _Plan(EpisodeConfig(duration_s=0.5, pushes=()), [DetectorSpec("momentum")])
+    mj, cfg, st = _loop_records(plan)
+    readings = np.zeros(9)
+    readings[4] = np.nan  # joint 2's velocity
+    plan.reset()
+    n = plan.n
+    inputs = loop.ChunkInputs(np.zeros((10, 3 * n)), np.zeros((10, 3)), np.zeros((0, 10, 3)), np.zeros((10, 3 * n)))
+    logs = loop.Logs(np.zeros((len(loop.LOG_JOINT), 10, n)), np.zeros((len(loop.LOG_CARTESIAN), 10, 3)))
+    stream = loop.Stream(np.zeros((10, n)), np.zeros((10, n)), np.zeros((10, n)))
+    taken = loop.run_chunk(0, 10, mj._replace(sensordata=readings), cfg, inputs, st, logs, stream)
+    assert taken == 0 and st.status.tolist() == [loop.SENSOR, 0, 1, 1]
+    plan.sim.data.sensordata[4] = np.nan
+    with pytest.raises(SensorError, match=r"^joint 2 velocity sensor read nan at t = 0\.000 s$"):
+        _raise_status(plan, st.status)
+
+
+def test_the_push_the_loop_writes_is_what_mujoco_applies() -> None:
+    """The xfrc_applied rows the loop wrote, through MuJoCo's own dynamics, equal J_c^T F of the analytic
+    contact Jacobian (so the moment about the centre of mass is right), for two pushes on two links."""
+    from detector.episode.run import _Plan, _simulate
+
+    pushes = (Push(0.1, 0.2, (4.0, -9.0, 6.0), point="link1"), Push(0.1, 0.2, (-7.0, 3.0, 5.0), point="ee"))
+    plan = _Plan(EpisodeConfig(duration_s=0.3, pushes=pushes), [DetectorSpec("momentum")])
+    raw = _simulate(plan, None)
+    # The episode ends inside both pushes: xfrc_applied still holds the last step's rows, made at the
+    # positions of that step's start (the last logged q).
+    q_last = raw["log"]["q"][-1]
+    tau = MujocoReference(plan.config.arm).generalized_force_of_xfrc(q_last, plan.sim.data.xfrc_applied)
+    model = AnalyticModel(plan.config.arm)
+    expected = sum(model.point_jacobian(q_last, p.point).T @ np.array(p.force_world) for p in pushes)
+    np.testing.assert_allclose(tau, expected, atol=1e-9)
+    np.testing.assert_allclose(raw["log"]["tau_ext"][-1], expected, atol=1e-9)
 
 
 def test_pushes_act_on_their_steps() -> None:

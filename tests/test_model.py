@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -191,15 +190,11 @@ def test_simulator_for_any_n(n: int) -> None:
     sim = Simulator(arm)
     assert sim.n == n and len(sim.q_sensor) == len(sim.qd_sensor) == len(sim.tau_sensor) == n
     sim.reset(np.array(arm.q_home))
-    sim.begin_step()
+    mujoco.mj_step1(sim.model, sim.data)
     np.testing.assert_allclose(sim.q_sensor, arm.q_home, atol=0)
-    tau_ext = sim.apply(np.zeros(n), np.array([1.0, -2.0, 3.0]))
-    jac = np.zeros((3, n))
-    mujoco.mj_jacSite(sim.model, sim.data, jac, None, sim.site_id("ee"))
-    np.testing.assert_allclose(tau_ext, jac.T @ [1.0, -2.0, 3.0], atol=1e-12)
     site = sim.site_id(f"link{n}")
     assert sim.model.site_bodyid[site] == sim.body_id(n)
-    sim.end_step()
+    mujoco.mj_step2(sim.model, sim.data)
     np.testing.assert_allclose(sim.tau_sensor, 0.0, atol=0)
     sim.set_viscous_friction(0.7)
     np.testing.assert_allclose(sim.model.dof_damping, 0.7, atol=0)
@@ -215,22 +210,6 @@ def test_simulator_for_any_n(n: int) -> None:
         sim.site_id("elbow")
     with pytest.raises(InvalidParameterError, match=rf"viscous_friction must have {n} entries"):
         sim.set_viscous_friction((1.0,) * (n + 1))
-
-
-def test_a_push_at_a_link_point_acts_there_only() -> None:
-    """The xfrc row goes to the point's body and is cleared at the next step without a push."""
-    sim = Simulator(ArmParams())
-    sim.reset(np.array([0.3, 0.4, 0.5]))
-    sim.begin_step()
-    force = np.array([5.0, 0.0, 2.0])
-    site = sim.site_id("link2")
-    tau_ext = sim.apply(np.zeros(3), force, site=site)
-    assert tau_ext[2] == 0.0  # joint 3 is after link 2
-    assert np.any(sim.data.xfrc_applied[sim.body_id(2)]) and not np.any(sim.data.xfrc_applied[sim.body_id(3)])
-    sim.end_step()
-    sim.begin_step()
-    sim.apply(np.zeros(3), np.zeros(3))
-    assert not np.any(sim.data.xfrc_applied)
 
 
 def test_arm_changes_broadcast_and_expand_for_any_n() -> None:
@@ -267,9 +246,8 @@ def test_sensor_noise_is_3n_wide_and_the_3r_stream_is_unchanged() -> None:
         Sensors(config, seed=4).noise(6), np.random.default_rng(4).standard_normal((6, 9)) * std
     )
     sensors = Sensors(config, seed=4, n=7)
-    assert sensors.noise(5).shape == (5, 21)
-    q, qd = sensors.sense_state(np.zeros(7), np.zeros(7), 0.0)
-    assert q.shape == qd.shape == sensors.sense_torque(np.zeros(7), 0.0).shape == (7,)
+    noise = sensors.noise(2000)
+    assert noise.shape == (2000, 21)
+    np.testing.assert_allclose(noise.std(axis=0), np.repeat([1e-3, 2e-3, 0.5], 7), rtol=0.1)
     with pytest.raises(InvalidParameterError, match=r"Sensors\.n must be a whole number >= 1"):
         Sensors(config, n=0)
-    assert math.isfinite(float(q[0]))

@@ -185,7 +185,7 @@ def test_adaptive_learns_a_wrong_model(wrong_model_stream) -> None:
 
 
 # ---------------------------------------------------------------- the interface
-@pytest.mark.parametrize("kind", list(DETECTOR_KINDS))
+@pytest.mark.parametrize("kind", ["momentum", "paper", "adaptive"])
 def test_run_on_blocks_equals_update_sample_by_sample(kind: str, wrong_model_stream) -> None:
     arm, (q, qd, tau) = wrong_model_stream
     cls, _ = DETECTOR_KINDS[kind]

@@ -34,10 +34,9 @@ def test_payload_in_mujoco_matches_the_analytic_model_with_the_payload() -> None
     arm = ArmParams()
     sim = Simulator(arm)
     sim.reset(np.array(arm.q_home))
+    sim.data.ctrl[:] = (1.0, -2.0, 0.5)
     for _ in range(50):
-        sim.begin_step()
-        sim.apply(np.array([1.0, -2.0, 0.5]), np.zeros(3))
-        sim.end_step()
+        mujoco.mj_step(sim.model, sim.data)
     state = sim.data.qpos.copy(), sim.data.qvel.copy(), sim.data.time
     changes = ArmChanges(payload_mass_kg=2.0, payload_at_s=0.05)
     loaded = changes.arm_at(arm, 1.0)

@@ -190,8 +190,8 @@ def _warned(mj, st, k, where):
 
 @inline
 def _sense_state(mj, cfg, st, noise, row, n, k):
-    """The sensed (q, qd) of step k (:meth:`detector.sim.sensors.Sensors.sense_state`); False on a
-    non-finite reading (status set)."""
+    """The sensed (q, qd) of step k: the reading of ``latency`` steps before, the position quantized, the
+    noise of :class:`detector.sim.sensors.Sensors` added; False on a non-finite reading (status set)."""
     for j in range(2 * n):
         if not math.isfinite(mj.sensordata[j]):
             st.status[0], st.status[1], st.status[2], st.status[3] = SENSOR, k, j // n, j % n
@@ -271,7 +271,7 @@ def _push(mj, cfg, st, force, row, n, logged):
 
 @inline
 def _sense_torque(mj, cfg, st, noise, row, n, k):
-    """The sensed applied torque of step k (:meth:`Sensors.sense_torque`); False on a non-finite one."""
+    """The sensed applied torque of step k (latency and noise); False on a non-finite one."""
     for j in range(n):
         if not math.isfinite(mj.sensordata[2 * n + j]):
             st.status[0], st.status[1], st.status[2], st.status[3] = SENSOR, k, 2, j

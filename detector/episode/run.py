@@ -484,13 +484,10 @@ def run_episode(
     return _assemble(plan, raw, time.perf_counter() - wall_start)
 
 
-def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
-    """The episode, chunk by chunk: the compiled step loop, then each detector over its samples."""
+def _loop_records(plan: _Plan) -> tuple[MjViews, StepConfig, LoopState]:
+    """The step loop's views of MuJoCo's memory, its configuration and its state, for ``plan``."""
     config, sim, dt, n = plan.config, plan.sim, plan.dt, plan.n
-    plan.trajectory.check(config.duration_s)
-    plan.trajectory.reset()
     model, data = sim.model, sim.data
-    logs = Logs(np.zeros((len(LOG_JOINT), plan.n_log, n)), np.zeros((len(LOG_CARTESIAN), plan.n_log, 3)))
     lat = config.sensors.latency_steps
     mj = MjViews(
         model=np.uint64(model._address),
@@ -542,6 +539,16 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
         jacr=np.zeros((3, model.nv)),
         status=np.zeros(4, dtype=np.int64),
     )
+    return mj, cfg, st
+
+
+def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
+    """The episode, chunk by chunk: the compiled step loop, then each detector over its samples."""
+    config, dt, n = plan.config, plan.dt, plan.n
+    plan.trajectory.check(config.duration_s)
+    plan.trajectory.reset()
+    logs = Logs(np.zeros((len(LOG_JOINT), plan.n_log, n)), np.zeros((len(LOG_CARTESIAN), plan.n_log, 3)))
+    mj, cfg, st = _loop_records(plan)
     dets = plan.detectors
     m_det = plan.n_det
     det_r = [np.zeros((m_det, n)) for _ in dets]

@@ -20,7 +20,7 @@ from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.robot.arm import ArmParams
 from detector.robot.description import EE, SerialArm
 from detector.robot.mjcf import to_mjcf
-from detector.sim.simulator import ee_force_to_xfrc, load_model
+from detector.sim.simulator import load_model
 
 __all__ = ["MujocoReference", "PinocchioReference", "Agreement", "agreement", "random_states"]
 
@@ -88,21 +88,33 @@ class MujocoReference:
         return self.point_jacobian(q)
 
     def generalized_force_of_point_force(self, q: np.ndarray, force_world: np.ndarray, point: str = EE) -> np.ndarray:
-        """The joint torque MuJoCo itself produces from a force at a contact point written to ``xfrc_applied``.
+        """The joint torque of a force at a contact point, by MuJoCo's own ``mj_applyFT`` at that site.
 
-        Runs ``mj_forward`` at rest with zero control and the row of :func:`ee_force_to_xfrc` on the body
-        the point's site is on, and returns ``M qacc + qfrc_bias - qfrc_passive``: everything but the
-        applied force cancels.
+        Independent of how the step loop writes a push (:meth:`generalized_force_of_xfrc` checks that).
         """
         self._set(q)
-        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)
         site = self.site(point)
         body = int(self.model.site_bodyid[site])
-        self.data.xfrc_applied[body] = ee_force_to_xfrc(force_world, self.data.site_xpos[site], self.data.xipos[body])
+        qfrc = np.zeros(self.model.nv)
+        force = np.asarray(force_world, dtype=float)
+        mujoco.mj_applyFT(self.model, self.data, force, np.zeros(3), self.data.site_xpos[site].copy(), body, qfrc)
+        return qfrc
+
+    def generalized_force_of_xfrc(self, q: np.ndarray, xfrc_applied: np.ndarray) -> np.ndarray:
+        """The joint torque MuJoCo's dynamics make of an ``xfrc_applied`` array (nbody x 6) at q, at rest.
+
+        Runs ``mj_forward`` with zero control and returns ``M qacc + qfrc_bias - qfrc_passive``: everything
+        but the applied wrenches cancels.
+        """
+        self._set(q)
+        self.data.xfrc_applied[:] = xfrc_applied
         mujoco.mj_forward(self.model, self.data)
         m = np.zeros((self.n, self.n))
         mujoco.mj_fullM(self.model, self.data, m)
-        return m @ self.data.qacc + self.data.qfrc_bias - self.data.qfrc_passive
+        tau = m @ self.data.qacc + self.data.qfrc_bias - self.data.qfrc_passive
+        self.data.xfrc_applied[:] = 0.0
+        return tau
 
     def generalized_force_of_ee_force(self, q: np.ndarray, force_world: np.ndarray) -> np.ndarray:
         return self.generalized_force_of_point_force(q, force_world)

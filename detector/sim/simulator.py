@@ -16,7 +16,7 @@ from detector.robot.arm import ArmParams
 from detector.robot.description import EE, LinkInertia, SerialArm
 from detector.robot.mjcf import to_mjcf
 
-__all__ = ["load_model", "ee_force_to_xfrc", "Simulator", "physics_error", "expected_sensors"]
+__all__ = ["load_model", "Simulator", "physics_error", "expected_sensors"]
 
 
 def expected_sensors(n: int) -> list[str]:
@@ -129,26 +129,6 @@ def physics_error(
     )
 
 
-def ee_force_to_xfrc(force_world: np.ndarray, ee_position_world: np.ndarray, com_world: np.ndarray) -> np.ndarray:
-    """The ``xfrc_applied`` row that acts like the force F at a point of a body (the end-effector, or any).
-
-    MuJoCo applies ``xfrc_applied`` at the body's centre of mass (``xipos``), so a force at a point p
-    carries the moment ``(p - p_com) x F`` about it. The generalized force is then ``J_c(q)^T F``
-    (eq. 2.4), J_c the point's position Jacobian.
-
-    Args:
-        force_world: F [N], world coordinates.
-        ee_position_world: the point p where F acts (the end-effector by default) [m], world.
-        com_world: centre of mass of the body the point is on [m], world.
-
-    Returns:
-        ``[F; (p - p_com) x F]``, the 6-vector to write into ``data.xfrc_applied[body]``.
-    """
-    force = np.asarray(force_world, dtype=float)
-    arm = np.asarray(ee_position_world, dtype=float) - np.asarray(com_world, dtype=float)
-    return np.concatenate([force, np.cross(arm, force)])
-
-
 def _per_joint(name: str, values: object, n: int) -> tuple[float, ...]:
     """n numbers from n, or from one number (or a 1-tuple, as :class:`ArmChanges` keeps one) for all."""
     if isinstance(values, tuple | list | np.ndarray) and len(values) == 1:
@@ -157,18 +137,13 @@ def _per_joint(name: str, values: object, n: int) -> tuple[float, ...]:
 
 
 class Simulator:
-    """Owns the MuJoCo ``MjModel``/``MjData`` of the simulated arm (n joints) and steps it at 1 kHz.
+    """Owns the MuJoCo ``MjModel``/``MjData`` of the simulated arm (n joints), stepped at 1 kHz.
 
-    One physics step is split around the control, because after a plain ``mj_step`` the position and
-    velocity sensors still describe the state *before* the integration:
-
-    1. :meth:`begin_step` calls ``mj_step1`` (position and velocity stages, their sensors): ``q_sensor``
-       and ``qd_sensor`` now hold the state at the current time, fresh.
-    2. :meth:`apply` writes ``ctrl`` and the push into ``xfrc_applied`` of the body its contact point is on
-       (through :func:`ee_force_to_xfrc`, using ``site_xpos`` and ``xipos`` from step 1), and returns the
-       true external torque ``J_c^T F`` from ``mj_jacSite`` as ground truth.
-    3. :meth:`end_step` calls ``mj_step2`` (actuation, acceleration with the applied force, the
-       ``actuatorfrc`` sensor, integration): ``tau_sensor`` holds the torque applied during the step.
+    The step itself is :func:`detector.episode.loop.run_chunk` (``mj_step1``, the sensors and the control,
+    the pushes into ``xfrc_applied``, ``mj_step2``: the position and velocity sensors of ``mj_step1``
+    describe the state at the start of the step, the ``actuatorfrc`` sensor of ``mj_step2`` the torque
+    applied during it). This class builds the model, resets it, and changes it between chunks: a payload
+    (:meth:`set_link_inertia`), the friction (:meth:`set_viscous_friction`, :meth:`set_coulomb_friction`).
 
     Args:
         source: the simulated arm, as for :func:`load_model`.
@@ -184,14 +159,11 @@ class Simulator:
         self.data = mujoco.MjData(self.model)
         self.dt_s = float(self.model.opt.timestep)
         self.n = n = int(self.model.nu)
-        self._ee = self.site_id(EE)
-        self._body = int(self.model.site_bodyid[self._ee])
+        self.site_id(EE)  # the end-effector must be there
         # Views, not copies: they follow the data as MuJoCo writes it.
         self.q_sensor = self.data.sensordata[0:n]
         self.qd_sensor = self.data.sensordata[n : 2 * n]
         self.tau_sensor = self.data.sensordata[2 * n : 3 * n]
-        self._jacp = np.zeros((3, n))
-        self._pushed: set[int] = set()
         # A view of MuJoCo's warning counters (mjData.warning[i].number), zeroed by every reset.
         self.warning_counts = self.data.warning.number
 
@@ -214,47 +186,12 @@ class Simulator:
     def reset(self, q0: np.ndarray) -> None:
         """At rest at ``q0`` [rad], time 0, no force (``mj_resetData`` then ``mj_forward``)."""
         mujoco.mj_resetData(self.model, self.data)
-        self._pushed.clear()
         self.data.qpos[:] = q0
         mujoco.mj_forward(self.model, self.data)
 
     @property
     def time_s(self) -> float:
         return float(self.data.time)
-
-    def begin_step(self) -> None:
-        mujoco.mj_step1(self.model, self.data)
-
-    def apply(self, tau: np.ndarray, force_world: np.ndarray, site: int | None = None) -> np.ndarray:
-        """Command ``tau`` [N m] and push with ``force_world`` [N] at a site; return the true J_c^T F [N m].
-
-        Args:
-            tau: the n commanded joint torques [N m].
-            force_world: the push [N], world; zero for none.
-            site: the site it acts at (:meth:`site_id`); None for the end-effector.
-        """
-        self.data.ctrl[:] = tau
-        for body in self._pushed:  # a push of the previous step elsewhere ends
-            self.data.xfrc_applied[body] = 0.0
-        self._pushed.clear()
-        if np.any(force_world):
-            site = self._ee if site is None else site
-            body = int(self.model.site_bodyid[site])
-            self.data.xfrc_applied[body] = ee_force_to_xfrc(
-                force_world, self.data.site_xpos[site], self.data.xipos[body]
-            )
-            self._pushed.add(body)
-            mujoco.mj_jacSite(self.model, self.data, self._jacp, None, site)
-            return self._jacp.T @ force_world
-        self.data.xfrc_applied[self._body] = 0.0
-        return np.zeros(self.n)
-
-    def end_step(self) -> None:
-        mujoco.mj_step2(self.model, self.data)
-
-    def ee_position_world(self) -> np.ndarray:
-        """End-effector position [m] at the start of the current step (after :meth:`begin_step`)."""
-        return self.data.site_xpos[self._ee].copy()
 
     def set_link_inertia(self, link: int, inertia: LinkInertia) -> None:
         """Give body ``link{link}`` (1-based) new inertial parameters (a payload), keeping the state.
@@ -291,16 +228,6 @@ class Simulator:
         n values, or one for all.
         """
         self.model.dof_frictionloss[:] = _per_joint("coulomb_friction", values, self.n)
-
-    def check_physics(self, step: int, force_world: np.ndarray | None = None) -> None:
-        """Raise :class:`PhysicsError` if MuJoCo warned since the reset or the state is not finite."""
-        counts = self.warning_counts
-        if counts.any():
-            w = int(np.flatnonzero(counts)[0])
-            info = int(self.data.warning[w].lastinfo)
-            raise physics_error(step, step * self.dt_s, w, info, force_world)
-        if not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all()):
-            raise physics_error(step, step * self.dt_s, -1, 0, force_world)
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warnings raised so far, by name (empty when none)."""
