@@ -110,8 +110,7 @@ def _control_replay(kin, pi, q, qd, desired, kp, kd):
     cmd, tau = np.zeros(n), np.zeros(n)
     total = 0.0
     for k in range(q.shape[0]):
-        d = desired[k]
-        computed_torque(kin, pi, ch, rot, org, q[k], qd[k], d[:n], d[n : 2 * n], d[2 * n :], kp, kd, cmd, tau)
+        computed_torque(kin, pi, ch, rot, org, q[k], qd[k], desired, k, kp, kd, cmd, tau)
         total += tau[0]
     return total
 

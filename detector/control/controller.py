@@ -18,7 +18,7 @@ import numpy as np
 from detector._validate import positive
 from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
-from detector.model.kernels import jit
+from detector.model.kernels import inline, jit
 
 __all__ = ["ControllerGains", "ComputedTorqueController", "computed_torque"]
 
@@ -41,22 +41,34 @@ class ControllerGains:
         object.__setattr__(self, "kd", positive("ControllerGains", "kd", self.kd))
 
 
-@jit
-def computed_torque(kin, pi, ch, rot, org, q, qd, q_des, qd_des, qdd_des, kp, kd, cmd, tau):
-    """Eq. 4.1: ``tau`` (n) [N m] from the sensed (q, qd) and the desired (q_des, qd_des, qdd_des).
+@inline
+def computed_torque(kin, pi, ch, rot, org, q, qd, desired, row, kp, kd, cmd, tau):
+    """Eq. 4.1: ``tau`` (n) [N m] from the sensed (q, qd) and the desired motion of one step.
+
+    ``tau = M_hat (qdd_d + k_p (q_d - q) + k_d (qd_d - qd)) + C_hat qd + G_hat + tau_f_hat``, which is the
+    model's inverse dynamics (:func:`detector.model.kernels.rnea`) at the commanded acceleration.
 
     Args:
         kin: the controller model's :class:`detector.model.kernels.Kinematics`.
         pi: its standard parameters (11 n, with the viscous friction of tau_f).
         ch, rot, org: scratch chain (n, 2n + 2, 6) and poses (n, 3, 3), (n, 3); left filled at (q, qd).
+        q, qd: the sensed state [rad, rad/s].
+        desired: rows ``[q_d, qd_d, qdd_d]`` (3n each) of the desired motion; ``row`` is this step's.
         kp, kd: the gains of eq. 4.2 [1/s^2], [1/s].
         cmd: (n) receives the commanded acceleration u [rad/s^2].
         tau: (n) receives the torque.
     """
-    for j in range(q.shape[0]):
-        cmd[j] = qdd_des[j] + kp * (q_des[j] - q[j]) + kd * (qd_des[j] - qd[j])
+    n = q.shape[0]
+    for j in range(n):
+        feedback = kp * (desired[row, j] - q[j]) + kd * (desired[row, n + j] - qd[j])
+        cmd[j] = desired[row, 2 * n + j] + feedback
     kernels.chain(kin, q, qd, rot, org, ch)
     kernels.rnea(ch, pi, qd, cmd, tau)
+
+
+@jit
+def _computed_torque(kin, pi, ch, rot, org, q, qd, desired, kp, kd, cmd, tau):
+    computed_torque(kin, pi, ch, rot, org, q, qd, desired, 0, kp, kd, cmd, tau)
 
 
 class ComputedTorqueController:
@@ -81,14 +93,16 @@ class ComputedTorqueController:
     ) -> np.ndarray:
         """Joint torque [N m] from the sensed (q, qd) and the desired (q_d, qd_d, qdd_d)."""
         tau = np.zeros(self.model.n)
-        vec = [np.ascontiguousarray(v, dtype=float) for v in (q, qd, q_des, qd_des, qdd_des)]
-        computed_torque(
+        desired = np.concatenate([np.asarray(v, dtype=float).reshape(-1) for v in (q_des, qd_des, qdd_des)])
+        state = [np.ascontiguousarray(v, dtype=float) for v in (q, qd)]
+        _computed_torque(
             self.model.kinematics,
             self._pi,
             self._chain,
             self._rot,
             self._org,
-            *vec,
+            *state,
+            desired[None, :],
             self.gains.kp,
             self.gains.kd,
             self._cmd,

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from detector._validate import fail, non_negative_int, positive, positive_int, show, vector
-from detector.control.trajectory import check_times
+from detector.control.trajectory import SampledMotion, check_times
 from detector.exceptions import TrajectoryError
 from detector.model.dynamics import AnalyticModel
 from detector.model.kernels import jit
@@ -139,7 +139,7 @@ def _ratio(room: np.ndarray, peak: np.ndarray) -> np.ndarray:
     return out
 
 
-class ExcitationTrajectory:
+class ExcitationTrajectory(SampledMotion):
     """The desired motion of a :class:`FourierExcitation` for ``model``'s arm from ``q0`` (any n).
 
     Same interface as :class:`detector.control.trajectory.JointTrajectory`; the motion is a closed form of
@@ -194,11 +194,6 @@ class ExcitationTrajectory:
         out = np.empty((times.size, 3 * self.n))
         fourier_rows(self.alpha, self.beta, self.omega, self.q0, times, out)
         return out
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        row = self.rows(np.array([t], dtype=float))[0]
-        n = self.n
-        return row[:n], row[n : 2 * n], row[2 * n :]
 
     def ee_rows(self, times: np.ndarray) -> np.ndarray:
         """The end-effector position of q_d at ``times``: ``(len(times), 3)`` [m], world."""

@@ -348,6 +348,60 @@ def _dls(kin, ik, target, w):
 
 
 # ---------------------------------------------------------------- one sample, many samples
+@inline
+def _solve3(a, b0, b1, b2):
+    """``a^-1 b`` for a 3x3 matrix by its cofactors: (det, x0, x1, x2); det == 0 leaves x undefined."""
+    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
+    if det == 0.0:
+        return det, 0.0, 0.0, 0.0
+    c10 = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
+    c11 = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
+    c12 = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
+    c20 = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
+    c21 = a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]
+    c22 = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    return (
+        det,
+        (c00 * b0 + c10 * b1 + c20 * b2) / det,
+        (c01 * b0 + c11 * b1 + c21 * b2) / det,
+        (c02 * b0 + c12 * b1 + c22 * b2) / det,
+    )
+
+
+@inline
+def _square(kin, ik, t, row, state, out, w):
+    """The end of :func:`desired_sample` for a square J (n = 3), where J^+ = J^-1: the singularity check
+    by the bound ``sigma_min >= 2 |det J| / |J|_F^2`` (the exact value, by QR, only when the bound does
+    not clear it) and the two solves by cofactors, about a quarter of the QR path's cost."""
+    jac = w.jac
+    frob = 0.0
+    for a in range(3):
+        for b in range(3):
+            frob += jac[a, b] * jac[a, b]
+    det, qd0, qd1, qd2 = _solve3(jac, row[3], row[4], row[5])
+    if 2.0 * abs(det) < ik.min_sv * frob:
+        sv = pinv_factor(jac, w.qm, w.r)
+        if sv < ik.min_sv:
+            w.diag[0] = sv
+            return SINGULAR
+    out[3], out[4], out[5] = qd0, qd1, qd2
+    kernels.point_jacobian_dot(kin, w.rot, w.org, ik.link, w.p, out[3:6], w.jac_dot, w.jd)
+    jd = w.jac_dot
+    b0 = row[6] - (jd[0, 0] * qd0 + jd[0, 1] * qd1 + jd[0, 2] * qd2)
+    b1 = row[7] - (jd[1, 0] * qd0 + jd[1, 1] * qd1 + jd[1, 2] * qd2)
+    b2 = row[8] - (jd[2, 0] * qd0 + jd[2, 1] * qd1 + jd[2, 2] * qd2)
+    _, out[6], out[7], out[8] = _solve3(jac, b0, b1, b2)
+    for m in range(3):
+        out[m] = w.q[m]
+    for m in range(9):
+        state[m] = out[m]
+    state[9] = t
+    return OK
+
+
 @jit
 def desired_sample(kin, ik, t, row, state, out, w):
     """``out = [q_d, qd_d, qdd_d]`` (3n) at time ``t`` [s] from its path sample ``row = [p, p_dot, p_ddot]`` (9).
@@ -394,6 +448,8 @@ def desired_sample(kin, ik, t, row, state, out, w):
             if code != OK:
                 w.diag[1] = pinv_factor(w.jac, w.qm, w.r)
                 return code
+    if n == 3:
+        return _square(kin, ik, t, row, state, out, w)
     sv = pinv_factor(w.jac, w.qm, w.r)
     if sv < ik.min_sv:
         w.diag[0] = sv

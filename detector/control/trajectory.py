@@ -202,7 +202,22 @@ METHODS = ("auto", "elbow", "dls")
 """Inverse kinematics of :class:`JointTrajectory`: the closed form where the arm has one, or DLS."""
 
 
-class JointTrajectory:
+class SampledMotion:
+    """A desired motion given by ``rows(times)``; calling it at one time is one row, split."""
+
+    n: int
+
+    def rows(self, times: np.ndarray) -> np.ndarray:  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_d, qd_d, qdd_d) at time t [s] (one :meth:`rows` sample, continuing from the previous call)."""
+        row = self.rows(np.array([t], dtype=float))[0]
+        n = self.n
+        return row[:n], row[n : 2 * n], row[2 * n :]
+
+
+class JointTrajectory(SampledMotion):
     """Desired joint motion (q_d, qd_d, qdd_d) from an end-effector path (paper section 4.5), any n.
 
     ``q_d`` by inverse kinematics on the branch that contains ``q0``: the closed form of the paper's elbow
@@ -308,12 +323,6 @@ class JointTrajectory:
         if bad >= 0:
             raise self._error(code, float(times[bad]), path[bad])
         return out
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q_d, qd_d, qdd_d) at time t [s] (one :meth:`rows` sample)."""
-        row = self.rows(np.array([t], dtype=float))[0]
-        n = self.n
-        return row[:n], row[n : 2 * n], row[2 * n :]
 
     def ee_rows(self, times: np.ndarray) -> np.ndarray:
         """The path's point at ``times``: ``(len(times), 3)`` [m], world."""

@@ -385,6 +385,15 @@ def log_row(start, i, log_every):
     return g // log_every - (start + log_every - 1) // log_every
 
 
+@kernels.inline
+def log_parameters(parameters, start, i, log_every, x):
+    """X_hat after block sample i into its row of ``parameters``, if that sample is logged."""
+    row = log_row(start, i, log_every)
+    if row >= 0 and parameters.shape[0] > 0:
+        for b in range(x.shape[0]):
+            parameters[row, b] = x[b]
+
+
 class CompiledDetector(Detector):
     """A detector whose block loop is compiled: ``run`` calls it once per block, ``update`` on one sample.
 

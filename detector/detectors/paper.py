@@ -8,7 +8,14 @@ from typing import NamedTuple
 import numpy as np
 
 from detector._validate import positive
-from detector.detectors.detector import CompiledDetector, check_step, first_gain, gain_vector, joint_vector, log_row
+from detector.detectors.detector import (
+    CompiledDetector,
+    check_step,
+    first_gain,
+    gain_vector,
+    joint_vector,
+    log_parameters,
+)
 from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
@@ -130,10 +137,7 @@ def paper_run(model, settings, state, start, q, qd, tau, residual, adapting, par
         adapting[i] = adapted
         if bad >= 0:
             return i, bad, x[bad]
-        row = log_row(start, i, log_every)
-        if row >= 0 and parameters.shape[0] > 0:
-            for b in range(c):
-                parameters[row, b] = x[b]
+        log_parameters(parameters, start, i, log_every, x)
     return -1, -1, 0.0
 
 

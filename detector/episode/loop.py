@@ -189,6 +189,17 @@ def _warned(mj, st, k, where):
 
 
 @inline
+def _ring(cfg, taken):
+    """Slots of the latency ring buffer after ``taken`` readings: where this one goes, and the one
+    ``latency`` readings old that the sensors report (the first reading until the ring has filled)."""
+    if cfg.latency == 0:
+        return 0, 0
+    slot = taken % (cfg.latency + 1)
+    old = (taken - cfg.latency) % (cfg.latency + 1) if taken >= cfg.latency else 0
+    return slot, old
+
+
+@inline
 def _sense_state(mj, cfg, st, noise, row, n, k):
     """The sensed (q, qd) of step k: the reading of ``latency`` steps before, the position quantized, the
     noise of :class:`detector.sim.sensors.Sensors` added; False on a non-finite reading (status set)."""
@@ -196,12 +207,7 @@ def _sense_state(mj, cfg, st, noise, row, n, k):
         if not math.isfinite(mj.sensordata[j]):
             st.status[0], st.status[1], st.status[2], st.status[3] = SENSOR, k, j // n, j % n
             return False
-    c_in = st.counters[0]
-    if cfg.latency == 0:
-        slot = old = 0
-    else:
-        slot = c_in % (cfg.latency + 1)
-        old = (c_in - cfg.latency) % (cfg.latency + 1) if c_in >= cfg.latency else 0
+    slot, old = _ring(cfg, st.counters[0])
     for j in range(2 * n):
         st.state_ring[slot, j] = mj.sensordata[j]
     for j in range(n):
@@ -224,9 +230,8 @@ def _control(cfg, st, desired, row, n):
         st.org,
         st.q_s,
         st.qd_s,
-        desired[row, :n],
-        desired[row, n : 2 * n],
-        desired[row, 2 * n :],
+        desired,
+        row,
         cfg.kp,
         cfg.kd,
         st.cmd,
@@ -276,17 +281,12 @@ def _sense_torque(mj, cfg, st, noise, row, n, k):
         if not math.isfinite(mj.sensordata[2 * n + j]):
             st.status[0], st.status[1], st.status[2], st.status[3] = SENSOR, k, 2, j
             return False
-    c_in = st.counters[0]
-    if cfg.latency == 0:
-        slot = old = 0
-    else:
-        slot = c_in % (cfg.latency + 1)
-        old = (c_in - cfg.latency) % (cfg.latency + 1) if c_in >= cfg.latency else 0
+    slot, old = _ring(cfg, st.counters[0])
     for j in range(n):
         st.torque_ring[slot, j] = mj.sensordata[2 * n + j]
     for j in range(n):
         st.tau_s[j] = st.torque_ring[old, j] + noise[row, 2 * n + j]
-    st.counters[0] = c_in + 1
+    st.counters[0] += 1
     return True
 
 
