@@ -161,10 +161,14 @@ def test_unknown_dynamics_tables_are_the_scripts_output() -> None:
     assert _compare_text(_marked(REPO / "docs" / "unknown-dynamics.md", "unknown-dynamics"), printed) == []
 
 
-@pytest.mark.parametrize("args", [[], ["--model-error", "0.3"]], ids=["paper", "model-error"])
-def test_run_tables_are_the_runs_output(args: list[str], tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize(
+    ("page", "args"),
+    [("reproduction.md", []), ("reproduction.md", ["--model-error", "0.3"]), ("any-arm.md", ["--robot", "chain7"])],
+    ids=["paper", "model-error", "chain7"],
+)
+def test_run_tables_are_the_runs_output(page: str, args: list[str], tmp_path: Path, capsys) -> None:
     command = shlex.join([".venv/bin/collision-testbed", "run", *args])
-    quoted = _block_after(REPO / "docs" / "reproduction.md", command)
+    quoted = _block_after(REPO / "docs" / page, command)
     assert main(["run", *args, "--out", str(tmp_path / "run"), "--no-recording", "--no-figures"]) == 0
     lines = capsys.readouterr().out.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("push  detector"))

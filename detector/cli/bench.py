@@ -151,9 +151,11 @@ def replay_costs(result: EpisodeResult, specs, repeats: int = 5) -> dict[str, fl
             det = build_detector(spec, dt)
             params = None if det.parameters is None else np.zeros((m, det.parameters.size))
             start = time.perf_counter()
-            det.run(q, qd, tau, residual, adapting, params, 1)
-            times.append(time.perf_counter() - start)
-        out[spec.name] = statistics.median(times[1:]) / m * 1e6
+            diverged = det.run(q, qd, tau, residual, adapting, params, 1)
+            # A detector that diverged stopped there: its cost is per sample it took.
+            taken = m if diverged is None else diverged.sample + 1
+            times.append((time.perf_counter() - start) / taken)
+        out[spec.name] = statistics.median(times[1:]) * 1e6
     return out
 
 
