@@ -227,6 +227,7 @@ SHORTENED = {
         "--magnitudes 20 --onsets 3 --durations 0.35 --duration 5 --workers 1"
     ),
     ".venv/bin/collision-testbed bench": "--repeats 1 --workers 1",
+    ".venv/bin/collision-testbed bench --robot chain7": "--repeats 1 --workers 1",
     ".venv/bin/python experiments/paper_gains.py": "--k 20 --lambda1 150 --lambda2 110",
     ".venv/bin/python experiments/unknown_dynamics.py": "--scenarios sensor-noise",
     ".venv/bin/python experiments/long_run.py": "--hours 0.01",

@@ -230,6 +230,7 @@ def run_bench(
     first = time.perf_counter() - start
     say(f"robot {robot} ({n} joints)")
     say(f"first episode (loading{'' if compiled_before else ' and compiling'} the step loop): {first:.2f} s")
+    mujoco_only(arm, 4000)  # warm up what the first timing would otherwise carry (model, caches)
     paired = paired_ratio(lambda: mujoco_only(arm), lambda: run_episode(config, specs), repeats)
     mujoco_s, episode_s = paired["a_s"], paired["b_s"]
     say(f"(a) MuJoCo only, 40000 mj_step from Python: {mujoco_s:.3f} s")
