@@ -213,11 +213,11 @@ class DetectorTrace:
     Attributes:
         spec: the detector.
         t: sample times, M [s].
-        residual: M x 3 [N m], r -> tau_ext.
+        residual: M x n [N m], r -> tau_ext.
         parameters: adapted X_hat at the times ``parameters_t`` (every ``log_every``-th sample), or None
             for a fixed-parameter detector.
         adapting: M, whether the sample adapted the parameters.
-        q_sensed: M x 3, the sensed positions it saw [rad].
+        q_sensed: M x n, the sensed positions it saw [rad].
         metrics: detection, false alarms, envelope (:func:`detector.evaluation.metrics.evaluate`).
         base_names: names of the base parameters (the columns of ``parameters``).
         diverged_at_s: when the detector diverged (``on_divergence = "record"``), else None.
@@ -247,16 +247,16 @@ class EpisodeResult:
 
     config: EpisodeConfig
     t: np.ndarray  # N [s]
-    q: np.ndarray  # N x 3 true joint positions [rad]
-    qd: np.ndarray  # N x 3 true joint velocities [rad/s]
-    q_sensed: np.ndarray  # N x 3 [rad]
-    qd_sensed: np.ndarray  # N x 3 [rad/s]
-    q_des: np.ndarray  # N x 3 [rad]
-    qd_des: np.ndarray  # N x 3 [rad/s]
-    qdd_des: np.ndarray  # N x 3 [rad/s^2]
-    tau: np.ndarray  # N x 3 commanded = applied torque [N m]
-    tau_ext: np.ndarray  # N x 3 true external torque J^T F [N m]
-    force: np.ndarray  # N x 3 true end-effector force [N], world
+    q: np.ndarray  # N x n true joint positions [rad]
+    qd: np.ndarray  # N x n true joint velocities [rad/s]
+    q_sensed: np.ndarray  # N x n [rad]
+    qd_sensed: np.ndarray  # N x n [rad/s]
+    q_des: np.ndarray  # N x n [rad]
+    qd_des: np.ndarray  # N x n [rad/s]
+    qdd_des: np.ndarray  # N x n [rad/s^2]
+    tau: np.ndarray  # N x n commanded = applied torque [N m]
+    tau_ext: np.ndarray  # N x n true external torque sum J_c^T F [N m]
+    force: np.ndarray  # N x 3 the pushes' summed force [N], world (each at its contact point)
     ee: np.ndarray  # N x 3 end-effector position [m], world
     ee_des: np.ndarray  # N x 3 desired end-effector position [m], world
     detectors: dict[str, DetectorTrace]
@@ -266,7 +266,7 @@ class EpisodeResult:
 
     @property
     def qdd(self) -> np.ndarray:
-        """Actual joint accelerations by differences of the true velocity, N x 3 [rad/s^2]."""
+        """Actual joint accelerations by differences of the true velocity, N x n [rad/s^2]."""
         out = np.zeros_like(self.qd)
         out[:-1] = np.diff(self.qd, axis=0) / (self.t[1] - self.t[0])
         out[-1] = out[-2]
@@ -581,8 +581,8 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
             first = -(-i0 // plan.log_every)
             params = x[first : first + det.logged_rows(m, plan.log_every)] if x is not None else None
             rows = slice(i0, i0 + m)
-            s_ = stream
-            out = det.run(s_.q[:m], s_.qd[:m], s_.tau[:m], det_r[j][rows], det_gate[j][rows], params, plan.log_every)
+            q, qd, tau = stream.q[:m], stream.qd[:m], stream.tau[:m]
+            out = det.run(q, qd, tau, det_r[j][rows], det_gate[j][rows], params, plan.log_every)
             if out is not None and diverged[j] is None:
                 if plan.specs[j].on_divergence == "stop":
                     raise DivergenceError(out.message)

@@ -27,7 +27,8 @@ from detector.robot.description import EE, ContactPoint, Cylinder, Joint, LinkIn
 __all__ = ["N_JOINTS", "ArmParams", "LinkInertia", "link_inertias", "random_chain"]
 
 N_JOINTS = 3
-"""The paper's arm has three revolute joints (a spatial 3R elbow manipulator, paper section 4.1)."""
+"""The paper's arm has three revolute joints (a spatial 3R elbow manipulator, paper section 4.1); other arms
+have ``ArmParams.n`` or ``SerialArm.n``."""
 
 _PER_JOINT = (
     "dh_alpha",
