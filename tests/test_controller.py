@@ -385,3 +385,31 @@ def test_computed_torque_on_the_exact_model_makes_the_error_a_damped_oscillator(
     e_theory = e0 * math.exp(-zeta * wn * t_end) * (math.cos(wd * t_end) + zeta * wn / wd * math.sin(wd * t_end))
     q_d, _, _ = traj(t_end)
     np.testing.assert_allclose(q_d - x[:n], e_theory, atol=1e-8)
+
+
+def test_the_excitation_stays_inside_the_effort_limits() -> None:
+    """The series is shrunk until the model's inverse dynamics along it stay within limit_fraction of each
+    joint's effort limit; an arm that cannot even hold q0 is told so."""
+    from dataclasses import replace
+
+    from detector.control.excitation import ExcitationTrajectory, FourierExcitation
+    from detector.robot.registry import load_robot
+
+    arm = load_robot("chain7").description()
+    free = ExcitationTrajectory(AnalyticModel(arm), FourierExcitation(), np.array(arm.q_home))
+    limited_arm = replace(arm, joints=tuple(replace(j, effort_limit=165.0) for j in arm.joints))
+    model = AnalyticModel(limited_arm)
+    limited = ExcitationTrajectory(model, FourierExcitation(), np.array(arm.q_home))
+    n, times = arm.n, np.arange(0.0, 10.0, 0.002)
+
+    def peak(trajectory) -> np.ndarray:
+        rows = trajectory.rows(times)
+        return np.abs([model.inverse_dynamics(r[:n], r[n : 2 * n], r[2 * n :]) for r in rows]).max(axis=0)
+
+    assert peak(free).max() > 0.9 * 165.0 * 1.01  # the unlimited motion would need more
+    assert peak(limited).max() <= 0.9 * 165.0 * (1 + 1e-3)
+    weak = replace(arm, joints=tuple(replace(j, effort_limit=5.0) for j in arm.joints))
+    with pytest.raises(
+        TrajectoryError, match=r"holding q0 still takes .* N m at joint\d, more than 0\.9 of its effort"
+    ):
+        ExcitationTrajectory(AnalyticModel(weak), FourierExcitation(), np.array(arm.q_home))

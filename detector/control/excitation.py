@@ -28,7 +28,8 @@ condition of the regressor; a random draw excites every base parameter of a gene
 optimizer), then each joint's are scaled by one factor so that over a period (sampled densely) the
 joint's largest excursion from q0 is ``amplitude_rad`` and it stays within ``limit_fraction`` of the way
 to each position limit and of its velocity limit (:attr:`detector.robot.Joint.limits`,
-:attr:`~detector.robot.Joint.velocity_limit`).
+:attr:`~detector.robot.Joint.velocity_limit`); then all joints' by one more factor, so that the torque
+the motion takes (the model's inverse dynamics) stays within ``limit_fraction`` of each effort limit.
 """
 
 from __future__ import annotations
@@ -165,8 +166,10 @@ class ExcitationTrajectory(SampledMotion):
         self.omega = excitation.omega
         alpha, beta = excitation.unit_coefficients(self.n)
         scale = self._scale(alpha, beta)
-        self.alpha = np.ascontiguousarray(alpha * scale[:, None])
-        self.beta = np.ascontiguousarray(beta * scale[:, None])
+        alpha, beta = alpha * scale[:, None], beta * scale[:, None]
+        shrink = self._torque_scale(alpha, beta)
+        self.alpha = np.ascontiguousarray(alpha * shrink)
+        self.beta = np.ascontiguousarray(beta * shrink)
 
     def _scale(self, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
         """Per joint, the largest factor on the unit series that keeps it inside amplitude and limits."""
@@ -184,6 +187,45 @@ class ExcitationTrajectory(SampledMotion):
             _ratio(f * self.velocity_limits, speed),
         ]
         return np.min(bounds, axis=0)
+
+    def _torque_scale(self, alpha: np.ndarray, beta: np.ndarray) -> float:
+        """One factor (<= 1) on every joint's series so that the torque the motion takes, by the model's
+        inverse dynamics over a period, stays within ``limit_fraction`` of each joint's effort limit.
+
+        The torque is not linear in the factor (gravity at q0 does not scale), so the factor is found by
+        bisection; joints without an effort limit bound nothing.
+
+        Raises:
+            TrajectoryError: holding q0 still already takes more than that (no motion fits).
+        """
+        ex, n = self.excitation, self.n
+        effort = np.array([j.effort_limit for j in self.model.arm.joints], dtype=float)
+        if not np.isfinite(effort).any():
+            return 1.0
+        allowed = ex.limit_fraction * effort
+        samples = _GRID_PER_HARMONIC * ex.harmonics // 8
+        grid = np.arange(samples) * (ex.period_s / samples)
+        rows = np.empty((grid.size, 3 * n))
+
+        def peak(factor: float) -> np.ndarray:
+            fourier_rows(alpha * factor, beta * factor, self.omega, self.q0, grid, rows)
+            tau = np.array([self.model.inverse_dynamics(r[:n], r[n : 2 * n], r[2 * n :]) for r in rows])
+            return np.abs(tau).max(axis=0) / allowed
+
+        still = peak(0.0)
+        if np.any(still > 1.0):
+            j = int(np.argmax(still))
+            raise TrajectoryError(
+                f"holding q0 still takes {still[j] * allowed[j]:.4g} N m at {self.model.arm.joints[j].name}, more "
+                f"than {ex.limit_fraction:g} of its effort limit {effort[j]:g} N m: no excitation fits"
+            )
+        if np.all(peak(1.0) <= 1.0):
+            return 1.0
+        low, high = 0.0, 1.0
+        for _ in range(30):
+            mid = 0.5 * (low + high)
+            low, high = (mid, high) if np.all(peak(mid) <= 1.0) else (low, mid)
+        return low
 
     def reset(self) -> None:
         """Nothing to reset: the motion is a function of time alone."""
