@@ -117,13 +117,47 @@ def _send(rec: rr.RecordingStream, entity: str, times: np.ndarray, values: np.nd
     )
 
 
+MESH_FORMATS = (".stl", ".obj", ".glb", ".gltf")
+"""The mesh files Rerun's ``Asset3D`` reads; a link whose visual meshes are in another format (COLLADA,
+say) is drawn with its collision meshes where those are readable."""
+
+
+def _readable_meshes(arm: SerialArm, link: int) -> list:
+    """The meshes to draw for ``link`` (-1: the base): its visual ones if Rerun reads them all, else its
+    collision ones if it reads those, else none (the cylinders or a line are drawn instead)."""
+    meshes = [m for m in getattr(arm, "meshes", ()) if m.link == link]
+    for kind in ("visual", "collision"):
+        chosen = [m for m in meshes if m.kind == kind]
+        if chosen and all(Path(m.path).suffix.lower() in MESH_FORMATS and Path(m.path).is_file() for m in chosen):
+            return chosen
+    return []
+
+
+def _log_meshes(rec: rr.RecordingStream, entity: str, meshes: list) -> None:
+    for k, mesh in enumerate(meshes):
+        w, x, y, z = mesh.quat
+        rec.log(
+            f"{entity}/mesh{k}",
+            rr.Transform3D(translation=mesh.position, quaternion=rr.Quaternion(xyzw=[x, y, z, w]), scale=mesh.scale),
+            static=True,
+        )
+        rec.log(f"{entity}/mesh{k}", rr.Asset3D(path=mesh.path), static=True)
+
+
 def _link_geometry(rec: rr.RecordingStream, arm: SerialArm) -> None:
-    """Each link's solids in its body frame, static: the description's cylinders, else a line to the next
-    joint (to the end-effector for the last link)."""
+    """Each link's solids in its body frame, static: the description's meshes where Rerun can read them
+    (:func:`_readable_meshes`), else its cylinders, else a line to the next joint (to the end-effector for
+    the last link)."""
+    base = _readable_meshes(arm, -1)
+    if base:
+        _log_meshes(rec, "/world/arm/base", base)
     for i in range(arm.n):
         cylinders = [c for c in arm.visuals if c.link == i]
         entity = f"/world/arm/link{i + 1}/geom"
-        if cylinders:
+        meshes = _readable_meshes(arm, i)
+        if meshes:
+            _log_meshes(rec, entity, meshes)
+        elif cylinders:
             starts = np.array([c.start for c in cylinders], dtype=float)
             ends = np.array([c.end for c in cylinders], dtype=float)
             lengths = np.linalg.norm(ends - starts, axis=1)
