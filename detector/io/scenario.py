@@ -80,6 +80,7 @@ from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
 from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
 from detector.resources import scenario_dir
 from detector.robot.arm import ArmParams
+from detector.robot.description import SerialArm
 from detector.robot.mjcf import TIMESTEP_S
 from detector.robot.registry import load_robot
 from detector.sim.changes import ArmChanges
@@ -107,11 +108,12 @@ SCENARIO_DIR = scenario_dir()
 DEFAULT_SCENARIO = "paper-collision"
 
 
-def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmParams:
+def with_model_error(arm: ArmParams | SerialArm, error: float | Mapping[str, Any]) -> ArmParams | SerialArm:
     """A nominal model that is wrong: ``arm`` with its links' masses, centres of mass and inertias scaled.
 
     The factors multiply the arm's own ``mass_scale``, ``com_scale`` and ``inertia_scale`` (an error of 0
-    leaves ``arm`` as it is).
+    leaves ``arm`` as it is); a :class:`SerialArm` (a robot read from a URDF) has its links scaled by them
+    (:meth:`SerialArm.scaled`).
 
     Args:
         arm: the true arm.
@@ -156,6 +158,12 @@ def with_model_error(arm: ArmParams, error: float | Mapping[str, Any]) -> ArmPar
                 factors[row] = [1.0 + fraction(v, f"model_error.{key}[{i}]") for i, v in enumerate(values)]
     else:
         factors = np.full((3, n), 1.0 + fraction(error, "model_error"))
+    if isinstance(arm, SerialArm):  # a described arm (a URDF's) has no scale fields: its links are scaled
+        return arm.scaled(
+            mass=tuple(float(f) for f in factors[0]),
+            com=tuple(float(f) for f in factors[1]),
+            inertia=tuple(float(f) for f in factors[2]),
+        )
     return replace(
         arm,
         mass_scale=tuple(float(a * f) for a, f in zip(arm.mass_scale, factors[0], strict=True)),
@@ -196,10 +204,17 @@ def default_pushes(arm: ArmParams) -> tuple[Push, ...]:
     return tuple(pushes)
 
 
-def _arm_from(reader: _Reader, base: ArmParams) -> ArmParams:
+def _arm_from(reader: _Reader, base: ArmParams | SerialArm) -> ArmParams | SerialArm:
     """``[arm]``: fields of :class:`ArmParams` over the robot's. Giving ``dh_a`` of another length makes an
     arm of that many joints, and then every per-joint key must be given (the scale factors, radii and
-    friction may be one number)."""
+    friction may be one number). A robot read from a description (a :class:`SerialArm`: a URDF's) has no DH
+    table: only its ``viscous_friction`` may be given."""
+    if isinstance(base, SerialArm):
+        for key in reader.table:
+            if key != "viscous_friction":
+                raise reader.error(key, f"is a field of DH arms; the robot {base.name!r} is read from a description")
+        fv = reader.numbers("viscous_friction", base.n, allow_scalar=True)
+        return _guard(reader, "viscous_friction", lambda: base.with_friction(fv)) if fv is not None else base
     if not (reader.has("dh_a") and isinstance(reader.raw("dh_a"), list) and len(reader.raw("dh_a")) != base.n):
         return _dataclass_from(reader, ArmParams, base=base)
     n = len(reader.raw("dh_a"))

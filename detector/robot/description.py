@@ -21,7 +21,7 @@ import numpy as np
 from detector._validate import fail, finite, non_negative, show, vector
 from detector.exceptions import InvalidParameterError
 
-__all__ = ["LinkInertia", "Joint", "ContactPoint", "Cylinder", "SerialArm", "quat_to_matrix", "EE"]
+__all__ = ["LinkInertia", "Joint", "ContactPoint", "Cylinder", "Mesh", "SerialArm", "quat_to_matrix", "EE"]
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -181,6 +181,37 @@ class Cylinder:
 
 
 @dataclass(frozen=True)
+class Mesh:
+    """A mesh of a link as its description names it, for the recording to draw; never in the physics.
+
+    Attributes:
+        link: the link it moves with, 0-based; -1 for the fixed base (it moves with the world).
+        path: the mesh file, resolved (``package://`` URIs against the installed data) to an absolute path
+            when the file was found, else as the description wrote it.
+        position: origin of the mesh in the link's body frame [m].
+        quat: its orientation ``(w, x, y, z)`` in the body frame.
+        scale: per-axis scale of the mesh file's coordinates (1: the file is in metres).
+        kind: ``"visual"`` or ``"collision"`` (a recorder that cannot read a visual format, COLLADA say, can
+            draw the collision mesh instead).
+    """
+
+    link: int
+    path: str
+    position: Vec3 = (0.0, 0.0, 0.0)
+    quat: Quat = (1.0, 0.0, 0.0, 0.0)
+    scale: Vec3 = (1.0, 1.0, 1.0)
+    kind: str = "visual"
+
+    def __post_init__(self) -> None:
+        owner = f"Mesh({self.path})"
+        object.__setattr__(self, "position", vector(owner, "position", self.position))
+        object.__setattr__(self, "quat", vector(owner, "quat", self.quat, n=4))
+        object.__setattr__(self, "scale", vector(owner, "scale", self.scale))
+        if self.kind not in ("visual", "collision"):
+            raise fail(owner, "kind", f"must be 'visual' or 'collision', got {self.kind!r}")
+
+
+@dataclass(frozen=True)
 class SerialArm:
     """A serial arm of n revolute joints: kinematic tree, inertias, friction, limits and contact points.
 
@@ -193,6 +224,7 @@ class SerialArm:
         q_home: the initial configuration [rad] (the MJCF ``home`` key).
         visuals: cylinders to draw (none: the recording draws the links as lines).
         source: where the description comes from, for the user (a table of a paper, a file).
+        meshes: the description's mesh files (:class:`Mesh`), for the recording; not in the physics.
     """
 
     name: str
@@ -203,6 +235,7 @@ class SerialArm:
     q_home: tuple[float, ...] = ()
     visuals: tuple[Cylinder, ...] = field(default=())
     source: str = ""
+    meshes: tuple[Mesh, ...] = field(default=())
 
     def __post_init__(self) -> None:
         n = len(self.joints)
@@ -226,6 +259,9 @@ class SerialArm:
                 raise fail("SerialArm", f"links[{i}].mass", f"must be > 0, got {show(link.mass)}")
             for v in (*link.com, *np.ravel(link.inertia_com)):
                 finite("SerialArm", f"links[{i}]", v)
+        for m in self.meshes:
+            if not -1 <= m.link < n:
+                raise InvalidParameterError(f"mesh {m.path!r} is on link {m.link}, not one of -1..{n - 1}")
         if len({j.name for j in self.joints}) != n:
             raise InvalidParameterError(f"SerialArm {self.name!r}: joint names repeat")
 

@@ -1,37 +1,229 @@
-"""The built-in robots by name: the paper's 3R and generic DH chains of any size.
+"""The built-in robots by name, and any serial arm by file.
 
-``arm3r`` is the paper's elbow arm (Tables 1-2). ``chainN`` (N = 1 to 12) is :func:`random_chain` of N
-joints with seed N: a generic chain that is neither the paper's nor degenerate, for trying the detectors
-on 6 and 7 joints without a robot description at hand.
+- ``arm3r``: the paper's elbow arm (Tables 1-2).
+- ``chainN`` (N = 1 to 12): :func:`random_chain` of N joints with seed N, a generic chain that is neither the
+  paper's nor degenerate, for trying the detectors on 6 and 7 joints without a robot description at hand.
+- ``ur5``, ``panda``, ``xarm7``: the URDFs of example-robot-data (an optional extra,
+  ``pip install 'collision-testbed[robots]'``), read by :func:`detector.robot.urdf.load_urdf`, with the
+  friction of :data:`FRICTION` (a URDF's ``<dynamics>`` is simulator tuning, not an identified model).
+- a path to a ``.urdf`` or ``.xml`` (MJCF) file of a serial arm of revolute joints.
 """
 
 from __future__ import annotations
 
+import math
 import re
+from dataclasses import dataclass
+from pathlib import Path
 
 from detector.exceptions import InvalidParameterError
 from detector.robot.arm import ArmParams, random_chain
 from detector.robot.description import SerialArm
 
-__all__ = ["ROBOTS", "load_robot", "robot_names"]
+__all__ = [
+    "ROBOTS",
+    "FRICTION",
+    "Friction",
+    "DescribedRobot",
+    "DESCRIBED_ROBOTS",
+    "INSTALL_HINT",
+    "load_robot",
+    "robot_names",
+    "robots_directory",
+    "assumed_friction",
+]
 
-ROBOTS = {"arm3r": "the paper's 3R elbow arm (Tables 1-2)", "chainN": "a seeded DH chain of N = 1 to 12 joints"}
+ROBOTS = {
+    "arm3r": "the paper's 3R elbow arm (Tables 1-2)",
+    "chainN": "a seeded DH chain of N = 1 to 12 joints",
+    "ur5": "Universal Robots UR5 (example-robot-data)",
+    "panda": "Franka Emika Panda, fingers locked into the hand (example-robot-data)",
+    "xarm7": "UFACTORY xArm7 (example-robot-data)",
+}
 """The names :func:`load_robot` knows, with what each is."""
 
 _CHAIN = re.compile(r"chain(\d+)")
 MAX_CHAIN = 12
 
+INSTALL_HINT = "pip install 'collision-testbed[robots]'"
+"""What to install for the robots of example-robot-data."""
+
+ASSUMED_VISCOUS_PER_EFFORT = 0.01
+"""[s/rad] f_v = this x the joint's effort limit, for robots with no identified friction at hand."""
+
+
+@dataclass(frozen=True)
+class Friction:
+    """A robot's joint friction and where its numbers come from.
+
+    Attributes:
+        viscous: f_v per joint [N m s/rad] (eq. 2.2), what the simulated arm gets.
+        coulomb: a Coulomb level per joint [N m], for scenarios that ask for Coulomb friction (None: none
+            known).
+        source: where the numbers come from, or that they are an assumption and why.
+    """
+
+    viscous: tuple[float, ...]
+    coulomb: tuple[float, ...] | None
+    source: str
+
+
+def assumed_friction(effort_limits: tuple[float, ...]) -> tuple[float, ...]:
+    """f_v [N m s/rad] = :data:`ASSUMED_VISCOUS_PER_EFFORT` x each effort limit [N m] (0 where unlimited).
+
+    An assumption, not a measurement: the friction torque at 1 rad/s is then 1 % of the joint's rated
+    torque, the order of the Panda's identified friction (:data:`FRICTION` ``panda``: a slope at rest of 0.7
+    to 2 N m s/rad against 87 N m and 12 N m joints) and of harmonic-drive joints generally.
+    """
+    return tuple(ASSUMED_VISCOUS_PER_EFFORT * e if math.isfinite(e) else 0.0 for e in effort_limits)
+
+
+# Gaz, Cognetti, Oliva, Robuffo Giordano, De Luca, "Dynamic identification of the Franka Emika Panda robot
+# with retrieval of feasible parameters using penalty-based optimization", IEEE RA-L 4(4), 2019, table of
+# friction parameters (also in their FrankaEmikaPandaDynModel code): per joint
+# tau_f = phi1 / (1 + exp(-phi2 (qd + phi3))) - phi1 / (1 + exp(-phi2 phi3)).
+_GAZ_PHI1 = (0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489)
+_GAZ_PHI2 = (5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336)
+
+FRICTION: dict[str, Friction] = {
+    "panda": Friction(
+        # The identified law is a smoothed Coulomb friction with no viscous term; the paper's model is viscous
+        # (eq. 2.2), so f_v is the sigmoid's slope at rest, phi1 phi2 / 4: right below about 1/phi2 (0.06 to
+        # 0.2 rad/s), larger than the identified friction above. phi1 is its Coulomb level.
+        viscous=tuple(round(a * b / 4.0, 6) for a, b in zip(_GAZ_PHI1, _GAZ_PHI2, strict=True)),
+        coulomb=_GAZ_PHI1,
+        source="Gaz et al. 2019 (RA-L): f_v = phi1 phi2 / 4, the slope at rest of their sigmoid; Coulomb phi1",
+    ),
+    "ur5": Friction(
+        viscous=assumed_friction((150.0, 150.0, 150.0, 28.0, 28.0, 28.0)),
+        coulomb=None,
+        source="assumed: f_v = 0.01 s/rad x the URDF's effort limit (no identified UR5 friction at hand)",
+    ),
+    "xarm7": Friction(
+        viscous=assumed_friction((50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0)),
+        coulomb=None,
+        source="assumed: f_v = 0.01 s/rad x the URDF's effort limit (the URDF's damping 10/5/2 is Gazebo tuning)",
+    ),
+}
+"""Each described robot's joint friction, with its source."""
+
+
+@dataclass(frozen=True)
+class DescribedRobot:
+    """A robot of example-robot-data, as this project loads it.
+
+    Attributes:
+        name: its name here (``panda``).
+        file: its URDF, relative to example-robot-data's ``robots/`` directory.
+        tool_frame: the URDF link whose origin is the ``ee`` contact point.
+        locked: joints held fixed [m or rad] (the Panda's finger slides, closed).
+        q_home: the initial configuration [rad] and where it comes from.
+        home_source: why that pose.
+    """
+
+    name: str
+    file: str
+    tool_frame: str | None
+    locked: tuple[tuple[str, float], ...]
+    q_home: tuple[float, ...]
+    home_source: str
+
+
+_PI = math.pi
+DESCRIBED_ROBOTS: dict[str, DescribedRobot] = {
+    "ur5": DescribedRobot(
+        "ur5",
+        "ur_description/urdf/ur5_robot.urdf",
+        # tool0: the flange, UR's controller's all-zero TCP (the URDF says so).
+        "tool0",
+        (),
+        (0.0, -_PI / 2, _PI / 2, -_PI / 2, -_PI / 2, 0.0),
+        "elbow up: upper arm vertical, forearm horizontal, wrist pointing down (off every singularity)",
+    ),
+    "panda": DescribedRobot(
+        "panda",
+        "panda_description/urdf/panda.urdf",
+        # panda_hand_tcp: between the fingertips of the closed hand, a point on the robot.
+        "panda_hand_tcp",
+        (("panda_finger_joint1", 0.0), ("panda_finger_joint2", 0.0)),
+        (0.0, -_PI / 4, 0.0, -3 * _PI / 4, 0.0, _PI / 2, _PI / 4),
+        "Franka's 'ready' pose (franka_ros, panda_moveit_config)",
+    ),
+    "xarm7": DescribedRobot(
+        "xarm7",
+        "xarm_description/urdf/xarm7.urdf",
+        None,  # the URDF has no tool frame (its link_eef is commented out): the flange, link7's origin
+        (),
+        (0.0, 0.0, 0.0, _PI / 2, 0.0, _PI / 2, 0.0),
+        "elbow and wrist bent a right angle, off the straight-up singularity (chosen here)",
+    ),
+}
+"""The robots of example-robot-data known by name."""
+
+
+def robots_directory() -> Path | None:
+    """example-robot-data's ``robots/`` directory, or None when it is not installed."""
+    from detector.robot.urdf import package_directories
+
+    for share in package_directories():
+        candidate = share / "example-robot-data" / "robots"
+        if candidate.is_dir():
+            return candidate
+    return None
+
+
+def _described(entry: DescribedRobot) -> SerialArm:
+    from detector.robot.urdf import load_urdf
+
+    directory = robots_directory()
+    if directory is None:
+        raise InvalidParameterError(
+            f"the robot {entry.name!r} comes from example-robot-data, which is not installed: {INSTALL_HINT}",
+            field="robot",
+        )
+    friction = FRICTION[entry.name]
+    return load_urdf(
+        directory / entry.file,
+        name=entry.name,
+        locked=dict(entry.locked),
+        tool_frame=entry.tool_frame,
+        viscous_friction=friction.viscous,
+        q_home=entry.q_home,
+        source=f"example-robot-data {entry.file}; friction: {friction.source}",
+    )
+
+
+def _from_file(path: Path) -> SerialArm:
+    from detector.robot.urdf import load_mjcf, load_urdf
+
+    if not path.is_file():
+        raise InvalidParameterError(f"robot file {str(path)!r} does not exist", field="robot")
+    if path.suffix == ".xml":
+        return load_mjcf(path)
+    arm = load_urdf(path)
+    # A URDF's <dynamics> is no identified friction: the assumption of assumed_friction, stated in source.
+    fv = assumed_friction(tuple(j.effort_limit for j in arm.joints))
+    return _with_source(arm.with_friction(fv), f"{path}; friction assumed: f_v = 0.01 s/rad x effort limit")
+
+
+def _with_source(arm: SerialArm, source: str) -> SerialArm:
+    from dataclasses import replace
+
+    return replace(arm, source=source)
+
 
 def robot_names() -> list[str]:
     """The names a user can give, with the chains written out as examples."""
-    return ["arm3r", "chain6", "chain7"]
+    return ["arm3r", "chain6", "chain7", *DESCRIBED_ROBOTS]
 
 
 def load_robot(name: str) -> ArmParams | SerialArm:
-    """The robot called ``name`` (see :data:`ROBOTS`).
+    """The robot called ``name`` (see :data:`ROBOTS`), or the arm of a ``.urdf`` / ``.xml`` file.
 
     Raises:
-        InvalidParameterError: an unknown name, naming the known ones.
+        InvalidParameterError: an unknown name, naming the known ones; a robot of example-robot-data when
+            it is not installed, saying what to install; a file that does not exist.
+        ModelFileError: a file that is not a serial arm of revolute joints.
     """
     if name == "arm3r":
         return ArmParams()
@@ -39,7 +231,12 @@ def load_robot(name: str) -> ArmParams | SerialArm:
     if match and 1 <= int(match.group(1)) <= MAX_CHAIN:
         n = int(match.group(1))
         return random_chain(n, seed=n)
+    if name in DESCRIBED_ROBOTS:
+        return _described(DESCRIBED_ROBOTS[name])
+    if name.endswith((".urdf", ".xml")):
+        return _from_file(Path(name))
     raise InvalidParameterError(
-        f"unknown robot {name!r}: choose arm3r (the paper's arm) or chainN with N from 1 to {MAX_CHAIN}",
+        f"unknown robot {name!r}: choose arm3r (the paper's arm), chainN with N from 1 to {MAX_CHAIN}, "
+        f"{', '.join(DESCRIBED_ROBOTS)} (with example-robot-data), or a .urdf or .xml file",
         field="robot",
     )

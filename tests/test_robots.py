@@ -1,0 +1,221 @@
+"""The real arms of example-robot-data (UR5, Panda, xArm7): our parse of their URDFs and our dynamics.
+
+The strong check: Pinocchio's own parser reads the ORIGINAL URDF (fixed joints merged by Pinocchio, the
+Panda's finger joints removed by ``buildReducedModel`` at 0, as :func:`load_urdf` locks them) and its
+``rnea`` / ``crba`` must give our AnalyticModel's torques and mass matrix; MuJoCo loads the MJCF we generate
+from the parsed arm. Skipped when example-robot-data is not installed.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from detector.exceptions import InvalidParameterError, ModelFileError
+from detector.model.dynamics import AnalyticModel
+from detector.robot.description import SerialArm
+from detector.robot.mjcf import to_mjcf
+from detector.robot.registry import DESCRIBED_ROBOTS, FRICTION, load_robot, robots_directory
+from detector.robot.urdf import load_mjcf, load_urdf
+
+ROBOTS_DIR = robots_directory()
+needs_data = pytest.mark.skipif(
+    ROBOTS_DIR is None, reason="example-robot-data is not installed (pip install 'collision-testbed[robots]')"
+)
+NAMES = list(DESCRIBED_ROBOTS)
+ATOL_NM = 1e-9  # [N m] the issue's bound; round-off is ~1e-13
+
+
+def _pinocchio(name: str) -> tuple[pin.Model, pin.Data]:
+    """Pinocchio's model of the original URDF, with the locked joints removed at their locked positions."""
+    entry = DESCRIBED_ROBOTS[name]
+    model = pin.buildModelFromUrdf(str(ROBOTS_DIR / entry.file))
+    if entry.locked:
+        q_ref = pin.neutral(model)
+        for joint, value in entry.locked:
+            q_ref[model.joints[model.getJointId(joint)].idx_q] = value
+        model = pin.buildReducedModel(model, [model.getJointId(j) for j, _ in entry.locked], q_ref)
+    return model, model.createData()
+
+
+def _states(n: int, seed: int, count: int = 10):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        yield rng.uniform(-np.pi, np.pi, n), rng.uniform(-3.0, 3.0, n), rng.uniform(-10.0, 10.0, n)
+
+
+@pytest.fixture(scope="module", params=NAMES)
+def robot(request) -> tuple[str, SerialArm]:
+    if ROBOTS_DIR is None:
+        pytest.skip("example-robot-data is not installed (pip install 'collision-testbed[robots]')")
+    return request.param, load_robot(request.param)
+
+
+@needs_data
+def test_dynamics_match_pinocchio_on_the_original_urdf(robot) -> None:
+    name, arm = robot
+    model = AnalyticModel(arm)
+    pm, pd = _pinocchio(name)
+    assert pm.nv == arm.n
+    fv = np.array(arm.viscous_friction)  # Pinocchio's rnea has no friction; ours is the registry's table
+    for q, qd, qdd in _states(arm.n, seed=13):
+        np.testing.assert_allclose(
+            model.inverse_dynamics(q, qd, qdd), pin.rnea(pm, pd, q, qd, qdd) + fv * qd, rtol=0, atol=ATOL_NM
+        )
+        m = pin.crba(pm, pd, q)
+        np.testing.assert_allclose(model.mass_matrix(q), np.triu(m) + np.triu(m, 1).T, rtol=0, atol=ATOL_NM)
+
+
+@needs_data
+def test_end_effector_is_the_tool_frame_pinocchio_places(robot) -> None:
+    name, arm = robot
+    entry = DESCRIBED_ROBOTS[name]
+    pm, pd = _pinocchio(name)
+    frame = pm.getFrameId(entry.tool_frame) if entry.tool_frame else pm.getFrameId(arm.joints[-1].name)
+    model = AnalyticModel(arm)
+    for q, _, _ in _states(arm.n, seed=5, count=5):
+        pin.framesForwardKinematics(pm, pd, q)
+        np.testing.assert_allclose(model.point_position(q), pd.oMf[frame].translation, rtol=0, atol=1e-12)
+
+
+@needs_data
+def test_dynamics_match_mujoco_on_the_generated_mjcf(robot) -> None:
+    from detector.evaluation.reference import MujocoReference
+
+    _, arm = robot
+    model, mj = AnalyticModel(arm), MujocoReference(arm)
+    for q, qd, qdd in _states(arm.n, seed=17):
+        np.testing.assert_allclose(
+            model.inverse_dynamics(q, qd, qdd), mj.inverse_dynamics(q, qd, qdd), rtol=0, atol=ATOL_NM
+        )
+        np.testing.assert_allclose(model.mass_matrix(q), mj.mass_matrix(q), rtol=0, atol=ATOL_NM)
+        for p in arm.points:
+            np.testing.assert_allclose(model.point_jacobian(q, p.name), mj.point_jacobian(q, p.name), atol=1e-12)
+
+
+@needs_data
+def test_generated_mjcf_steps_a_second_without_warnings(robot) -> None:
+    _, arm = robot
+    m = mujoco.MjModel.from_xml_string(to_mjcf(arm))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    rng = np.random.default_rng(0)
+    effort = np.array([j.effort_limit for j in arm.joints])
+    for _ in range(round(1.0 / m.opt.timestep)):
+        d.ctrl[:] = rng.uniform(-0.2, 0.2, m.nu) * effort
+        mujoco.mj_step(m, d)
+    assert all(w.number == 0 for w in d.warning), [w.number for w in d.warning]
+    assert np.all(np.isfinite(d.qpos))
+
+
+@needs_data
+def test_contact_points_are_off_their_own_joint_axis(robot) -> None:
+    """A push on a link's own axis cannot turn its joint: no residual could name that link."""
+    _, arm = robot
+    for k, joint in enumerate(arm.joints):
+        p = np.asarray(arm.point(f"link{k + 1}").position)
+        a = np.asarray(joint.axis)
+        assert np.linalg.norm(p - (p @ a) * a) >= 0.05 - 1e-12
+
+
+@needs_data
+def test_meshes_are_resolved_to_installed_files(robot) -> None:
+    _, arm = robot
+    assert arm.meshes
+    for mesh in arm.meshes:
+        assert Path(mesh.path).is_file(), mesh.path
+        assert -1 <= mesh.link < arm.n
+
+
+@needs_data
+def test_friction_is_the_registry_table_not_the_urdf_damping(robot) -> None:
+    name, arm = robot
+    np.testing.assert_allclose(arm.viscous_friction, FRICTION[name].viscous, rtol=0, atol=0)
+    assert FRICTION[name].source
+
+
+@needs_data
+def test_panda_fingers_are_merged_into_the_hand() -> None:
+    """The hand (0.73 kg), both fingers (0.015 kg each) and link 7 (0.735522 kg) are one body."""
+    arm = load_robot("panda")
+    np.testing.assert_allclose(arm.links[-1].mass, 0.735522 + 0.73 + 2 * 0.015, rtol=0, atol=1e-12)
+
+
+@needs_data
+def test_a_urdf_path_loads_like_the_name(tmp_path) -> None:
+    arm = load_robot(str(ROBOTS_DIR / DESCRIBED_ROBOTS["xarm7"].file))
+    assert arm.n == 7
+    named = load_robot("xarm7")
+    for a, b in zip(arm.links, named.links, strict=True):
+        np.testing.assert_allclose(a.standard_parameters(), b.standard_parameters(), rtol=0, atol=0)
+
+
+@needs_data
+def test_an_mjcf_file_loads_back_to_the_same_dynamics(tmp_path) -> None:
+    arm = load_robot("ur5")
+    path = tmp_path / "ur5.xml"
+    path.write_text(to_mjcf(arm))
+    again = load_mjcf(path, tool_site="ee")
+    a, b = AnalyticModel(arm), AnalyticModel(again)
+    for q, qd, qdd in _states(arm.n, seed=3, count=5):
+        np.testing.assert_allclose(a.inverse_dynamics(q, qd, qdd), b.inverse_dynamics(q, qd, qdd), atol=ATOL_NM)
+        np.testing.assert_allclose(a.point_position(q), b.point_position(q), atol=1e-12)
+
+
+def test_a_branching_urdf_is_refused_in_one_line(tmp_path) -> None:
+    link = '<link name="{0}"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1"/></inertial></link>'
+    joint = '<joint name="{0}" type="revolute"><parent link="{1}"/><child link="{2}"/><axis xyz="0 0 1"/></joint>'
+    text = (
+        '<robot name="y">'
+        + "".join(link.format(n) for n in ("base", "a", "b"))
+        + joint.format("j1", "base", "a")
+        + joint.format("j2", "base", "b")
+        + "</robot>"
+    )
+    path = tmp_path / "y.urdf"
+    path.write_text(text)
+    with pytest.raises(ModelFileError, match="not a serial arm: link 'base' carries the joints"):
+        load_urdf(path)
+
+
+def test_an_unknown_robot_names_the_choices() -> None:
+    with pytest.raises(InvalidParameterError, match="ur5, panda, xarm7"):
+        load_robot("ur6")
+
+
+def test_missing_data_says_what_to_install(monkeypatch) -> None:
+    from detector.robot import registry
+
+    monkeypatch.setattr(registry, "robots_directory", lambda: None)
+    with pytest.raises(InvalidParameterError, match=r"pip install 'collision-testbed\[robots\]'"):
+        registry.load_robot("panda")
+
+
+@needs_data
+def test_model_error_and_changes_work_on_a_described_arm() -> None:
+    from detector.io.scenario import with_model_error
+    from detector.sim.changes import ArmChanges
+
+    arm = load_robot("panda")
+    wrong = with_model_error(arm, 0.3)
+    np.testing.assert_allclose([li.mass for li in wrong.links], [1.3 * li.mass for li in arm.links], atol=1e-12)
+    later = ArmChanges(payload_mass_kg=1.0, payload_at_s=1.0).arm_at(arm, 2.0)
+    np.testing.assert_allclose(later.links[-1].mass, arm.links[-1].mass + 1.0, atol=1e-12)
+
+
+@needs_data
+def test_run_on_ur5_finishes(tmp_path) -> None:
+    from detector.cli import main
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        code = main(
+            ["run", "--robot", "ur5", "--duration", "6", "--no-recording", "--no-figures", "--out", str(tmp_path)]
+        )
+    assert code == 0
+    assert (tmp_path / "summary.json").is_file()
