@@ -2,7 +2,8 @@
 
 Run from the repository root:  ``.venv/bin/python experiments/robots.py [--robots NAMES]``
 
-For every robot (default: the built-in ones, ``collision-testbed robots``) it runs three episodes of its
+For every robot (default: the paper's arm, the 7-joint chain and, with example-robot-data installed, the
+UR5, the Panda and the xArm7) it runs three episodes of its
 default task: the exact model, every detector's model +30 % (``model-error``), and a 2 kg payload at 15 s
 that no detector is told of (``payload``). Each has two pushes, the paper's onsets, durations and
 magnitudes, the first at the end-effector and the second at the middle link's contact point (each
@@ -32,7 +33,7 @@ import numpy as np
 from detector.cli.bench import replay_costs
 from detector.episode.run import EpisodeResult, run_episode
 from detector.io.scenario import builtin_scenarios, default_pushes
-from detector.robot.registry import robot_names
+from detector.robot.registry import DESCRIBED_ROBOTS, robots_directory
 
 CONDITIONS = (("exact", "paper-collision"), ("model +30 %", "model-error"), ("payload 2 kg", "payload"))
 """Each condition's label and the built-in scenario it runs (with the robot's default pushes)."""
@@ -63,7 +64,10 @@ def _rows(robot: str, label: str, result: EpisodeResult) -> list[str]:
             ratio = "-" if push.delay_ms is None or not theory else f"{push.delay_ms / theory:.2f}"
             if push.alarm_at_onset:  # already in alarm: the delay says nothing about this push
                 delay, ratio = "0*", "-"
-            if trace.diverged_at_s is not None and trace.diverged_at_s <= push.onset_s:
+            # Diverged before it would have detected the push: its "detection" is the runaway, not the push.
+            detected_at = push.onset_s + (push.delay_ms or 0.0) / 1e3
+            diverged = trace.diverged_at_s is not None and trace.diverged_at_s <= detected_at + 0.1
+            if diverged:
                 delay, ratio = "diverged", "-"
             isolated = "-" if push.isolated_link is None else f"link {push.isolated_link}"
             if push.isolation_correct:
@@ -71,12 +75,19 @@ def _rows(robot: str, label: str, result: EpisodeResult) -> list[str]:
             error = (
                 "-" if push.force_estimate_error_isolated_N is None else f"{push.force_estimate_error_isolated_N:.2f}"
             )
+            if diverged:
+                isolated = error = "-"
             rows.append(
                 f"| {robot} | {label} | {name} | {push.point} (link {push.link}) | {delay} | "
                 f"{'-' if theory is None else f'{theory:.1f}'} | {ratio} | {isolated} | {error} | "
                 f"{m.false_alarms.count} |"
             )
     return rows
+
+
+def default_robots() -> list[str]:
+    """The paper's arm, the 7-joint chain, and the real arms when example-robot-data is installed."""
+    return ["arm3r", "chain7", *(list(DESCRIBED_ROBOTS) if robots_directory() is not None else [])]
 
 
 def report(robots: list[str]) -> tuple[str, str]:
@@ -92,7 +103,7 @@ def report(robots: list[str]) -> tuple[str, str]:
         for label, name in CONDITIONS:
             scenario = scenarios[name]
             arm = scenario.episode.arm
-            episode = replace(scenario.episode, pushes=default_pushes(arm))
+            episode = replace(scenario.episode, pushes=default_pushes(arm, scenario.episode.path))
             detectors = tuple(d for d in scenario.detectors if d.name in DETECTORS)
             detectors = tuple(replace(d, on_divergence="record") for d in detectors)
             result = run_episode(episode, detectors)
@@ -108,7 +119,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", help="comma list of robots (default: every built-in one)")
     args = parser.parse_args(argv)
-    robots = args.robots.split(",") if args.robots else robot_names()
+    robots = args.robots.split(",") if args.robots else default_robots()
     results, costs = report(robots)
     print(results)
     print()

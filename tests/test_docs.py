@@ -161,6 +161,16 @@ def test_unknown_dynamics_tables_are_the_scripts_output() -> None:
     assert _compare_text(_marked(REPO / "docs" / "unknown-dynamics.md", "unknown-dynamics"), printed) == []
 
 
+def test_robots_table_is_the_scripts_output() -> None:
+    pytest.importorskip("detector.robot.urdf")
+    module = _script("robots")
+    robots = module["default_robots"]()
+    if "panda" not in robots:
+        pytest.skip("example-robot-data is not installed (the robots extra)")
+    printed = module["report"](robots)[0].splitlines()
+    assert _compare_text(_marked(REPO / "docs" / "robots.md", "robots"), printed) == []
+
+
 @pytest.mark.parametrize(
     ("page", "args"),
     [("reproduction.md", []), ("reproduction.md", ["--model-error", "0.3"]), ("any-arm.md", ["--robot", "chain7"])],
@@ -228,6 +238,7 @@ SHORTENED = {
     ),
     ".venv/bin/collision-testbed bench": "--repeats 1 --workers 1",
     ".venv/bin/collision-testbed bench --robot chain7": "--repeats 1 --workers 1",
+    ".venv/bin/collision-testbed bench --robot panda": "--repeats 1 --workers 1",
     ".venv/bin/python experiments/paper_gains.py": "--k 20 --lambda1 150 --lambda2 110",
     ".venv/bin/python experiments/unknown_dynamics.py": "--scenarios sensor-noise",
     ".venv/bin/python experiments/long_run.py": "--hours 0.01",

@@ -219,3 +219,66 @@ def test_run_on_ur5_finishes(tmp_path) -> None:
         )
     assert code == 0
     assert (tmp_path / "summary.json").is_file()
+
+
+@pytest.fixture(scope="module")
+def default_runs() -> dict:
+    """Each robot's default task (40 s, both pushes), with the momentum observer and the adaptive residual."""
+    if ROBOTS_DIR is None:
+        pytest.skip("example-robot-data is not installed (pip install 'collision-testbed[robots]')")
+    from detector.episode.run import run_episode
+    from detector.io.scenario import builtin_scenarios
+
+    runs = {}
+    for name in NAMES:
+        scenario = builtin_scenarios(name)["paper-collision"]
+        detectors = [d for d in scenario.detectors if d.name in ("momentum", "adaptive")]
+        runs[name] = run_episode(scenario.episode, detectors)
+    return runs
+
+
+@needs_data
+@pytest.mark.parametrize("name", NAMES)
+def test_the_middle_link_push_is_detected_and_isolated_to_its_link(default_runs, name: str) -> None:
+    result = default_runs[name]
+    for trace in result.detectors.values():
+        push = trace.metrics.pushes[1]
+        assert push.point.startswith("link") and push.link == -(-result.q.shape[1] // 2)
+        assert push.detected and push.delay_ms < 30.0, (name, trace.spec.name, push)
+        assert push.isolated_link == push.link, (name, trace.spec.name, push)
+        assert trace.metrics.false_alarms.count == 0
+
+
+@needs_data
+@pytest.mark.parametrize("name", NAMES)
+def test_the_last_link_push_is_detected(default_runs, name: str) -> None:
+    """Detected by both on every arm and isolated to the last link but on the xArm7, whose last-link
+    contact point is 5 cm from the last axis: once the push has moved the arm, joint 7 feels less than its
+    threshold and isolation names link 6 (docs/robots.md)."""
+    result = default_runs[name]
+    n = result.q.shape[1]
+    for trace in result.detectors.values():
+        push = trace.metrics.pushes[0]
+        assert push.link == n and push.detected and push.delay_ms < 10.0, (name, trace.spec.name, push)
+        assert push.isolated_link == (6 if name == "xarm7" else n), (name, trace.spec.name, push)
+
+
+@needs_data
+def test_the_recording_draws_the_robots_meshes(tmp_path) -> None:
+    import rerun as rr
+
+    from detector.episode.run import EpisodeConfig, run_episode
+    from detector.io.recording import write_recording
+
+    arm = load_robot("panda")
+    result = run_episode(EpisodeConfig(duration_s=0.2, arm=arm, controller_arm=arm, pushes=(), path=_excitation()), [])
+    write_recording(result, tmp_path / "r.rrd", "panda")
+    summary = str(rr.chunk.RrdReader(tmp_path / "r.rrd").store().summary())
+    meshes = {line.split(" ", 1)[0] for line in summary.splitlines() if "Asset3D:blob" in line}
+    assert "/world/arm/base/mesh0" in meshes and {f"/world/arm/link{i}/geom/mesh0" for i in range(1, 8)} <= meshes
+
+
+def _excitation():
+    from detector.control.excitation import FourierExcitation
+
+    return FourierExcitation()

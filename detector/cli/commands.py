@@ -538,7 +538,10 @@ def _cmd_robots(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------- parser
-ROBOT_HELP = "the robot: arm3r (the paper's arm, default) or chainN (a seeded DH chain of N joints, 1 to 12)"
+ROBOT_HELP = (
+    "the robot: arm3r (the paper's arm, default), chainN (a seeded DH chain of N = 1 to 12 joints), ur5, panda, "
+    "xarm7 (with example-robot-data), or a .urdf or MJCF .xml file; `collision-testbed robots` lists them"
+)
 
 
 def _add_scenario_args(p: argparse.ArgumentParser, pushes: bool = True) -> None:

@@ -179,27 +179,51 @@ DEFAULT_ROBOT = "arm3r"
 """The robot of a scenario that names none: the paper's arm."""
 
 
-def default_pushes(arm: ArmParams) -> tuple[Push, ...]:
+PUSH_TORQUE_NM = 5.0
+"""The least torque [N m] a default push gives its own link's joint: 2.5 times the default 2 N m threshold,
+so that isolation by thresholds can name the pushed link (a push its link's joint does not feel above the
+threshold is isolated to an earlier link, whatever the detector)."""
+
+
+def default_pushes(arm: ArmParams | SerialArm, motion: object | None = None) -> tuple[Push, ...]:
     """The paper's two pushes for another arm: the first at its end-effector, the second on its middle link.
 
-    Onsets, durations and magnitudes are the paper's (section 4.3: 25.5 N at 4 s for 1 s, 15.8 N at 33 s for
-    0.35 s), so that results compare across arms. Their directions cannot be the paper's, which were
-    chosen for its arm: each push points where, at the home pose, it turns the joint of its own link the
-    most (along that joint's column of the contact Jacobian, ``z_L x (p - o_L)``). Isolation by thresholds
-    can only name a link whose own joint feels the push, so this is the push that tests it; a push the
-    link's joint barely feels is a sweep's business (``sweep --points``).
+    Onsets and durations are the paper's (section 4.3: at 4 s for 1 s, at 33 s for 0.35 s), so that results
+    compare across arms. The paper's directions were chosen for its arm; here each push points where, at
+    the desired pose of its onset (of ``motion``, the episode's path or excitation; the home pose without
+    one), it turns the joint of its own link the most (along that joint's column of the contact Jacobian,
+    ``z_L x (p - o_L)``), with the paper's magnitude (25.5 N, 15.8 N) or more where the lever arm
+    ``|z_L x (p - o_L)|`` is too short for that force to give the joint :data:`PUSH_TORQUE_NM`. Where the
+    end-effector lies on the last joint's axis (a flange or tool centre point), no force there turns that
+    joint, and the first push acts at the last link's contact point instead (off its axis).
     """
+    from detector.control.motion import desired_motion
     from detector.model.dynamics import AnalyticModel  # a model of the true arm, only for the directions
 
     model = AnalyticModel(arm)
-    q0 = np.array(arm.q_home)
-    points = ["ee", f"link{-(-arm.n // 2)}" if arm.n > 1 else "ee"]
+    description = model.arm
+    n = description.n
+    onsets = np.array([p.onset_s for p in PAPER_PUSHES])
+    if motion is None:
+        poses = np.tile(description.q_home, (len(onsets), 1))
+    else:
+        poses = desired_motion(model, motion, np.array(description.q_home)).rows(onsets)[:, :n]
+    points = ["ee", f"link{-(-n // 2)}" if n > 1 else "ee"]
     pushes = []
-    for paper, point in zip(PAPER_PUSHES, points, strict=True):
-        link = model.arm.point(point).link
+    for paper, point, q0 in zip(PAPER_PUSHES, points, poses, strict=True):
+        link = description.point(point).link
         column = model.point_jacobian(q0, point)[:, link]
-        direction = column / np.linalg.norm(column) if np.linalg.norm(column) > 1e-9 else np.array([1.0, 0.0, 0.0])
-        force = tuple(float(v) for v in np.round(direction * paper.magnitude_n, 6))
+        if np.linalg.norm(column) < 1e-6 and point == "ee":
+            point = f"link{n}"
+            column = model.point_jacobian(q0, point)[:, link]
+        lever = float(np.linalg.norm(column))
+        direction = column / lever if lever > 1e-9 else np.array([1.0, 0.0, 0.0])
+        magnitude = (
+            min(max(paper.magnitude_n, PUSH_TORQUE_NM / lever), 2.0 * paper.magnitude_n)
+            if lever > 1e-9
+            else paper.magnitude_n
+        )
+        force = tuple(float(v) for v in np.round(direction * magnitude, 6))
         pushes.append(replace(paper, force_world=force, point=point))
     return tuple(pushes)
 
@@ -503,7 +527,7 @@ def parse_scenario(
         path = _dataclass_from(path_reader, _PATHS[kind], skip=("type",))
         path_reader.finish()
 
-    pushes = PAPER_PUSHES if robot_name == DEFAULT_ROBOT else default_pushes(arm)
+    pushes = PAPER_PUSHES if robot_name == DEFAULT_ROBOT else default_pushes(arm, path)
     if top.has("pushes"):
         items = top.raw("pushes")
         if not isinstance(items, list):
