@@ -156,10 +156,7 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
             f'{indent}<body name="{name}" pos="{_vec(joint.position)}" quat="{_vec(joint.quat)}">',
             f'{indent}  <joint name="joint{i + 1}" type="hinge" axis="{_vec(joint.axis)}"'
             f' damping="{_f(joint.viscous_friction)}"{limits}/>',
-            f'{indent}  <inertial pos="{_vec(link.com)}" mass="{_f(link.mass)}"',
-            # MuJoCo's fullinertia order: Ixx Iyy Izz Ixy Ixz Iyz.
-            f'{indent}            fullinertia="{_vec([inertia[0, 0], inertia[1, 1], inertia[2, 2]])} '
-            f'{_vec([inertia[0, 1], inertia[0, 2], inertia[1, 2]])}"/>',
+            *_inertial(indent, link.com, link.mass, inertia),
         ]
         visuals = [v for v in desc.visuals if v.link == i]
         for k, v in enumerate(visuals):
@@ -194,3 +191,44 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
         "",
     ]
     return "\n".join(lines)
+
+
+def _inertial(indent: str, com: object, mass: float, inertia: np.ndarray) -> list[str]:
+    """The ``<inertial>`` element of a link.
+
+    A diagonal inertia is written as it is (``fullinertia`` with zero products: MuJoCo's principal-axis
+    decomposition of a diagonal matrix is exact). Any other is written in its principal axes, found here
+    (``numpy.linalg.eigh``, exact to round-off): ``diaginertia`` and the ``quat`` of the axes. MuJoCo
+    3.10 (the lowest version supported) decomposed a ``fullinertia`` to about 1e-9 relative only, which put
+    the simulated Panda 1.3e-7 N m off its own description (4.0 to 1e-13).
+    """
+    head = f'{indent}  <inertial pos="{_vec(com)}" mass="{_f(mass)}"'
+    off = (inertia[0, 1], inertia[0, 2], inertia[1, 2])
+    if not any(off):
+        # MuJoCo's fullinertia order: Ixx Iyy Izz Ixy Ixz Iyz.
+        return [
+            head,
+            f'{indent}            fullinertia="{_vec([inertia[0, 0], inertia[1, 1], inertia[2, 2]])} {_vec(off)}"/>',
+        ]
+    moments, axes = np.linalg.eigh(np.asarray(inertia, dtype=float))
+    if np.linalg.det(axes) < 0.0:
+        axes[:, 0] = -axes[:, 0]  # a rotation, not a reflection
+    return [head, f'{indent}            diaginertia="{_vec(moments)}" quat="{_vec(_matrix_to_quat(axes))}"/>']
+
+
+def _matrix_to_quat(r: np.ndarray) -> tuple[float, float, float, float]:
+    """The unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method, stable for any angle)."""
+    trace = r[0, 0] + r[1, 1] + r[2, 2]
+    if trace > 0.0:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = (0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s)
+    elif r[0, 0] >= r[1, 1] and r[0, 0] >= r[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + r[0, 0] - r[1, 1] - r[2, 2])
+        q = ((r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s)
+    elif r[1, 1] >= r[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + r[1, 1] - r[0, 0] - r[2, 2])
+        q = ((r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s)
+    else:
+        s = 2.0 * math.sqrt(1.0 + r[2, 2] - r[0, 0] - r[1, 1])
+        q = ((r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s)
+    return tuple(float(v) for v in q)  # type: ignore[return-value]
