@@ -256,8 +256,11 @@ def test_a_sigtermed_sweep_ends_its_workers_and_leaves_no_temporary_file(tmp_pat
 @needs_proc
 def test_a_sigkilled_sweep_resumes_with_its_own_points_only(tmp_path: Path, capsys) -> None:
     out, _ = _sweep_killed(tmp_path, signal.SIGKILL)
-    done = _points(out)
+    # SIGKILL cannot be caught: a worker killed while writing leaves its temporary file, which the next
+    # sweep on the directory removes (checked at the end); every other file is a finished point.
+    done = [n for n in _points(out) if not n.startswith(".")]
     assert done and all(n.startswith("point-") for n in done)
+    assert all(".tmp-" in n for n in _points(out) if n.startswith(".")), _points(out)
     # The lock file of the killed sweep is stale: the next writers are not refused because of it.
     before = _snapshot(out)
     # Another grid on the same directory: refused, and nothing changes.
