@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from dataclasses import dataclass
@@ -173,14 +174,21 @@ def robots_directory() -> Path | None:
 
 
 def _described(entry: DescribedRobot) -> SerialArm:
-    from detector.robot.urdf import load_urdf
-
     directory = robots_directory()
     if directory is None:
         raise InvalidParameterError(
             f"the robot {entry.name!r} comes from example-robot-data, which is not installed: {INSTALL_HINT}",
             field="robot",
         )
+    return _parse_described(directory, entry)
+
+
+@functools.cache
+def _parse_described(directory: Path, entry: DescribedRobot) -> SerialArm:
+    """The described robot's URDF, read once a process (a frozen SerialArm, shared): the built-in scenarios
+    of a robot each name it, and reading the Panda's URDF with its meshes takes about 20 ms."""
+    from detector.robot.urdf import load_urdf
+
     friction = FRICTION[entry.name]
     return load_urdf(
         directory / entry.file,

@@ -36,6 +36,7 @@ bodies that have no joint merged the same way.
 
 from __future__ import annotations
 
+import functools
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
@@ -139,24 +140,26 @@ def _merge(parts: list[_Part], where: str) -> LinkInertia:
     )
 
 
-def package_directories() -> list[Path]:
+@functools.cache
+def package_directories() -> tuple[Path, ...]:
     """Share directories that ``package://NAME/...`` may resolve against: example-robot-data's, if installed.
 
     example-robot-data has no Python module; its files are installed under ``cmeel.prefix/share`` of the
-    environment, found through the distribution's file list.
+    environment, found through the distribution's file list. Looked up once a process: reading the file
+    list of the distribution costs about 10 ms, and every mesh of every description asks.
     """
     import importlib.metadata
 
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError:
-        return []
+        return ()
     for f in dist.files or ():
         parts = Path(str(f)).parts
         if "share" in parts and "example-robot-data" in parts:
             share = Path(str(dist.locate_file(Path(*parts[: parts.index("share") + 1]))))
-            return [share]
-    return []
+            return (share,)
+    return ()
 
 
 def resolve_mesh_path(uri: str, urdf_dir: Path) -> str:
