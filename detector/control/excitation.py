@@ -239,7 +239,12 @@ class ExcitationTrajectory(SampledMotion):
 
     def ee_rows(self, times: np.ndarray) -> np.ndarray:
         """The end-effector position of q_d at ``times``: ``(len(times), 3)`` [m], world."""
-        return self.model.ee_positions(self.rows(times)[:, : self.n])
+        return self.sample(times)[1]
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`rows` and :meth:`ee_rows` at once, the series evaluated once."""
+        rows = self.rows(times)
+        return rows, self.model.ee_positions(rows[:, : self.n])
 
     def check(self, duration_s: float, dt_s: float = 0.01) -> None:
         """Walk the motion every dt_s; raise TrajectoryError where it is not finite or leaves a limit."""

@@ -42,6 +42,10 @@ class DesiredMotion(Protocol):
         """Walk the motion over [0, duration_s] every dt_s; raise TrajectoryError at the first bad sample."""
         ...
 
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`rows` and :meth:`ee_rows` of the same times at once (computing what they share once)."""
+        ...
+
     def ee_rows(self, times: np.ndarray) -> np.ndarray:
         """``(len(times), 3)`` desired end-effector positions [m], world (for the logs)."""
         ...

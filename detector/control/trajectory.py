@@ -316,17 +316,22 @@ class JointTrajectory(SampledMotion):
         Raises:
             TrajectoryError: at the first bad sample (the samples before it are consumed).
         """
+        return self.sample(times)[0]
+
+    def ee_rows(self, times: np.ndarray) -> np.ndarray:
+        """The path's point at ``times``: ``(len(times), 3)`` [m], world."""
+        return sample_path(self.path, np.asarray(times, dtype=float).reshape(-1))[:, :3]
+
+    def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`rows` and :meth:`ee_rows` at once, from one sampling of the path (what the episode asks
+        for each chunk)."""
         times = np.ascontiguousarray(times, dtype=float).reshape(-1)
         path = np.ascontiguousarray(sample_path(self.path, times), dtype=float)
         out = np.empty((times.size, 3 * self.n))
         bad, code = ik.desired_rows(self.model.kinematics, self.ik, times, path, self._state, out, self._work)
         if bad >= 0:
             raise self._error(code, float(times[bad]), path[bad])
-        return out
-
-    def ee_rows(self, times: np.ndarray) -> np.ndarray:
-        """The path's point at ``times``: ``(len(times), 3)`` [m], world."""
-        return sample_path(self.path, np.asarray(times, dtype=float).reshape(-1))[:, :3]
+        return out, path[:, :3]
 
     def check(self, duration_s: float, dt_s: float = 0.01) -> None:
         """Walk the path over [0, duration_s] every ``dt_s`` and raise on the first bad point, then reset."""

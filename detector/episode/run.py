@@ -564,10 +564,10 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
     for k0, k1 in itertools.pairwise(bounds):
         if k0 == plan.payload_step:
             plan.attach_payload()
-        times = np.arange(k0, k1) * dt
+        desired, ee_desired = plan.trajectory.sample(np.arange(k0, k1) * dt)
         inputs = ChunkInputs(
-            desired=plan.trajectory.rows(times),
-            ee_desired=plan.trajectory.ee_rows(times),
+            desired=desired,
+            ee_desired=ee_desired,
             force=plan.force_rows(k0, k1),
             noise=plan.sensors.noise(k1 - k0),
         )
