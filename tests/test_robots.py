@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from detector.exceptions import InvalidParameterError, ModelFileError
+from detector.exceptions import ConfigError, InvalidParameterError, ModelFileError
 from detector.model.dynamics import AnalyticModel
 from detector.robot.description import SerialArm
 from detector.robot.mjcf import to_mjcf
@@ -218,7 +218,12 @@ def test_run_on_ur5_finishes(tmp_path) -> None:
             ["run", "--robot", "ur5", "--duration", "6", "--no-recording", "--no-figures", "--out", str(tmp_path)]
         )
     assert code == 0
-    assert (tmp_path / "summary.json").is_file()
+    import json
+
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for name in ("momentum", "adaptive"):
+        (push,) = summary["detectors"][name]["pushes"]  # the one at 4 s; the one at 33 s is left out
+        assert push["detected"] and push["isolation_correct"], (name, push)
 
 
 @pytest.fixture(scope="module")
@@ -252,15 +257,89 @@ def test_the_middle_link_push_is_detected_and_isolated_to_its_link(default_runs,
 @needs_data
 @pytest.mark.parametrize("name", NAMES)
 def test_the_last_link_push_is_detected(default_runs, name: str) -> None:
-    """Detected by both on every arm and isolated to the last link but on the xArm7, whose last-link
-    contact point is 5 cm from the last axis: once the push has moved the arm, joint 7 feels less than its
-    threshold and isolation names link 6 (docs/robots.md)."""
+    """Detected by both on every arm, and isolated to the last link and identified within 2 N of its 100 N
+    there, but on the xArm7: its link 7 (the flange, 1e-4 kg m^2 about its axis) is so light that under
+    computed torque at kp = 80 the push spins it 2.5 rad in 0.1 s, the push's moment about joint 7 turns over
+    and stays under the threshold, and isolation names link 6 (docs/robots.md)."""
     result = default_runs[name]
     n = result.q.shape[1]
     for trace in result.detectors.values():
         push = trace.metrics.pushes[0]
         assert push.link == n and push.detected and push.delay_ms < 10.0, (name, trace.spec.name, push)
         assert push.isolated_link == (6 if name == "xarm7" else n), (name, trace.spec.name, push)
+        if name != "xarm7":  # identified at the point it acts (linkN: the tool frame is on the last axis)
+            assert push.force_estimate_error_isolated_N < 2.0, (name, trace.spec.name, push)
+
+
+def test_identification_assumes_the_point_the_last_link_push_acts_at() -> None:
+    """Where the end-effector is on the last joint's axis (a flange), pushes and identification use the
+    last link's off-axis point; on the paper's arm, the end-effector."""
+    from detector.evaluation.events import link_contact_point
+    from detector.model.dynamics import as_serial_arm
+    from detector.robot.arm import ArmParams
+
+    assert link_contact_point(as_serial_arm(ArmParams()), 3) == "ee"
+    if ROBOTS_DIR is not None:
+        for name in NAMES:
+            arm = load_robot(name)
+            assert arm.last_link_point() == f"link{arm.n}" == link_contact_point(arm, arm.n)
+
+
+@needs_data
+def test_a_robot_table_locks_joints_and_sets_the_pose(tmp_path) -> None:
+    from detector.io.scenario import parse_scenario
+
+    q_home = [0.0, -0.5, 0.0, -2.0, 0.0, 1.5, 0.7]
+    plain = parse_scenario({"robot": "panda", "pushes": []})
+    opened = parse_scenario(
+        {
+            "robot": {
+                "name": "panda",
+                "locked": {"panda_finger_joint1": 0.04, "panda_finger_joint2": 0.04},
+                "q_home": q_home,
+            },
+            "pushes": [],
+        }
+    )
+    np.testing.assert_allclose(opened.episode.arm.q_home, q_home)
+    # Open fingers move the hand's centre of mass but not its mass.
+    hand, plain_hand = opened.episode.arm.links[-1], plain.episode.arm.links[-1]
+    assert hand.mass == pytest.approx(plain_hand.mass, abs=1e-12)
+    assert not np.allclose(hand.inertia_com, plain_hand.inertia_com, atol=1e-6)
+    # A file's path is relative to the scenario's directory.
+    urdf = ROBOTS_DIR / DESCRIBED_ROBOTS["ur5"].file
+    (tmp_path / "arm.urdf").write_text(urdf.read_text())
+    scenario = parse_scenario({"robot": {"name": "arm.urdf", "tool_frame": "tool0"}}, base_dir=tmp_path)
+    assert scenario.episode.arm.n == 6
+    with pytest.raises(ConfigError, match=r"robot.*no joints to lock"):
+        parse_scenario({"robot": {"name": "arm3r", "locked": {"j": 0.0}}})
+    with pytest.raises(ConfigError, match=r"robot.name.*is required"):
+        parse_scenario({"robot": {"locked": {}}})
+
+
+@needs_data
+def test_coulomb_friction_from_the_robot_table() -> None:
+    from detector.io.scenario import parse_scenario
+
+    scenario = parse_scenario({"robot": "panda", "changes": {"coulomb_friction": "robot"}})
+    assert scenario.episode.changes.coulomb_friction == FRICTION["panda"].coulomb
+    with pytest.raises(ConfigError, match=r"coulomb_friction.*'ur5' has none"):
+        parse_scenario({"robot": "ur5", "changes": {"coulomb_friction": "robot"}})
+
+
+@needs_data
+def test_calibrated_thresholds_of_a_six_joint_robot_read_back(tmp_path) -> None:
+    from detector.cli import main
+    from detector.io.scenario import parse_scenario
+
+    out = tmp_path / "t.toml"
+    assert main(["calibrate", "--robot", "ur5", "--duration", "1", "--out", str(out)]) == 0
+    scenario = parse_scenario({"robot": "ur5", "thresholds": str(out), "pushes": []})
+    assert all(len(d.thresholds) == 6 for d in scenario.detectors)
+    seven = parse_scenario({"robot": "panda", "thresholds": [1.0, 2, 3, 4, 5, 6, 7], "pushes": []})
+    assert seven.detectors[0].thresholds == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
+    with pytest.raises(ConfigError, match=r"thresholds.*7 entries"):
+        parse_scenario({"robot": "panda", "thresholds": [1.0, 2.0, 3.0], "pushes": []})
 
 
 @needs_data

@@ -133,7 +133,9 @@ def _per_detector(text: str, names: list[str], flag: str) -> tuple[dict[str, flo
     return out, explicit
 
 
-def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, float, float]]:
+def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, ...]]:
+    """``--thresholds``: a file from ``calibrate``, or one number or one per joint for every detector (each
+    detector checks the count against its arm's joints)."""
     path = Path(text)
     if path.suffix == ".toml" or path.is_file():
         out = read_thresholds_file(path)
@@ -142,13 +144,10 @@ def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, floa
             raise ConfigError(f"{text}: key 'thresholds.{unknown[0]}': no such detector in this run")
         return out
     try:
-        values = [float(v) for v in text.split(",")]
+        values = tuple(float(v) for v in text.split(","))
     except ValueError as exc:
-        raise ConfigError(f"--thresholds needs a file, one number or three, got {text!r}") from exc
-    if len(values) not in (1, 3):
-        raise ConfigError(f"--thresholds needs a file, one number or three, got {text!r}")
-    values3 = tuple(values * 3 if len(values) == 1 else values)
-    return dict.fromkeys(names, values3)
+        raise ConfigError(f"--thresholds needs a file, one number or one per joint, got {text!r}") from exc
+    return dict.fromkeys(names, values[0] if len(values) == 1 else values)
 
 
 class _Flag:

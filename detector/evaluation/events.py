@@ -8,7 +8,7 @@ import numpy as np
 
 from detector.exceptions import InvalidParameterError
 from detector.model.dynamics import AnalyticModel
-from detector.robot.description import EE, SerialArm
+from detector.robot.description import SerialArm
 
 __all__ = ["CollisionEvent", "find_events", "estimate_force", "link_contact_point", "RANK_RTOL"]
 
@@ -90,7 +90,9 @@ def find_events(
 def link_contact_point(arm: SerialArm, link: int) -> str:
     """The name of the contact point identification assumes on ``link`` (1-based).
 
-    The last link's is the end-effector (``ee``, the paper's contact); link k's is ``linkK`` (for an
+    The last link's is :meth:`~detector.robot.description.SerialArm.last_link_point` (the end-effector, the
+    paper's contact, unless it lies on the last joint's axis: then ``linkN``, where the default pushes act);
+    link k's is ``linkK`` (for an
     :class:`~detector.robot.ArmParams` arm, a point on the cylinder's surface at mid-length), else the
     first point the description puts on that link.
 
@@ -103,8 +105,8 @@ def link_contact_point(arm: SerialArm, link: int) -> str:
         )
     link = int(link)
     names = [p.name for p in arm.points]
-    if link == arm.n and EE in names:
-        return EE
+    if link == arm.n:
+        return arm.last_link_point()
     if f"link{link}" in names and arm.point(f"link{link}").link == link - 1:
         return f"link{link}"
     on_link = [p.name for p in arm.points if p.link == link - 1]
@@ -122,7 +124,8 @@ def estimate_force(model: AnalyticModel, q: np.ndarray, residual: np.ndarray, li
             = \arg\min_{F} \|J_c^T F - r\|  \text{ (the least-norm one)}
 
     with ``J_c`` the 3 x n position Jacobian of the contact point of ``link``
-    (:func:`link_contact_point`: ``ee`` on the last link, ``linkK`` on the others). Assumed: the contact
+    (:func:`link_contact_point`: ``ee`` on the last link, or ``linkN`` where the end-effector is on its axis;
+    ``linkK`` on the others). Assumed: the contact
     is a pure force (no moment) at that named point; a force elsewhere on the link gives another
     ``J_c`` and so a biased estimate. The pseudo-inverse (by SVD, singular values under :data:`RANK_RTOL`
     of the largest dropped) is the least-squares solution for n > 3 (more equations than unknowns; the

@@ -4,7 +4,14 @@ Every key is optional; what a file leaves out is the paper's (an empty file is `
 built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The schema::
 
     name = "my-run"                 # defaults to the file name
-    robot = "arm3r"                 # the paper's arm, or chainN (a seeded DH chain of N joints)
+    robot = "arm3r"                 # the paper's arm, chainN (a seeded DH chain of N joints), ur5, panda,
+                                    # xarm7 (example-robot-data), or a .urdf / .xml file (relative to this
+                                    # file); or a table:
+    # [robot]
+    # name = "panda"                # as above
+    # locked = { panda_finger_joint1 = 0.02, panda_finger_joint2 = 0.02 }  # URDF joints held [rad or m]
+    # tool_frame = "panda_hand_tcp" # the URDF link (MJCF site) at the ee point
+    # q_home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]               # the initial pose [rad]
     description = "one line"
     duration_s = 40.0               # simulated time [s]
     seed = 0                        # sensor noise seed
@@ -15,8 +22,8 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
                                     # mass and inertias of each link x 1.3); or a table: per-link
                                     # {mass = [..], com = [..], inertia = [..]} or {random = 0.3, seed = 1}
     log_every = 1                   # keep every N-th physics step in the logs (long runs)
-    thresholds = 2.0                # default thresholds of every detector [N m], one number or three,
-                                    # or "FILE.toml" as `calibrate` writes (relative to this file)
+    thresholds = 2.0                # default thresholds of every detector [N m], one number or one per
+                                    # joint, or "FILE.toml" as `calibrate` writes (relative to this file)
 
     [arm]                           # the simulated arm: any ArmParams field (see detector/robot/arm.py)
                                     # over the robot's; dh_a of another length: an arm of that many joints
@@ -43,7 +50,8 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     payload_mass_kg = 2.0           # a payload attached at the end-effector [kg] ...
     payload_at_s = 15.0             # ... at this time [s]
     viscous_friction_rate = 0.05    # f_v rising by this much per second [N m s/rad per s]
-    coulomb_friction = 0.3          # Coulomb friction [N m] (MuJoCo frictionloss)
+    coulomb_friction = 0.3          # Coulomb friction [N m] (MuJoCo frictionloss), one number or one
+                                    # per joint, or "robot": the levels of the robot's friction table
 
     [sensors]                       # SensorConfig fields: position_noise_std [rad], velocity_noise_std
     velocity_noise_std = 0.0        # [rad/s], torque_noise_std [N m], encoder_counts_per_rev, latency_steps
@@ -82,7 +90,8 @@ from detector.resources import scenario_dir
 from detector.robot.arm import ArmParams
 from detector.robot.description import SerialArm
 from detector.robot.mjcf import TIMESTEP_S
-from detector.robot.registry import load_robot
+from detector.robot.registry import RobotChoice, coulomb_friction_of, load_robot
+from detector.robot.urdf import LINK_RADIUS_M
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES, Push
 from detector.sim.sensors import SensorConfig
@@ -184,6 +193,12 @@ PUSH_TORQUE_NM = 5.0
 so that isolation by thresholds can name the pushed link (a push its link's joint does not feel above the
 threshold is isolated to an earlier link, whatever the detector)."""
 
+PUSH_FORCE_CAP_N = PUSH_TORQUE_NM / LINK_RADIUS_M
+"""The largest force [N] a default push is raised to, 100 N: what gives :data:`PUSH_TORQUE_NM` at the
+shortest lever a link's contact point has (:data:`~detector.robot.urdf.LINK_RADIUS_M`, 5 cm off its joint's
+axis). A firm push of a hand, four times the paper's 25.5 N; a lever shorter than 5 cm (a point of a DH arm
+near its axis) gets no more than this."""
+
 
 def default_pushes(arm: ArmParams | SerialArm, motion: object | None = None) -> tuple[Push, ...]:
     """The paper's two pushes for another arm: the first at its end-effector, the second on its middle link.
@@ -192,10 +207,12 @@ def default_pushes(arm: ArmParams | SerialArm, motion: object | None = None) -> 
     compare across arms. The paper's directions were chosen for its arm; here each push points where, at
     the desired pose of its onset (of ``motion``, the episode's path or excitation; the home pose without
     one), it turns the joint of its own link the most (along that joint's column of the contact Jacobian,
-    ``z_L x (p - o_L)``), with the paper's magnitude (25.5 N, 15.8 N) or more where the lever arm
-    ``|z_L x (p - o_L)|`` is too short for that force to give the joint :data:`PUSH_TORQUE_NM`. Where the
+    ``z_L x (p - o_L)``), with the paper's magnitude (25.5 N, 15.8 N) or more, up to
+    :data:`PUSH_FORCE_CAP_N`, where the lever arm ``|z_L x (p - o_L)|`` is too short for that force to give
+    the joint :data:`PUSH_TORQUE_NM`. Where the
     end-effector lies on the last joint's axis (a flange or tool centre point), no force there turns that
-    joint, and the first push acts at the last link's contact point instead (off its axis).
+    joint, and the first push acts at the last link's contact point instead (off its axis:
+    :meth:`SerialArm.last_link_point`, where identification assumes it too).
     """
     from detector.control.motion import desired_motion
     from detector.model.dynamics import AnalyticModel  # a model of the true arm, only for the directions
@@ -208,18 +225,15 @@ def default_pushes(arm: ArmParams | SerialArm, motion: object | None = None) -> 
         poses = np.tile(description.q_home, (len(onsets), 1))
     else:
         poses = desired_motion(model, motion, np.array(description.q_home)).rows(onsets)[:, :n]
-    points = ["ee", f"link{-(-n // 2)}" if n > 1 else "ee"]
+    points = [description.last_link_point(), f"link{-(-n // 2)}" if n > 1 else description.last_link_point()]
     pushes = []
     for paper, point, q0 in zip(PAPER_PUSHES, points, poses, strict=True):
         link = description.point(point).link
         column = model.point_jacobian(q0, point)[:, link]
-        if np.linalg.norm(column) < 1e-6 and point == "ee":
-            point = f"link{n}"
-            column = model.point_jacobian(q0, point)[:, link]
         lever = float(np.linalg.norm(column))
         direction = column / lever if lever > 1e-9 else np.array([1.0, 0.0, 0.0])
         magnitude = (
-            min(max(paper.magnitude_n, PUSH_TORQUE_NM / lever), 2.0 * paper.magnitude_n)
+            min(max(paper.magnitude_n, PUSH_TORQUE_NM / lever), max(paper.magnitude_n, PUSH_FORCE_CAP_N))
             if lever > 1e-9
             else paper.magnitude_n
         )
@@ -363,25 +377,32 @@ class _Reader:
             raise self.error(key, f"must be a string, got {value!r}")
         return value
 
-    def numbers(self, key: str, n: int = 3, allow_scalar: bool = False) -> tuple[float, ...] | None:
+    def numbers(self, key: str, n: int | None = 3, allow_scalar: bool = False) -> tuple[float, ...] | None:
+        """A list of ``n`` numbers (of any length for None, the caller checking it), or one number that
+        stands for all of them where ``allow_scalar``."""
         if key not in self.table:
             return None
         value = self.raw(key)
         if allow_scalar and isinstance(value, int | float) and not isinstance(value, bool):
-            return (float(value),) * n
-        if not isinstance(value, list) or len(value) != n:
-            raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+            return (float(value),) * n if n is not None else (float(value),)
+        what = f"a list of {n} numbers" if n is not None else "a number or a list of numbers, one per joint"
+        if not isinstance(value, list) or (len(value) != n if n is not None else not value):
+            raise self.error(key, f"must be {what}, got {value!r}")
         for v in value:
             if isinstance(v, bool) or not isinstance(v, int | float):
-                raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+                raise self.error(key, f"must be {what}, got {value!r}")
         return tuple(float(v) for v in value)
 
-    def thresholds(self, key: str) -> tuple[float, ...] | dict[str, tuple[float, float, float]] | None:
-        """One number, three, or the path of a thresholds file (as ``calibrate`` writes; relative to the
-        scenario file's directory): its thresholds by detector name."""
+    def thresholds(self, key: str) -> float | tuple[float, ...] | dict[str, tuple[float, ...]] | None:
+        """One number, one per joint, or the path of a thresholds file (as ``calibrate`` writes; relative to
+        the scenario file's directory): its thresholds by detector name. The count is checked against the
+        arm's joints where the detectors are made."""
         value = self.table.get(key)
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            self.raw(key)
+            return float(value)
         if not isinstance(value, str):
-            return self.numbers(key, 3, allow_scalar=True)
+            return self.numbers(key, None)
         self.raw(key)
         path = Path(value).expanduser()
         if not path.is_absolute() and self.base_dir is not None:
@@ -484,21 +505,25 @@ def parse_scenario(
     working directory). ``robot`` (a name of :func:`detector.robot.registry.load_robot`) replaces the
     file's ``robot`` key: the same scenario on another arm."""
     top = _Reader(data, "", source, None if base_dir is None else Path(base_dir))
-    robot_name = robot if robot is not None else top.string("robot", DEFAULT_ROBOT)
-    base_arm = _guard(top, "robot", lambda: load_robot(robot_name))
+    choice = RobotChoice(robot) if robot is not None else _robot_choice(top)
+    if robot is not None and top.has("robot"):
+        top.raw("robot")  # replaced whole: locked joints or a tool frame of another robot mean nothing here
+    robot_name = choice.name
+    base_arm = _guard(top, "robot", lambda: load_robot(choice))
     name = top.string("name", name or DEFAULT_SCENARIO)
     description = top.string("description", "")
     default_error = _model_error(top)
     given = top.thresholds("thresholds")
     # A thresholds file gives each detector named in it its own; the others keep the paper's.
     by_name = given if isinstance(given, dict) else {}
-    default_thresholds = (None if isinstance(given, dict) else given) or PAPER_THRESHOLDS
-    _guard(top, "thresholds", lambda: validate_thresholds("thresholds", default_thresholds))
+    default_thresholds = PAPER_THRESHOLDS if given is None or isinstance(given, dict) else given
 
     arm_reader = top.table_("arm")
     arm = _arm_from(arm_reader, base_arm) if arm_reader else base_arm
     if arm_reader:
         arm_reader.finish()
+    if default_thresholds is not PAPER_THRESHOLDS:  # the paper's uniform three stand for n equal ones
+        _guard(top, "thresholds", lambda: validate_thresholds("thresholds", default_thresholds, arm.n))
 
     ctrl = top.table_("controller")
     gains = ControllerGains()
@@ -559,7 +584,19 @@ def parse_scenario(
     changes_reader = top.table_("changes")
     changes = ArmChanges()
     if changes_reader:
-        changes = _dataclass_from(changes_reader, ArmChanges)
+        table_coulomb = None
+        if changes_reader.table.get("coulomb_friction") == "robot":
+            changes_reader.raw("coulomb_friction")
+            table_coulomb = coulomb_friction_of(robot_name)
+            if table_coulomb is None or len(table_coulomb) != arm.n:
+                raise changes_reader.error(
+                    "coulomb_friction",
+                    f'"robot" takes the robot\'s Coulomb levels from its friction table, and {robot_name!r} has '
+                    "none there (only the Panda's are identified): give the levels in N m",
+                )
+        changes = _dataclass_from(changes_reader, ArmChanges, skip=("coulomb_friction",) if table_coulomb else ())
+        if table_coulomb is not None:
+            changes = replace(changes, coulomb_friction=table_coulomb)
         changes_reader.finish()
 
     sensors_reader = top.table_("sensors")
@@ -622,7 +659,7 @@ def parse_scenario(
                 if det_name not in own:
                     raise r.error("thresholds", f"the thresholds file has no line for detector {det_name!r}")
                 own = own[det_name]
-            thresholds = own or by_name.get(det_name, default_thresholds)
+            thresholds = own if own is not None else by_name.get(det_name, default_thresholds)
             on_divergence = r.string("on_divergence", "stop")
             nominal = _guard(r, "model_error", lambda e=error: with_model_error(arm, e))
             specs.append(
@@ -638,6 +675,40 @@ def parse_scenario(
         detectors_reader.finish()
     top.finish()
     return Scenario(name=name, description=description, episode=episode, detectors=tuple(specs), source=source)
+
+
+def _robot_choice(top: _Reader) -> RobotChoice:
+    """``robot = "NAME"`` or a ``[robot]`` table (``name``, ``locked``, ``tool_frame``, ``q_home``); a file's
+    path is relative to the scenario file's directory."""
+    if not top.has("robot"):
+        return RobotChoice(DEFAULT_ROBOT)
+    if not isinstance(top.table["robot"], dict):
+        return RobotChoice(_robot_path(top, top.string("robot") or ""))
+    r = top.table_("robot")
+    assert r is not None
+    name = r.string("name")
+    if name is None:
+        raise r.error("name", 'is required: a robot name (arm3r, ur5, panda ...) or a ".urdf" or ".xml" file')
+    locked = None
+    if r.has("locked"):
+        table = r.raw("locked")
+        if not isinstance(table, dict) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in table.values()
+        ):
+            raise r.error("locked", f"must be a table of joint names and positions [rad or m], got {table!r}")
+        locked = tuple((str(k), float(v)) for k, v in table.items())
+    tool_frame = r.string("tool_frame")
+    q_home = r.numbers("q_home", None)
+    r.finish()
+    return RobotChoice(_robot_path(r, name), locked, tool_frame, q_home)
+
+
+def _robot_path(reader: _Reader, name: str) -> str:
+    """A robot file's path relative to the scenario file's directory; a name as it is."""
+    if not name.endswith((".urdf", ".xml")) or reader.base_dir is None:
+        return name
+    path = Path(name).expanduser()
+    return str(path if path.is_absolute() else reader.base_dir / path)
 
 
 def _model_error(reader: _Reader, default: float | dict = 0.0) -> float | dict:
@@ -709,16 +780,23 @@ def load_scenario(path: str | Path, robot: str | None = None) -> Scenario:
     )
 
 
-def read_thresholds_file(path: str | Path) -> dict[str, tuple[float, float, float]]:
-    """The ``[thresholds]`` table of a file that ``calibrate`` writes: per detector name, three numbers [N m]."""
+def read_thresholds_file(path: str | Path) -> dict[str, tuple[float, ...]]:
+    """The ``[thresholds]`` table of a file that ``calibrate`` writes: per detector name, one number per
+    joint [N m] (the detectors check the count against their arm)."""
     data = read_toml(path, "thresholds")
     table = data.get("thresholds")
     if not isinstance(table, dict) or set(data) - {"thresholds"}:
         raise ConfigError(f"{path}: expected a single [thresholds] table (as `calibrate` writes)")
     out = {}
     for name, value in table.items():
-        if not isinstance(value, list) or len(value) != 3 or not all(isinstance(v, int | float) for v in value):
-            raise ConfigError(f"{path}: key 'thresholds.{name}': must be a list of 3 numbers, got {value!r}")
+        if (
+            not isinstance(value, list)
+            or not value
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        ):
+            raise ConfigError(
+                f"{path}: key 'thresholds.{name}': must be a list of numbers, one per joint, got {value!r}"
+            )
         out[name] = tuple(float(v) for v in value)
     return out  # type: ignore[return-value]
 

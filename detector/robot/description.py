@@ -283,6 +283,23 @@ class SerialArm:
     def ee(self) -> ContactPoint:
         return self.point(EE)
 
+    def last_link_point(self) -> str:
+        """The contact point a push on the last link acts at, and identification assumes there.
+
+        The end-effector (:data:`EE`, the paper's contact), unless it lies on the last joint's axis (a
+        flange or a tool centre point, within 1 mm): a force there cannot turn that joint, so no residual
+        could name the last link, and ``linkN`` (off the axis) stands for the link instead.
+        """
+        ee = self.ee
+        axis = np.asarray(self.joints[-1].axis)
+        p = np.asarray(ee.position)
+        radial = p - (p @ axis) * axis
+        name = f"link{self.n}"
+        on_axis = np.linalg.norm(radial) < 1e-3
+        if on_axis and name in {c.name for c in self.points} and self.point(name).link == self.n - 1:
+            return name
+        return EE
+
     @property
     def viscous_friction(self) -> tuple[float, ...]:
         return tuple(j.viscous_friction for j in self.joints)

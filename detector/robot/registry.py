@@ -14,7 +14,7 @@ from __future__ import annotations
 import functools
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from detector.exceptions import InvalidParameterError
@@ -25,6 +25,7 @@ __all__ = [
     "ROBOTS",
     "FRICTION",
     "Friction",
+    "RobotChoice",
     "DescribedRobot",
     "DESCRIBED_ROBOTS",
     "INSTALL_HINT",
@@ -32,6 +33,7 @@ __all__ = [
     "robot_names",
     "robots_directory",
     "assumed_friction",
+    "coulomb_friction_of",
 ]
 
 ROBOTS = {
@@ -201,23 +203,33 @@ def _parse_described(directory: Path, entry: DescribedRobot) -> SerialArm:
     )
 
 
-def _from_file(path: Path) -> SerialArm:
+def _from_file(path: Path, choice: RobotChoice) -> SerialArm:
     from detector.robot.urdf import load_mjcf, load_urdf
 
     if not path.is_file():
         raise InvalidParameterError(f"robot file {str(path)!r} does not exist", field="robot")
     if path.suffix == ".xml":
-        return load_mjcf(path)
-    arm = load_urdf(path)
+        if choice.locked is not None:
+            raise InvalidParameterError(
+                f"robot file {str(path)!r}: locked joints are for URDF files; in an MJCF, fix them in the file",
+                field="robot",
+            )
+        return load_mjcf(path, tool_site=choice.tool_frame, q_home=choice.q_home)
+    locked = None if choice.locked is None else dict(choice.locked)
+    arm = load_urdf(path, locked=locked, tool_frame=choice.tool_frame, q_home=choice.q_home)
     # A URDF's <dynamics> is no identified friction: the assumption of assumed_friction, stated in source.
     fv = assumed_friction(tuple(j.effort_limit for j in arm.joints))
     return _with_source(arm.with_friction(fv), f"{path}; friction assumed: f_v = 0.01 s/rad x effort limit")
 
 
 def _with_source(arm: SerialArm, source: str) -> SerialArm:
-    from dataclasses import replace
-
     return replace(arm, source=source)
+
+
+def coulomb_friction_of(name: str) -> tuple[float, ...] | None:
+    """The Coulomb levels [N m] of :data:`FRICTION` for the robot called ``name``; None where none is known."""
+    friction = FRICTION.get(name)
+    return None if friction is None else friction.coulomb
 
 
 def robot_names() -> list[str]:
@@ -225,24 +237,60 @@ def robot_names() -> list[str]:
     return ["arm3r", "chain6", "chain7", *DESCRIBED_ROBOTS]
 
 
-def load_robot(name: str) -> ArmParams | SerialArm:
-    """The robot called ``name`` (see :data:`ROBOTS`), or the arm of a ``.urdf`` / ``.xml`` file.
+@dataclass(frozen=True)
+class RobotChoice:
+    """What a scenario's ``[robot]`` table says: a robot and, for one read from a URDF, how to read it.
+
+    Attributes:
+        name: a name of :data:`ROBOTS` or a ``.urdf`` / ``.xml`` path.
+        locked: URDF joints held fixed, name -> position [rad or m] (None: the robot's own choice, the
+            Panda's fingers; for a file, every prismatic joint at 0).
+        tool_frame: the URDF link (MJCF site) whose origin is the ``ee`` point (None: the robot's own).
+        q_home: the initial configuration [rad] (None: the robot's own).
+    """
+
+    name: str
+    locked: tuple[tuple[str, float], ...] | None = None
+    tool_frame: str | None = None
+    q_home: tuple[float, ...] | None = None
+
+    @property
+    def customised(self) -> bool:
+        return self.locked is not None or self.tool_frame is not None or self.q_home is not None
+
+
+def load_robot(name: str | RobotChoice) -> ArmParams | SerialArm:
+    """The robot called ``name`` (see :data:`ROBOTS`), or the arm of a ``.urdf`` / ``.xml`` file; a
+    :class:`RobotChoice` also says which joints to lock, the tool frame and the home pose.
 
     Raises:
         InvalidParameterError: an unknown name, naming the known ones; a robot of example-robot-data when
-            it is not installed, saying what to install; a file that does not exist.
+            it is not installed, saying what to install; a file that does not exist; locked joints or a tool
+            frame for a robot not read from a URDF, or a home pose of the wrong length.
         ModelFileError: a file that is not a serial arm of revolute joints.
     """
-    if name == "arm3r":
-        return ArmParams()
-    match = _CHAIN.fullmatch(name)
-    if match and 1 <= int(match.group(1)) <= MAX_CHAIN:
-        n = int(match.group(1))
-        return random_chain(n, seed=n)
+    choice = name if isinstance(name, RobotChoice) else RobotChoice(name)
+    name = choice.name
+    if name == "arm3r" or (_CHAIN.fullmatch(name) and 1 <= int(name[5:]) <= MAX_CHAIN):
+        if choice.locked is not None or choice.tool_frame is not None:
+            raise InvalidParameterError(
+                f"the robot {name!r} is a DH arm with no URDF: it has no joints to lock and no tool frame to name",
+                field="robot",
+            )
+        arm = ArmParams() if name == "arm3r" else random_chain(int(name[5:]), seed=int(name[5:]))
+        return arm if choice.q_home is None else replace(arm, q_home=choice.q_home)
     if name in DESCRIBED_ROBOTS:
-        return _described(DESCRIBED_ROBOTS[name])
+        entry = DESCRIBED_ROBOTS[name]
+        if choice.customised:
+            entry = replace(
+                entry,
+                locked=entry.locked if choice.locked is None else choice.locked,
+                tool_frame=entry.tool_frame if choice.tool_frame is None else choice.tool_frame,
+                q_home=entry.q_home if choice.q_home is None else choice.q_home,
+            )
+        return _described(entry)
     if name.endswith((".urdf", ".xml")):
-        return _from_file(Path(name))
+        return _from_file(Path(name), choice)
     raise InvalidParameterError(
         f"unknown robot {name!r}: choose arm3r (the paper's arm), chainN with N from 1 to {MAX_CHAIN}, "
         f"{', '.join(DESCRIBED_ROBOTS)} (with example-robot-data), or a .urdf or .xml file",
