@@ -25,13 +25,13 @@ replay, medians of 3; machine-dependent, so it is not compared by the doc test).
 from __future__ import annotations
 
 import argparse
-import math
 from dataclasses import replace
 
 import numpy as np
 
 from detector.cli.bench import replay_costs
 from detector.episode.run import EpisodeResult, run_episode
+from detector.evaluation.scoreboard import theory_delay_s
 from detector.io.scenario import builtin_scenarios, default_pushes
 from detector.robot.registry import DESCRIBED_ROBOTS, robots_directory
 
@@ -42,12 +42,9 @@ DETECTORS = ("momentum", "paper", "adaptive")
 
 
 def theory_delay_ms(tau_ext: np.ndarray, thresholds: np.ndarray, k: np.ndarray) -> float | None:
-    """The first-order theory's delay [ms]: the smallest ``-ln(1 - T_j/|tau_j|)/k_j`` over the joints whose
-    ``|tau_ext,j|`` exceeds ``T_j``; None when none does (the theory says the push is never detected)."""
-    times = [
-        -math.log(1.0 - t / abs(tau)) / kj for tau, t, kj in zip(tau_ext, thresholds, k, strict=True) if abs(tau) > t
-    ]
-    return 1e3 * min(times) if times else None
+    """The first-order theory's delay [ms] (:func:`detector.evaluation.scoreboard.theory_delay_s`)."""
+    delay = theory_delay_s(tau_ext, thresholds, k)
+    return None if delay is None else 1e3 * delay
 
 
 def _rows(robot: str, label: str, result: EpisodeResult) -> list[str]:

@@ -401,3 +401,45 @@ def test_a_file_is_replaced_whole_or_not_at_all(tmp_path) -> None:
     with replaced(target) as tmp:
         tmp.write_text("new")
     assert target.read_text() == "new" and sorted(p.name for p in tmp_path.iterdir()) == ["summary.json"]
+
+
+# ---------------------------------------------------------------- the scoreboard
+def test_theory_delay_is_the_first_order_crossing() -> None:
+    """``-ln(1 - T/|tau|)/k`` on the first joint to cross; None when no joint exceeds its threshold."""
+    import math
+
+    from detector.evaluation.scoreboard import theory_delay_s
+
+    assert theory_delay_s(np.array([4.0, -8.0, 0.5]), np.array([2.0, 2.0, 2.0]), np.array([50.0, 50.0, 50.0])) == (
+        pytest.approx(-math.log(1.0 - 2.0 / 8.0) / 50.0, rel=1e-12)
+    )
+    assert theory_delay_s(np.array([1.0, -1.5]), np.array([2.0, 2.0]), np.array([50.0, 50.0])) is None
+
+
+def test_scoreboard_scores_the_paper_episode() -> None:
+    """The paper's collision run: both pushes owed; the momentum observer and the adaptive residual catch
+    them within 1.2 x theory + one step (1.09 and 1.22 x theory: the 4 ms push 1 is one step past 3 ms),
+    the paper's law at k = 0.2 is 1.35 x theory late on both; identification within 0.4 N for the first
+    two, 22 N for the paper's law (its residual has not converged)."""
+    from detector.evaluation.scoreboard import score
+
+    s = builtin_scenarios()["paper-collision"]
+    scores = {x.detector: x for x in score(run_episode(s.episode, s.detectors))}
+    for name in ("momentum", "adaptive"):
+        x = scores[name]
+        assert (x.false_alarms, x.owed, x.missed) == (0, 2, 0), x
+        assert 1.0 <= x.worst_delay_ratio <= 1.3 and x.worst_identification_N < 0.5, x
+    paper = scores["paper"]
+    assert (paper.owed, paper.missed) == (2, 2) and paper.worst_delay_ratio == pytest.approx(1.35, abs=0.05)
+    assert paper.false_alarms_per_hour == 0.0 and paper.hours == pytest.approx(40.0 / 3600.0, rel=1e-9)
+
+
+def test_scoreboard_script_prints_every_robot_scenario_and_detector() -> None:
+    """The script's table has one row per scenario and detector of each robot (the paper's arm here)."""
+    import runpy
+
+    module = runpy.run_path(str(Path(__file__).resolve().parent.parent / "experiments" / "scoreboard.py"))
+    table = module["scenario_table"](["arm3r"]).splitlines()
+    rows = [line for line in table[2:] if line.startswith("| arm3r |")]
+    scenarios = builtin_scenarios()
+    assert len(rows) == sum(len(scenarios[name].detectors) for name in module["SCENARIOS"])

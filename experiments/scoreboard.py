@@ -1,0 +1,133 @@
+"""The scoreboard: every robot x unknown-dynamics scenario x detector, against the targets of zero false alarms.
+
+Run from the repository root:  ``.venv/bin/python experiments/scoreboard.py [--robots NAMES] [--soak-hours H]``
+
+For every robot (the paper's arm and, with example-robot-data installed, the UR5, the Panda and the
+xArm7) it runs the built-in unknown-dynamics scenarios with pushes (``model-error``,
+``model-error-random``, ``payload``, ``friction-drift``, ``sensor-noise``, ``all-at-once``; the paper's
+pushes on the paper's arm, :func:`detector.io.scenario.default_pushes` on the others) and scores each
+detector with :func:`detector.evaluation.scoreboard.score`: false alarms per hour, the pushes owed a
+detection (true ``|tau_ext,j| > 2 T_j``) that were missed or caught later than 1.2 times the first-order
+theory's delay plus one step, the worst delay / theory ratio and the worst identification error.
+
+Then the soak (``--soak-hours``, default 1; 0 leaves it out): per robot, that many simulated hours without
+contact, every detector's model +30 %, the default sensor noise, 0.3 N m Coulomb friction, the viscous
+friction rising by half over the run, and a 2 kg payload attached at a seeded random time (seed 0, in the
+middle 80 % of the run). Logs keep every 100th step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from detector.episode.run import EpisodeResult, run_episode
+from detector.evaluation.scoreboard import Score, score
+from detector.io.scenario import builtin_scenarios, default_pushes
+from detector.model.dynamics import as_serial_arm
+from detector.robot.registry import DESCRIBED_ROBOTS, robots_directory
+from detector.sim.changes import ArmChanges
+from detector.sim.sensors import DEFAULT_NOISE
+
+SCENARIOS = ("model-error", "model-error-random", "payload", "friction-drift", "sensor-noise", "all-at-once")
+"""The built-in unknown-dynamics scenarios with pushes."""
+
+HEADER = (
+    "| robot | scenario | detector | false alarms (per hour) | missed or late / owed | worst delay / theory | "
+    "worst identification [N] |\n|---|---|---|---|---|---|---|"
+)
+
+
+def default_robots() -> list[str]:
+    """The paper's arm, and the real arms when example-robot-data is installed."""
+    return ["arm3r", *(list(DESCRIBED_ROBOTS) if robots_directory() is not None else [])]
+
+
+def _cells(s: Score) -> str:
+    if s.diverged_at_s is not None:
+        return f"diverged at {s.diverged_at_s:.1f} s | - | - | - |"
+    ratio = "-" if s.worst_delay_ratio is None else f"{s.worst_delay_ratio:.2f}"
+    ident = "-" if s.worst_identification_N is None else f"{s.worst_identification_N:.2f}"
+    return f"{s.false_alarms} ({s.false_alarms_per_hour:.0f}) | {s.missed} / {s.owed} | {ratio} | {ident} |"
+
+
+def _run(robot: str, name: str) -> EpisodeResult:
+    scenario = builtin_scenarios(robot)[name]
+    episode = scenario.episode
+    if robot != "arm3r":  # the scenario files' pushes are the paper's, drawn for its arm
+        episode = replace(episode, pushes=default_pushes(episode.arm, episode.path))
+    detectors = tuple(replace(d, on_divergence="record") for d in scenario.detectors)
+    return run_episode(episode, detectors)
+
+
+def scenario_table(robots: list[str]) -> str:
+    """The scenarios' scoreboard, as Markdown."""
+    lines = [HEADER]
+    for robot in robots:
+        for name in SCENARIOS:
+            for s in score(_run(robot, name)):
+                lines.append(f"| {robot} | {name} | {s.detector} | {_cells(s)}")
+    return "\n".join(lines)
+
+
+def soak(robot: str, hours: float, seed: int = 0) -> EpisodeResult:
+    """``hours`` without contact under every unknown at once, the payload at a seeded random time."""
+    scenario = builtin_scenarios(robot)["model-error-contact-free"]
+    duration = hours * 3600.0
+    rng = np.random.default_rng(seed)
+    fv = np.asarray(as_serial_arm(scenario.episode.arm).viscous_friction)
+    changes = ArmChanges(
+        payload_mass_kg=2.0,
+        payload_at_s=float(rng.uniform(0.1, 0.9) * duration),
+        viscous_friction_rate=tuple(float(v) for v in 0.5 * fv / duration),
+        coulomb_friction=0.3,
+    )
+    episode = replace(scenario.episode, sensors=DEFAULT_NOISE, changes=changes, log_every=100, duration_s=duration)
+    detectors = tuple(replace(d, on_divergence="record") for d in scenario.detectors)
+    return run_episode(episode, detectors)
+
+
+def soak_table(robots: list[str], hours: float) -> str:
+    """The soak's scoreboard, as Markdown: false alarms per hour, and when the last one began."""
+    lines = [
+        f"| robot | detector | false alarms in {hours:g} h | per hour | last one began at [s] | payload at [s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for robot in robots:
+        result = soak(robot, hours)
+        at = result.config.changes.payload_at_s
+        for s in score(result):
+            trace = result.detectors[s.detector]
+            if s.diverged_at_s is not None:
+                lines.append(f"| {robot} | {s.detector} | diverged at {s.diverged_at_s:.1f} s | - | - | {at:.0f} |")
+                continue
+            times = trace.metrics.false_alarms.times_s
+            last = "-" if not times else f"{max(times):.1f}"
+            lines.append(
+                f"| {robot} | {s.detector} | {s.false_alarms} | {s.false_alarms_per_hour:.1f} | {last} | {at:.0f} |"
+            )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", help="comma list of robots (default: every built-in one)")
+    parser.add_argument("--soak-hours", type=float, default=1.0, help="simulated hours of the soak (0: none)")
+    args = parser.parse_args(argv)
+    if not args.soak_hours >= 0.0:
+        parser.error(f"--soak-hours must be >= 0, got {args.soak_hours!r}")
+    robots = args.robots.split(",") if args.robots else default_robots()
+    start = time.perf_counter()
+    print(scenario_table(robots))
+    if args.soak_hours > 0.0:
+        print()
+        print(soak_table(robots, args.soak_hours))
+    print(f"({time.perf_counter() - start:.0f} s wall time)", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
