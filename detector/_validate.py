@@ -81,3 +81,10 @@ def vector(owner: str, name: str, value: object, n: int = 3, broadcast: bool = F
     if len(items) != n:
         raise fail(owner, name, f"must have {n} entries, got {show(value)}")
     return tuple(finite(owner, f"{name}[{i}]", v) for i, v in enumerate(items))
+
+
+def flag(owner: str, name: str, value: object) -> bool:
+    """A true/false setting: a bool, not a number or a string that looks like one."""
+    if not isinstance(value, bool | np.bool_):
+        raise fail(owner, name, f"must be true or false, got {show(value)}")
+    return bool(value)

@@ -80,6 +80,32 @@ def test_friction_is_viscous(arm: ArmParams) -> None:
     np.testing.assert_allclose(AnalyticModel(arm).friction(qd), np.array(arm.viscous_friction) * qd, atol=0)
 
 
+def test_coulomb_term_is_the_smooth_sign(arm: ArmParams) -> None:
+    """``f_c tanh(qd / w)`` with w = 0.02 rad/s (written here, not read from the kernels) added to
+    eq. 2.1's torque and to beta, nothing to p; its regressor columns reproduce it; a model without the
+    term (the paper's) ignores the arm's f_c."""
+    plain = AnalyticModel(arm)
+    fc = np.linspace(0.2, 0.9, arm.n)
+    dry = AnalyticModel(arm.description().with_friction(coulomb=tuple(fc)))
+    viscous_only = AnalyticModel(arm.description().with_friction(coulomb=tuple(fc)), coulomb=False)
+    qd = np.array([-0.05, 0.01, 0.3, -2.0, 0.0, 1e-3, 0.04])[: arm.n]  # across the smooth sign's width
+    smooth = fc * np.tanh(qd / 0.02)
+    for q, _, qdd in random_states(5, seed=11, joints=arm.n):
+        np.testing.assert_allclose(
+            dry.inverse_dynamics(q, qd, qdd) - plain.inverse_dynamics(q, qd, qdd), smooth, atol=1e-12
+        )
+        np.testing.assert_allclose(dry.beta(q, qd) - plain.beta(q, qd), smooth, atol=1e-12)
+        np.testing.assert_allclose(dry.momentum(q, qd), plain.momentum(q, qd), atol=0)
+        np.testing.assert_allclose(
+            dry.regressor(q, qd, qdd) @ dry.parameters(), dry.inverse_dynamics(q, qd, qdd), atol=1e-10
+        )
+        np.testing.assert_allclose(dry.beta_regressor(q, qd) @ dry.parameters(), dry.beta(q, qd), atol=1e-10)
+        np.testing.assert_allclose(
+            viscous_only.inverse_dynamics(q, qd, qdd), plain.inverse_dynamics(q, qd, qdd), atol=0
+        )
+    np.testing.assert_allclose(dry.friction(qd) - plain.friction(qd), smooth, atol=1e-15)
+
+
 def test_regressor_times_parameters_is_inverse_dynamics(setup, states) -> None:
     model, mj, _ = setup
     x = model.parameters()
@@ -135,7 +161,8 @@ def test_momentum_balance_closes(setup, states) -> None:
 
 
 def test_base_columns_match_pinocchio_regressor(setup, states) -> None:
-    """Base regressor = Pinocchio's computeJointTorqueRegressor at the kept columns (< 10n), friction = diag(qd)."""
+    """Base regressor = Pinocchio's computeJointTorqueRegressor at the kept columns (< 10n), friction =
+    diag(qd) and the Coulomb columns diag(tanh(qd / w)) (w written here, not read from the kernels)."""
     model, _, pn = setup
     n_inertial = 10 * model.n
     # Pinocchio's joint frames are our body frames: the standard parameters must coincide.
@@ -146,7 +173,8 @@ def test_base_columns_match_pinocchio_regressor(setup, states) -> None:
         y_pin = pn.torque_regressor(q, qd, qdd)
         y = model.regressor(q, qd, qdd)
         np.testing.assert_allclose(y[:, : len(inertial)], y_pin[:, inertial], atol=1e-10)
-        np.testing.assert_allclose(y[:, len(inertial) :], np.diag(qd), atol=0)
+        np.testing.assert_allclose(y[:, len(inertial) : len(inertial) + model.n], np.diag(qd), atol=0)
+        np.testing.assert_allclose(y[:, len(inertial) + model.n :], np.diag(np.tanh(qd / 0.02)), atol=1e-15)
         # The grouping: Pinocchio's full regressor times its own parameters equals Y X.
         np.testing.assert_allclose(
             y_pin @ pn.standard_parameters() + model.friction(qd), y @ model.parameters(), atol=TORQUE_ATOL
@@ -166,7 +194,11 @@ def test_paper_arm_base_parameters() -> None:
     """The grouping of the paper's arm follows Khalil's rules with a_2 = 0.5 (values checked by hand)."""
     model = AnalyticModel(ArmParams())
     defs = dict(d.split(" = ") for d in model.base.definitions())
-    assert model.base.size == 18
+    # 15 inertial, 3 viscous and 3 Coulomb levels (each alone: tanh(qd_j / w) is in no other column's span);
+    # the paper's viscous-only model has the 18 of before.
+    assert model.base.size == 21 and model.base.names[-3:] == ("fc1", "fc2", "fc3")
+    paper = AnalyticModel(ArmParams(), coulomb=False).base
+    assert paper.size == 18 and paper.names == model.base.names[:18]
     assert defs["Izz1R"] == "Izz1 + Iyy2 + 0.25*m3 + Iyy3"
     assert defs["mx2R"] == "mx2 + 0.5*m3"
     assert defs["Ixx2R"] == "Ixx2 - Iyy2 - 0.25*m3"

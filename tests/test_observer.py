@@ -342,7 +342,7 @@ def test_bad_blocks_are_rejected() -> None:
     ]:
         with pytest.raises(InvalidParameterError, match=message):
             det.run(**{**good, key: bad})
-    with pytest.raises(InvalidParameterError, match=r"AdaptiveResidual\.run\.parameters must be .* of shape \(4, 18\)"):
+    with pytest.raises(InvalidParameterError, match=r"AdaptiveResidual\.run\.parameters must be .* of shape \(4, 21\)"):
         det.run(**good, parameters=np.zeros((3, 18)), log_every=3)
     with pytest.raises(InvalidParameterError, match=r"AdaptiveResidual\.run\.log_every must be a whole number >= 1"):
         det.run(**good, log_every=0)
@@ -353,7 +353,7 @@ def test_uint8_gate_and_a_log_period() -> None:
     q, qd, tau = _simulate(ArmParams(), 0.05, amplitude=0.2)
     m = len(q)
     det = AdaptiveResidual(AnalyticModel(_wrong(ArmParams())), DT)
-    r, gate, x = np.zeros((m, 3)), np.zeros(m, dtype=np.uint8), np.zeros((math.ceil(m / 4), 18))
+    r, gate, x = np.zeros((m, 3)), np.zeros(m, dtype=np.uint8), np.zeros((math.ceil(m / 4), 21))
     assert det.run(q, qd, tau, r, gate, x, log_every=4) is None
     assert set(np.unique(gate)) <= {0, 1} and gate[1:].all()  # the warm-up: the gate is open
     assert not np.isnan(x).any()

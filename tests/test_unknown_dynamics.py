@@ -201,3 +201,32 @@ def test_every_unknown_dynamics_scenario_is_in_the_report() -> None:
     paper = {"paper-collision", "paper-contact-free", "paper-code", "recommended"}
     assert set(module["SCENARIOS"]) == files - paper
     assert {"model-error", "payload", "friction-drift", "sensor-noise", "all-at-once"} <= set(module["SCENARIOS"])
+
+
+def test_the_adaptive_residual_learns_coulomb_friction() -> None:
+    """0.3 N m Coulomb friction (MuJoCo's frictionloss) that the exact nominal model lacks, 40 s without
+    contact: the adaptive residual with the Coulomb term learns positive levels (0.26, 0.10, 0.11 N m,
+    projected onto f_c >= 0) and its contact-free envelope on joint 1 shrinks from 0.39 to 0.29 N m; the
+    paper's law keeps its viscous-only model (18 parameters)."""
+    cfg = EpisodeConfig(duration_s=40.0, pushes=(), changes=ArmChanges(coulomb_friction=0.3))
+    dets = [
+        DetectorSpec("adaptive", AdaptiveConfig(coulomb=c), name=f"coulomb-{c}", on_divergence="record")
+        for c in (False, True)
+    ]
+    result = run_episode(cfg, dets)
+    without, with_ = result.detectors["coulomb-False"], result.detectors["coulomb-True"]
+    assert with_.base_names[-3:] == ("fc1", "fc2", "fc3") and "fc1" not in without.base_names
+    levels = with_.parameters[:, -3:]
+    assert np.all(levels >= 0.0) and levels[-1, 0] > 0.15
+    envelope = [np.asarray(t.metrics.contact_free_max_abs_residual) for t in (without, with_)]
+    assert envelope[1][0] < 0.8 * envelope[0][0], envelope
+    assert with_.metrics.false_alarms.count == 0
+    paper = run_episode(replace(cfg, duration_s=1.0), [DetectorSpec("paper")]).detectors["paper"]
+    assert len(paper.base_names) == 18
+
+
+def test_a_coulomb_switch_that_is_not_true_or_false_is_one_line(tmp_path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text('[detectors.adaptive]\ncoulomb = "yes"\n')
+    with pytest.raises(ConfigError, match=r"detectors\.adaptive\.coulomb'?: .*must be true or false, got 'yes'"):
+        load_scenario(path)

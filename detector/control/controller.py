@@ -50,7 +50,7 @@ def computed_torque(kin, pi, ch, rot, org, q, qd, desired, row, kp, kd, cmd, tau
 
     Args:
         kin: the controller model's :class:`detector.model.kernels.Kinematics`.
-        pi: its standard parameters (11 n, with the viscous friction of tau_f).
+        pi: its standard parameters (12 n, with the friction of tau_f).
         ch, rot, org: scratch chain (n, 2n + 2, 6) and poses (n, 3, 3), (n, 3); left filled at (q, qd).
         q, qd: the sensed state [rad, rad/s].
         desired: rows ``[q_d, qd_d, qdd_d]`` (3n each) of the desired motion; ``row`` is this step's.

@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from detector._validate import non_negative, positive
+from detector._validate import flag, non_negative, positive
 from detector.detectors.detector import (
     CompiledDetector,
     check_step,
@@ -64,6 +64,9 @@ class AdaptiveConfig:
             the observer passes the momentum's sensor noise into r unfiltered, so r's noise is nearly white
             and its first differences measure it while the motion's own change per step is negligible.
         divergence_limit: |X_hat| entries beyond this count as diverged [parameter units].
+        coulomb: the model has the Coulomb term ``f_c tanh(qd / w)`` of each joint, its levels among the
+            parameters it adapts (:class:`~detector.model.dynamics.AnalyticModel`); False: viscous
+            friction only, as the paper's eq. 2.2.
     """
 
     k: float | tuple[float, ...] = 50.0
@@ -78,9 +81,11 @@ class AdaptiveConfig:
     noise_sigmas: float = 3.0
     noise_window_s: float = 1.0
     divergence_limit: float = 1e4
+    coulomb: bool = True
 
     def __post_init__(self) -> None:
         owner = "AdaptiveConfig"
+        object.__setattr__(self, "coulomb", flag(owner, "coulomb", self.coulomb))
         object.__setattr__(self, "k", gain_vector(owner, "k", self.k))
         for name in ("lambda0", "gate_ratio", "rearm_after_s", "noise_window_s", "divergence_limit"):
             object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
@@ -118,6 +123,7 @@ class AdaptiveSettings(NamedTuple):
     noise_sigmas: float
     noise_window_s: float
     limit: float
+    lower: np.ndarray
 
 
 class AdaptiveState(NamedTuple):
@@ -128,7 +134,7 @@ class AdaptiveState(NamedTuple):
         phi: the filtered regressor Phi (n x c); z: the filtered torque (n,) [N m].
         r_last: the previous residual (n,) [N m]; noise_var: the running sigma_j^2 (n,) [(N m)^2].
         timers: [time of the last suspect sample, start of the current suspicion (NaN: none)] [s].
-        y_p, y_beta: the standard Y_p and Y_beta (2 x n x 11 n) of the current and the previous sample, the
+        y_p, y_beta: the standard Y_p and Y_beta (2 x n x 12 n) of the current and the previous sample, the
             sample of global index g in slot ``g % 2`` (read at the base columns: no copy per sample).
         tau0: the previous sample's torque (n,) [N m].
         r, s: scratch (n,); gram, factor: scratch (n x n).
@@ -179,7 +185,8 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
     2. ``sigma^2 += dt / noise_window (0.5 (r - r_last)^2 - sigma^2)``;
     3. adapt if the gate is open (at ``t = (g + 1) dt``) and some ``|r_j| > max(dead_zone T_j,
        noise_sigmas sigma_j)``: ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r + leakage (X_hat - X0))``,
-       the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`).
+       the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`), then each Coulomb level
+       projected onto ``f_c >= 0`` (a parameter projection, not in the paper).
 
     Returns ``(sample, parameter, value)`` of the first adapted sample with an entry of X_hat beyond the
     limit or not finite, else (-1, -1, 0).
@@ -246,6 +253,8 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                     for j in range(n):
                         step += phi[j, b] * s[j]
                     x[b] -= dt * (gamma * step + leak * (x[b] - x0[b]))
+                    if x[b] < settings.lower[b]:  # projection: a Coulomb level is >= 0
+                        x[b] = settings.lower[b]
                     if bad < 0 and not abs(x[b]) <= limit:
                         bad = b
         for j in range(n):
@@ -255,6 +264,14 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
             return i, bad, x[bad]
         log_parameters(parameters, start, i, log_every, x)
     return -1, -1, 0.0
+
+
+def _lower_bounds(model: AnalyticModel) -> np.ndarray:
+    """Per base parameter, the least value the adaptation may give it: 0 for the Coulomb levels f_c (a
+    friction that pushes the joint along cannot be), -inf for the others (the grouped inertial parameters
+    may be of either sign)."""
+    n = model.n
+    return np.array([0.0 if col >= 11 * n else -np.inf for col in model.base.columns])
 
 
 class AdaptiveResidual(CompiledDetector):
@@ -318,6 +335,7 @@ class AdaptiveResidual(CompiledDetector):
             cfg.noise_sigmas,
             cfg.noise_window_s,
             cfg.divergence_limit,
+            _lower_bounds(model),
         )
         z = np.zeros
         self._state = AdaptiveState(

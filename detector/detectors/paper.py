@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from detector._validate import positive
+from detector._validate import flag, positive
 from detector.detectors.detector import (
     CompiledDetector,
     check_step,
@@ -31,15 +31,19 @@ class PaperConfig:
         lambda1: weight lambda_1 (a scalar times I) of the ``Y^T r`` term of eq. 3.9 (section 5: 1.5).
         lambda2: weight lambda_2 of the ``Y^T r_dot`` term of eq. 3.9 (section 5: 1.1).
         divergence_limit: |X_hat| entries beyond this count as diverged [parameter units].
+        coulomb: add the Coulomb levels f_c to the adapted parameters (not in the paper, whose eq. 2.2
+            is viscous: off by default).
     """
 
     k: float | tuple[float, ...] = 0.2
     lambda1: float = 1.5
     lambda2: float = 1.1
     divergence_limit: float = 1e4
+    coulomb: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "k", gain_vector("PaperConfig", "k", self.k))
+        object.__setattr__(self, "coulomb", flag("PaperConfig", "coulomb", self.coulomb))
         for name in ("lambda1", "lambda2", "divergence_limit"):
             object.__setattr__(self, name, positive("PaperConfig", name, getattr(self, name)))
 
@@ -69,7 +73,7 @@ class PaperSettings(NamedTuple):
 
 class PaperState(NamedTuple):
     """The residual's state: X_hat (c,), the paper's r_hat (n,) [N m], the previous sample q0, qd0, tau0
-    (n,) and the scratch of an update (qdd and r_dot (n,), the standard regressor Y (n x 11 n))."""
+    (n,) and the scratch of an update (qdd and r_dot (n,), the standard regressor Y (n x 12 n))."""
 
     x: np.ndarray
     r_hat: np.ndarray

@@ -123,7 +123,7 @@ class StepConfig(NamedTuple):
     kd: float  # [1/s]
     ee_site: int  # MuJoCo id of the ee site
     controller: kernels.Kinematics  # the controller's kinematic model
-    controller_pi: np.ndarray  # its standard parameters (11 n)
+    controller_pi: np.ndarray  # its standard parameters (12 n)
     push_body: np.ndarray  # (P,) MuJoCo body of each push
     push_point: np.ndarray  # (P, 3) its contact point in that body's frame [m]
     viscous0: np.ndarray  # (n,) the arm's f_v at t = 0

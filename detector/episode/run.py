@@ -102,10 +102,16 @@ class DetectorSpec:
             object.__setattr__(self, "name", self.kind)
 
 
+def model_has_coulomb(spec: DetectorSpec) -> bool:
+    """Whether the detector's model has the Coulomb term (its config's ``coulomb``; True for a detector
+    whose config does not say: the momentum observer's model has f_c as its arm gives it)."""
+    return bool(getattr(spec.config, "coulomb", True))
+
+
 def build_detector(spec: DetectorSpec, dt_s: float) -> Detector:
     """Instantiate the detector a spec describes, on its own nominal model."""
     cls = DETECTOR_KINDS[spec.kind][0]
-    model = AnalyticModel(spec.arm)
+    model = AnalyticModel(spec.arm, coulomb=model_has_coulomb(spec))
     if isinstance(spec.config, PythonConfig):
         return load_python_detector(spec.config, model, dt_s, spec.name)
     if cls is AdaptiveResidual:
@@ -363,10 +369,11 @@ class _Plan:
         )
 
     def reset(self) -> None:
-        """The simulated arm at rest at q0 with the episode's Coulomb friction."""
+        """The simulated arm at rest at q0 with its Coulomb friction and the episode's on top."""
         self.sim.reset(np.array(self.arm.q_home))
         if any(self.changes.coulomb_friction):
-            self.sim.set_coulomb_friction(self.changes.coulomb_friction)
+            own = np.asarray(self.arm.coulomb_friction)
+            self.sim.set_coulomb_friction(tuple(own + self.changes.coulomb_frictions(self.n)))
 
     def attach_payload(self) -> None:
         """Give the simulated last link the payload (at ``payload_step``)."""

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from detector.model.dynamics import AnalyticModel, as_serial_arm
+from detector.model.kernels import COULOMB_WIDTH_RAD_S
 from detector.robot.arm import ArmParams
 from detector.robot.description import EE, SerialArm
 from detector.robot.mjcf import to_mjcf
@@ -128,7 +129,8 @@ class PinocchioReference:
     parser also leaves ``<option gravity>`` aside (the model keeps Pinocchio's default 9.81), so gravity
     is set from the same description. Its joint frames are the MJCF bodies' frames, so its inertial
     parameters (``toDynamicParameters``: ``[m, m c, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint
-    frame) are the first 10 n of :meth:`AnalyticModel.standard_parameters`; the last n (f_v) it has not.
+    frame) are the first 10 n of :meth:`AnalyticModel.standard_parameters`; the last 2 n (f_v, f_c) it has
+    not.
     """
 
     def __init__(self, arm: Arm = None) -> None:
@@ -141,9 +143,11 @@ class PinocchioReference:
         self.data = self.model.createData()
         self.n = self.model.nv
         self._fv = np.array(self.arm.viscous_friction)
+        self._fc = np.array(self.arm.coulomb_friction)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        return pin.rnea(self.model, self.data, q, qd, qdd) + self._fv * qd
+        friction = self._fv * qd + self._fc * np.tanh(np.asarray(qd) / COULOMB_WIDTH_RAD_S)
+        return pin.rnea(self.model, self.data, q, qd, qdd) + friction
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         m = np.array(pin.crba(self.model, self.data, q)).reshape(self.n, self.n)
@@ -158,8 +162,11 @@ class PinocchioReference:
         return np.array(pin.computeJointTorqueRegressor(self.model, self.data, q, qd, qdd)).reshape(self.n, -1)
 
     def standard_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Pinocchio's regressor with the friction columns ``diag(qd)`` appended: n x 11n, our order."""
-        return np.hstack([self.torque_regressor(q, qd, qdd), np.diag(qd)])
+        """Pinocchio's regressor with the friction columns ``diag(qd)`` and ``diag(tanh(qd / w))`` appended:
+        n x 12n, our order (the friction columns are the model's definition, written here again from eq. 2.2
+        and the width, not taken from our code)."""
+        width = COULOMB_WIDTH_RAD_S
+        return np.hstack([self.torque_regressor(q, qd, qdd), np.diag(qd), np.diag(np.tanh(np.asarray(qd) / width))])
 
     def standard_parameters(self) -> np.ndarray:
         """The 10 n inertial parameters Pinocchio read from the MJCF (``toDynamicParameters`` per joint)."""

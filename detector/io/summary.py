@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from detector.episode.run import EpisodeResult
+from detector.episode.run import EpisodeResult, model_has_coulomb
 from detector.evaluation.metrics import push_windows
 from detector.io.scenario import Scenario
 from detector.model.dynamics import AnalyticModel, as_serial_arm
@@ -75,15 +75,19 @@ def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[st
     free = ~push_windows(result.t, result.config.pushes, result.config.settle_s)
     joint_err = np.abs(result.q - result.q_des)[free]
     ee_err = np.linalg.norm(result.ee - result.ee_des, axis=1)[free]
-    # The simulated arm as it is at the end (payload attached, friction drifted; Coulomb friction has no X).
+    # The simulated arm as it is at the end (payload attached, friction drifted, and the Coulomb friction of
+    # the changes, MuJoCo's frictionloss, as the level f_c its smooth model stands for).
     end = float(result.t[-1]) if len(result.t) else 0.0
-    true_x = AnalyticModel(result.config.changes.arm_at(result.config.arm, end))
+    true_arm = as_serial_arm(result.config.changes.arm_at(result.config.arm, end))
+    coulomb = np.add(true_arm.coulomb_friction, result.config.changes.coulomb_frictions(n))
+    true_arm = true_arm.with_friction(coulomb=tuple(float(v) for v in coulomb))
     detectors = {}
     for name, trace in result.detectors.items():
         entry = {"kind": trace.spec.kind, **trace.metrics.to_dict()}
         entry["diverged_at_s"] = trace.diverged_at_s
         entry["divergence"] = trace.divergence
         if trace.parameters is not None:
+            true_x = AnalyticModel(true_arm, coulomb=model_has_coulomb(trace.spec))
             truth = true_x.base.from_standard(true_x.standard_parameters())
             final = trace.parameters[-1]
             entry["parameters"] = {

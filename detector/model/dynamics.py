@@ -9,9 +9,9 @@ compiled functions. The regressors over the *standard* parameters (eq. 2.3 ``tau
 of those (:mod:`detector.model.base_parameters`), by a column selection.
 
 Symbols (code -> paper): ``mass_matrix`` -> M(q), ``coriolis_matrix`` -> C(q, qd) with
-``C(q, qd) qd`` the paper's C vector, ``gravity`` -> G(q), ``friction`` -> tau_f (eq. 2.2),
-``regressor`` -> Y(q, qd, qdd), ``parameters()`` -> X, ``ee_jacobian`` -> J(q) of eq. 2.4, and
-``point_jacobian`` -> J_c(q) of any named contact point.
+``C(q, qd) qd`` the paper's C vector, ``gravity`` -> G(q), ``friction`` -> tau_f (eq. 2.2, with a smooth
+Coulomb term the paper has not), ``regressor`` -> Y(q, qd, qdd), ``parameters()`` -> X, ``ee_jacobian``
+-> J(q) of eq. 2.4, and ``point_jacobian`` -> J_c(q) of any named contact point.
 """
 
 from __future__ import annotations
@@ -27,8 +27,9 @@ __all__ = ["AnalyticModel", "standard_size", "as_serial_arm"]
 
 
 def standard_size(n: int) -> int:
-    """Standard parameters of an n-joint arm: 10 inertial per link (Pinocchio's order), then n viscous."""
-    return 11 * n
+    """Standard parameters of an n-joint arm: 10 inertial per link (Pinocchio's order), then n viscous
+    levels f_v, then n Coulomb levels f_c."""
+    return 12 * n
 
 
 def as_serial_arm(arm: ArmParams | SerialArm | None) -> SerialArm:
@@ -61,11 +62,17 @@ class AnalyticModel:
     Args:
         params: the arm this model believes in (it may differ from the simulated one): an
             :class:`ArmParams` (the paper's 3R by default, or any DH chain) or a :class:`SerialArm`.
+        coulomb: whether the model has the Coulomb term ``f_c tanh(qd / w)`` (its levels f_c among the
+            base parameters X, so that an adaptation can learn them); False: the paper's viscous-only
+            friction (eq. 2.2), the arm's f_c taken as 0.
     """
 
-    def __init__(self, params: ArmParams | SerialArm | None = None) -> None:
+    def __init__(self, params: ArmParams | SerialArm | None = None, coulomb: bool = True) -> None:
         self.params = params if params is not None else ArmParams()
         self.arm = as_serial_arm(self.params)
+        if not coulomb:
+            self.arm = self.arm.with_friction(coulomb=0.0)
+        self.coulomb = bool(coulomb)
         self.n = self.arm.n
         self.kinematics = kinematics_of(self.arm)
         self._pi = self.arm.standard_parameters()
@@ -73,9 +80,9 @@ class AnalyticModel:
         self._rot, self._org = np.zeros((n, 3, 3)), np.zeros((n, 3))
         self._chain = np.zeros((n, kernels.chain_rows(n), 6))
         # The base parameters depend on the geometry only: found once per geometry.
-        key = self.arm.kinematic_key()
+        key = (self.arm.kinematic_key(), self.coulomb)
         if key not in _BASE_CACHE:
-            _BASE_CACHE[key] = find_base_parameters(self.standard_regressor, n)
+            _BASE_CACHE[key] = find_base_parameters(self.standard_regressor, n, coulomb=self.coulomb)
         self.base: BaseParameters = _BASE_CACHE[key]
         self._x = self.base.from_standard(self._pi)
 
@@ -180,8 +187,10 @@ class AnalyticModel:
         return out
 
     def friction(self, qd: np.ndarray) -> np.ndarray:
-        """Viscous joint friction tau_f = f_v qd (eq. 2.2) [N m]."""
-        return self._pi[10 * self.n :] * np.asarray(qd, dtype=float)
+        """Joint friction ``tau_f = f_v qd + f_c tanh(qd / w)`` [N m] (eq. 2.2, viscous, and the Coulomb
+        term of :data:`~detector.model.kernels.COULOMB_WIDTH_RAD_S`; 0 where f_c is)."""
+        n, qd = self.n, np.asarray(qd, dtype=float)
+        return self._pi[10 * n : 11 * n] * qd + self._pi[11 * n :] * np.tanh(qd / kernels.COULOMB_WIDTH_RAD_S)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Joint torque tau = M qdd + C qd + G + tau_f of eq. 2.1 with tau_ext = 0 (Newton-Euler) [N m]."""
@@ -213,24 +222,25 @@ class AnalyticModel:
         return standard_size(self.n)
 
     def standard_parameters(self) -> np.ndarray:
-        """The 11 n standard parameters: per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then f_v."""
+        """The 12 n standard parameters: per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then f_v,
+        then f_c."""
         return self._pi.copy()
 
     def standard_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Y_std with ``Y_std @ standard_parameters() == inverse_dynamics(q, qd, qdd)``, n x 11n."""
+        """Y_std with ``Y_std @ standard_parameters() == inverse_dynamics(q, qd, qdd)``, n x 12n."""
         y = np.zeros((self.n, self.n_standard))
         qd = np.ascontiguousarray(qd, dtype=float)
         kernels.id_regressor(self._state(q, qd), qd, np.ascontiguousarray(qdd, dtype=float), y)
         return y
 
     def standard_momentum_regressor(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Y_p,std with ``Y_p,std @ standard_parameters() == momentum(q, qd)``, n x 11n."""
+        """Y_p,std with ``Y_p,std @ standard_parameters() == momentum(q, qd)``, n x 12n."""
         y = np.zeros((self.n, self.n_standard))
         kernels.momentum_regressor(self._state(q, qd), y)
         return y
 
     def standard_beta_regressor(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Y_beta,std with ``Y_beta,std @ standard_parameters() == beta(q, qd)``, n x 11n."""
+        """Y_beta,std with ``Y_beta,std @ standard_parameters() == beta(q, qd)``, n x 12n."""
         y = np.zeros((self.n, self.n_standard))
         qd = np.ascontiguousarray(qd, dtype=float)
         kernels.beta_regressor(self._state(q, qd), qd, y)

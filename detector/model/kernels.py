@@ -8,13 +8,15 @@ body Jacobian), ``v_i = sum_{j<=i} S_j qd_j`` and ``a_i = sum_{j<=i} (S_j qdd_j 
 .. math::
 
     M_{jk} &= \sum_{i \ge \max(j,k)} s_{ij}^T I_i s_{ik}                                   \\
-    \tau_j &= \sum_{i \ge j} s_{ij}^T \big(I_i (a_i - a_g) + v_i \times^* I_i v_i\big) + f_{v,j}\dot q_j
+    \tau_j &= \sum_{i \ge j} s_{ij}^T \big(I_i (a_i - a_g) + v_i \times^* I_i v_i\big) + \tau_{f,j}
              \quad\text{(eq. 2.1, } \tau_{ext}=0)                                          \\
+    \tau_{f,j} &= f_{v,j}\dot q_j + f_{c,j} \tanh(\dot q_j / w)
+             \quad\text{(eq. 2.2, and a smooth Coulomb term)}                              \\
     G_j    &= -\sum_{i \ge j} s_{ij}^T I_i a_g                                             \\
     C_{jk} &= \sum_{i \ge \max(j,k)} s_{ij}^T \big(I_i (v_k \times s_{ik}) + B(I_i, v_i) s_{ik}\big)
              \quad\text{(Echeandia \& Wensing 2021, eq. 19)}                               \\
     p_j    &= \sum_{i \ge j} s_{ij}^T I_i v_i   \quad\text{(eq. 3.2, } p = M\dot q)          \\
-    \beta_j &= \sum_{i \ge j} s_{ij}^T \big(v_j \times^* I_i v_i - I_i a_g\big) + f_{v,j}\dot q_j
+    \beta_j &= \sum_{i \ge j} s_{ij}^T \big(v_j \times^* I_i v_i - I_i a_g\big) + \tau_{f,j}
              = G + \tau_f - C^T \dot q \quad\text{(eq. 3.3)}
 
 where ``a_g = [0; g]``, every quantity of the i-th term is in body i's coordinates, and
@@ -29,8 +31,13 @@ Each sum is linear in ``pi_i`` through ``I u = K(u) pi``; the 10-vector ``s^T K(
 - ``Y[j, i]      = s_ij^T K(a_i - a_g) - (v_i x s_ij)^T K(v_i)`` (eq. 2.3, since ``s^T v x* = -(v x s)^T``)
 - ``Y_beta[j, i] = -(v_j x s_ij)^T K(v_i) - s_ij^T K(a_g)`` (eq. 3.3)
 
-The standard parameter vector is ``pi = [pi_1 .. pi_n, f_v1 .. f_vn]`` (11 n numbers; per link
-``[m, m c (3), I_O (6)]`` in Pinocchio's order).
+The standard parameter vector is ``pi = [pi_1 .. pi_n, f_v1 .. f_vn, f_c1 .. f_cn]`` (12 n numbers; per
+link ``[m, m c (3), I_O (6)]`` in Pinocchio's order); the friction columns of Y and Y_beta are
+``diag(qd)`` and ``diag(tanh(qd / w))``, those of Y_p zero.
+
+The Coulomb term is not in the paper (its eq. 2.2 is viscous): ``f_c sign(qd)`` smoothed as
+``f_c tanh(qd / w)`` with the width :data:`COULOMB_WIDTH_RAD_S`, so that the regressor stays continuous in
+qd and the adaptation can learn ``f_c`` like any base parameter.
 
 A per-state *chain* array (n x (2n + 2) x 6) holds, for each body i, the rows ``0..i`` = s_i0..s_ii
 (rows beyond i are not used), ``n..n+i`` = X_i v_0..v_i (the velocity of body j in body i's coordinates, ``v_i``
@@ -53,6 +60,7 @@ import numpy as np
 from detector import _numba_cache  # noqa: F401 - registers the cache locator before anything compiles
 
 __all__ = [
+    "COULOMB_WIDTH_RAD_S",
     "Kinematics",
     "chain_rows",
     "poses",
@@ -74,6 +82,16 @@ __all__ = [
     "jit",
     "inline",
 ]
+
+COULOMB_WIDTH_RAD_S = 0.02
+"""w [rad/s], the width of the smooth sign ``tanh(qd / w)`` of the Coulomb term.
+
+Narrow enough that the term is the full level (``tanh >= 0.96``) above 2 w = 0.04 rad/s, where the
+built-in paths and excitations spend nearly all their time, and close to the friction of real joints,
+whose sign changes over a few 0.01 rad/s (the Panda's identified sigmoids, Gaz et al. 2019: 0.06 to
+0.2 rad/s to 90 %). Wide enough against velocity noise: at the default noise (2e-3 rad/s, one tenth of w)
+a sensed velocity near 0 moves the term by about 0.1 f_c per standard deviation, not by 2 f_c as a hard
+sign would."""
 
 jit = numba.njit(cache=True, error_model="numpy")
 inline = numba.njit(cache=True, error_model="numpy", inline="always")
@@ -309,12 +327,19 @@ def chain(kin, q, qd, rot, org, ch):
 
 
 # ---------------------------------------------------------------- dynamics
+@inline
+def _coulomb(fc, qd):
+    """``f_c tanh(qd / w)`` [N m]; no tanh where f_c = 0 (the paper's arm, every nominal model)."""
+    return fc * math.tanh(qd / COULOMB_WIDTH_RAD_S) if fc != 0.0 else 0.0
+
+
 @jit
 def rnea(ch, pi, qd, qdd, tau):
-    """Inverse dynamics ``tau = M qdd + C qd + G + f_v qd`` (eq. 2.1, tau_ext = 0) [N m]."""
+    """Inverse dynamics ``tau = M qdd + C qd + G + tau_f`` (eq. 2.1, tau_ext = 0) [N m], with
+    ``tau_f = f_v qd + f_c tanh(qd / w)``."""
     n = ch.shape[0]
     for j in range(n):
-        tau[j] = pi[10 * n + j] * qd[j]
+        tau[j] = pi[10 * n + j] * qd[j] + _coulomb(pi[11 * n + j], qd[j])
     for i in range(n):
         vi = _v6(ch, i, n + i)
         ia = _inertia_times(pi, i, _acceleration(ch, i, qdd))
@@ -330,7 +355,7 @@ def momentum_beta(ch, pi, qd, p, beta):
     n = ch.shape[0]
     for j in range(n):
         p[j] = 0.0
-        beta[j] = pi[10 * n + j] * qd[j]
+        beta[j] = pi[10 * n + j] * qd[j] + _coulomb(pi[11 * n + j], qd[j])
     for i in range(n):
         h = _inertia_times(pi, i, _v6(ch, i, n + i))  # h_i = I_i v_i
         w = _inertia_times(pi, i, _v6(ch, i, 2 * n + 1))  # I_i a_g
@@ -393,7 +418,7 @@ def gravity_torque(ch, pi, g):
 # ---------------------------------------------------------------- regressors (standard parameters)
 @jit
 def momentum_regressor(ch, y):
-    """Standard Y_p (n x 11n): ``p = Y_p pi`` (eq. 3.2); friction columns are zero."""
+    """Standard Y_p (n x 12n): ``p = Y_p pi`` (eq. 3.2); friction columns are zero."""
     n = ch.shape[0]
     y[:, :] = 0.0
     for i in range(n):
@@ -404,7 +429,7 @@ def momentum_regressor(ch, y):
 
 @jit
 def beta_regressor(ch, qd, y):
-    """Standard Y_beta (n x 11n): ``beta = G + tau_f - C^T qd = Y_beta pi`` (eq. 3.3)."""
+    """Standard Y_beta (n x 12n): ``beta = G + tau_f - C^T qd = Y_beta pi`` (eq. 3.3)."""
     n = ch.shape[0]
     y[:, :] = 0.0
     for i in range(n):
@@ -416,11 +441,12 @@ def beta_regressor(ch, qd, y):
             _sk(y, j, 10 * i, -1.0, s, gi)
     for j in range(n):
         y[j, 10 * n + j] = qd[j]
+        y[j, 11 * n + j] = math.tanh(qd[j] / COULOMB_WIDTH_RAD_S)
 
 
 @jit
 def id_regressor(ch, qd, qdd, y):
-    """Standard Y (n x 11n) of eq. 2.3 at acceleration qdd: ``tau = Y pi``."""
+    """Standard Y (n x 12n) of eq. 2.3 at acceleration qdd: ``tau = Y pi``."""
     n = ch.shape[0]
     y[:, :] = 0.0
     for i in range(n):
@@ -432,6 +458,7 @@ def id_regressor(ch, qd, qdd, y):
             _sk(y, j, 10 * i, -1.0, _mcross(vi, s), vi)
     for j in range(n):
         y[j, 10 * n + j] = qd[j]
+        y[j, 11 * n + j] = math.tanh(qd[j] / COULOMB_WIDTH_RAD_S)
 
 
 # ---------------------------------------------------------------- points of links

@@ -110,6 +110,9 @@ class Joint:
         quat: orientation ``(w, x, y, z)`` of the body frame in the parent's, before the joint turns.
         axis: the hinge axis, a unit vector in the body frame, through its origin.
         viscous_friction: f_v [N m s/rad], tau_f = f_v qd (eq. 2.2).
+        coulomb_friction: f_c [N m], the Coulomb level: ``f_c tanh(qd / w)`` in the model
+            (:data:`detector.model.kernels.COULOMB_WIDTH_RAD_S`), MuJoCo's ``frictionloss`` in the MJCF.
+            0 by default: the paper's eq. 2.2 is viscous only.
         limits: joint position range [rad]; ``(-inf, inf)`` for none.
         velocity_limit: |qd| bound [rad/s] (inf for none); trajectories stay inside it.
         effort_limit: |tau| bound [N m] (inf for none), as the arm's description states it.
@@ -120,6 +123,7 @@ class Joint:
     quat: Quat = (1.0, 0.0, 0.0, 0.0)
     axis: Vec3 = (0.0, 0.0, 1.0)
     viscous_friction: float = 0.0
+    coulomb_friction: float = 0.0
     limits: tuple[float, float] = (-math.inf, math.inf)
     velocity_limit: float = math.inf
     effort_limit: float = math.inf
@@ -135,6 +139,7 @@ class Joint:
             raise fail(owner, "axis", f"must not be zero, got {show(self.axis)}")
         object.__setattr__(self, "axis", tuple(float(v) for v in axis / np.linalg.norm(axis)))
         object.__setattr__(self, "viscous_friction", non_negative(owner, "viscous_friction", self.viscous_friction))
+        object.__setattr__(self, "coulomb_friction", non_negative(owner, "coulomb_friction", self.coulomb_friction))
         lo, hi = (float(v) for v in self.limits)
         if math.isnan(lo) or math.isnan(hi) or lo >= hi:
             raise fail(owner, "limits", f"must be (low, high) with low < high, got {show(self.limits)}")
@@ -304,9 +309,16 @@ class SerialArm:
     def viscous_friction(self) -> tuple[float, ...]:
         return tuple(j.viscous_friction for j in self.joints)
 
+    @property
+    def coulomb_friction(self) -> tuple[float, ...]:
+        return tuple(j.coulomb_friction for j in self.joints)
+
     def standard_parameters(self) -> np.ndarray:
-        """Per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then each joint's f_v: 11 n numbers."""
-        return np.concatenate([*(li.standard_parameters() for li in self.links), self.viscous_friction])
+        """Per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then each joint's f_v, then each joint's
+        f_c: 12 n numbers."""
+        return np.concatenate(
+            [*(li.standard_parameters() for li in self.links), self.viscous_friction, self.coulomb_friction]
+        )
 
     def kinematic_key(self) -> tuple:
         """What the kinematics and the base parameters depend on: placements, axes and gravity."""
@@ -315,11 +327,20 @@ class SerialArm:
     def with_links(self, links: tuple[LinkInertia, ...]) -> SerialArm:
         return replace(self, links=tuple(links))
 
-    def with_friction(self, viscous: tuple[float, ...]) -> SerialArm:
-        """This arm with each joint's viscous friction f_v [N m s/rad] replaced."""
-        values = vector("SerialArm", "viscous_friction", viscous, n=self.n, broadcast=True)
+    def with_friction(
+        self, viscous: tuple[float, ...] | float | None = None, coulomb: tuple[float, ...] | float | None = None
+    ) -> SerialArm:
+        """This arm with each joint's viscous friction f_v [N m s/rad] and/or Coulomb level f_c [N m]
+        replaced (None: kept)."""
+        fv = self.viscous_friction if viscous is None else viscous
+        fc = self.coulomb_friction if coulomb is None else coulomb
+        fv = vector("SerialArm", "viscous_friction", fv, n=self.n, broadcast=True)
+        fc = vector("SerialArm", "coulomb_friction", fc, n=self.n, broadcast=True)
         return replace(
-            self, joints=tuple(replace(j, viscous_friction=v) for j, v in zip(self.joints, values, strict=True))
+            self,
+            joints=tuple(
+                replace(j, viscous_friction=v, coulomb_friction=c) for j, v, c in zip(self.joints, fv, fc, strict=True)
+            ),
         )
 
     def with_payload(self, mass_kg: float, point: str = EE) -> SerialArm:

@@ -152,10 +152,12 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
         limits = ""
         if _has_range(joint.limits):
             limits = f' limited="true" range="{_vec(joint.limits)}"'
+        # MuJoCo's dry friction (a soft constraint) where the model has the smooth f_c tanh(qd / w).
+        dry = f' frictionloss="{_f(joint.coulomb_friction)}"' if joint.coulomb_friction > 0.0 else ""
         lines += [
             f'{indent}<body name="{name}" pos="{_vec(joint.position)}" quat="{_vec(joint.quat)}">',
             f'{indent}  <joint name="joint{i + 1}" type="hinge" axis="{_vec(joint.axis)}"'
-            f' damping="{_f(joint.viscous_friction)}"{limits}/>',
+            f' damping="{_f(joint.viscous_friction)}"{dry}{limits}/>',
             *_inertial(indent, link.com, link.mass, inertia),
         ]
         visuals = [v for v in desc.visuals if v.link == i]

@@ -4,7 +4,8 @@ They act on MuJoCo's model only, never on any :class:`ArmParams` a controller or
 
 - a payload (a point mass) attached at the end-effector at a given time;
 - viscous friction rising linearly over the run (wear);
-- Coulomb friction (MuJoCo ``frictionloss``), which no detector's model contains.
+- Coulomb friction (MuJoCo ``frictionloss``), unknown to every model (the adaptive residual learns a smooth
+  ``f_c tanh(qd / w)`` for it).
 """
 
 from __future__ import annotations

@@ -223,7 +223,7 @@ class Simulator:
         self.model.dof_damping[:] = _per_joint("viscous_friction", values, self.n)
 
     def set_coulomb_friction(self, values: tuple[float, ...] | float) -> None:
-        """Coulomb friction [N m] of each joint (``dof_frictionloss``), which no detector's model has.
+        """Coulomb friction [N m] of each joint (``dof_frictionloss``), MuJoCo's dry friction.
 
         n values, or one for all.
         """
