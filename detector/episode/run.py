@@ -23,6 +23,7 @@ from detector.control.trajectory import CartesianPath, EllipsePath
 from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector, PythonConfig, load_python_detector
 from detector.episode import loop
 from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT, ChunkInputs, Logs, LoopState, MjViews, StepConfig
+from detector.evaluation.arming import ArmingConfig
 from detector.evaluation.metrics import DetectorMetrics, evaluate
 from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
 from detector.exceptions import DivergenceError, InvalidParameterError, SensorError
@@ -134,6 +135,9 @@ class EpisodeConfig:
             long runs; residuals and alarms are always kept at the detector rate, so no alarm is lost).
         event_merge_s: alarms less than this apart [s] count as one event (a residual hovering at its
             threshold with sensor noise on top crosses it many times within milliseconds).
+        arming: from when on each detector's alarms count in the metrics
+            (:class:`~detector.evaluation.arming.ArmingConfig`; on by default, 0.5 s at half the
+            thresholds); ``ArmingConfig(window_s=0.0)`` counts from the start, as the paper does.
     """
 
     duration_s: float = 40.0
@@ -149,6 +153,7 @@ class EpisodeConfig:
     changes: ArmChanges = field(default_factory=ArmChanges)
     log_every: int = 1
     event_merge_s: float = 0.1
+    arming: ArmingConfig = field(default_factory=ArmingConfig)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "duration_s", positive("EpisodeConfig", "duration_s", self.duration_s))
@@ -160,6 +165,8 @@ class EpisodeConfig:
         object.__setattr__(self, "event_merge_s", non_negative("EpisodeConfig", "event_merge_s", self.event_merge_s))
         if not isinstance(self.changes, ArmChanges):
             raise InvalidParameterError(f"EpisodeConfig.changes must be an ArmChanges, got {self.changes!r}")
+        if not isinstance(self.arming, ArmingConfig):
+            raise InvalidParameterError(f"EpisodeConfig.arming must be an ArmingConfig, got {self.arming!r}")
         object.__setattr__(self, "pushes", tuple(self.pushes))
         for i, push in enumerate(self.pushes):
             if not isinstance(push, Push):
@@ -630,6 +637,7 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
             model,
             config.settle_s,
             config.event_merge_s,
+            config.arming,
         )
         traces[spec.name] = DetectorTrace(
             spec=spec,

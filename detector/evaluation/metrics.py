@@ -6,6 +6,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from detector.evaluation.arming import ArmingConfig, armed_at
 from detector.evaluation.events import CollisionEvent, estimate_force, find_events
 from detector.exceptions import InvalidParameterError
 from detector.model.dynamics import AnalyticModel
@@ -38,6 +39,9 @@ class PushMetrics:
             ``force_estimate_error_N`` whenever the isolation is right.
         alarm_at_onset: the detector was already in alarm just before the onset, so "detected" and the
             delay of 0 say nothing about this push.
+        armed: the detector was armed (:mod:`detector.evaluation.arming`) at the onset. A push before
+            arming is still scored (detected, delay ...), but it fell into the start-up transient of the
+            detector, so its detection says little; summaries keep it apart.
     """
 
     onset_s: float
@@ -54,16 +58,18 @@ class PushMetrics:
     isolated_link: int | None = None
     isolation_correct: bool | None = None
     force_estimate_error_isolated_N: float | None = None
+    armed: bool = True
 
 
 @dataclass(frozen=True)
 class FalseAlarms:
-    """Alarm events that begin outside every push window.
+    """Alarm events that begin outside every push window (and after arming, or before it: see
+    :class:`DetectorMetrics`).
 
     Attributes:
         count: how many.
         times_s: their onsets [s].
-        total_time_s: time in alarm outside the push windows [s].
+        total_time_s: time in alarm outside the push windows [s] (after, or before, arming).
     """
 
     count: int
@@ -79,9 +85,13 @@ class DetectorMetrics:
         thresholds: T_j of the n joints [N m].
         contact_free_max_abs_residual: per joint, the largest |r_j| outside every push window [N m] (the
             envelope the paper's calibration scales, section 5).
-        false_alarms: events that begin outside every push window.
+        false_alarms: events that begin outside every push window once the detector is armed.
         pushes: one per push, in the order given.
         events: every collision event of the record.
+        armed_at_s: time to arm, t_a - t[0] [s] (:mod:`detector.evaluation.arming`); 0 with arming off;
+            None: never armed, and then no alarm of the record is a false alarm.
+        unarmed_alarms: events that begin outside every push window before arming: the start-up
+            transient. ``false_alarms`` plus these are the false alarms counted without arming.
     """
 
     thresholds: tuple[float, ...]
@@ -89,6 +99,8 @@ class DetectorMetrics:
     false_alarms: FalseAlarms
     pushes: tuple[PushMetrics, ...]
     events: tuple[CollisionEvent, ...]
+    armed_at_s: float | None = 0.0
+    unarmed_alarms: FalseAlarms = FalseAlarms(0, (), 0.0)
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -140,6 +152,7 @@ def evaluate(
     model: AnalyticModel,
     settle_s: float,
     merge_gap_s: float = 0.0,
+    arming: ArmingConfig | None = None,
 ) -> DetectorMetrics:
     """Score a residual record against the pushes that really happened (any n; pushes at any named point).
 
@@ -152,6 +165,12 @@ def evaluate(
         model: the detector's model (its kinematics for F_hat, its arm for the pushes' links).
         settle_s: margin after each push still counted as its window [s].
         merge_gap_s: alarms this close [s] are one event (:func:`detector.evaluation.events.find_events`).
+        arming: when the detector's alarms start to count (:class:`~detector.evaluation.arming.ArmingConfig`);
+            None (this function's default, for callers scoring a record as a whole) arms it at ``t[0]``,
+            the paper's counting. Episodes pass their ``EpisodeConfig.arming``, which is on by default.
+            Events beginning before t_a are ``unarmed_alarms``, not false alarms; pushes beginning before
+            it are ``armed=False``. The contact-free envelope covers the whole record either way (the
+            calibration scales it).
 
     Raises:
         InvalidParameterError: arrays that do not fit the n-joint model, or a push at a point the arm
@@ -160,6 +179,7 @@ def evaluate(
     n = model.n
     t = np.asarray(t, dtype=float)
     residual = np.asarray(residual, dtype=float)
+    residual_raw = residual  # with its NaN: a diverged detector is never quiet enough to arm
     q_sensed = np.asarray(q_sensed, dtype=float)
     thr = np.asarray(thresholds, dtype=float)
     if thr.ndim == 0 or thr.shape == (1,):
@@ -175,6 +195,9 @@ def evaluate(
     alarm = np.any(over, axis=1)
     inside = push_windows(t, pushes, settle_s)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    t_armed = armed_at(t, residual_raw, thr, inside, arming)
+    # Never armed: every sample is before arming.
+    before_arming = t < t_armed - 1e-12 if t_armed is not None else np.ones(len(t), dtype=bool)
 
     push_metrics = []
     for push, link in zip(pushes, links, strict=True):
@@ -215,13 +238,17 @@ def evaluate(
                 isolated_link=isolated,
                 isolation_correct=None if isolated is None else isolated == link,
                 force_estimate_error_isolated_N=err_isolated,
+                armed=t_armed is not None and push.onset_s >= t_armed - 1e-12,
             )
         )
 
     events = find_events(t, residual, thr, over, merge_gap_s)
     onset_idx = np.searchsorted(t, [e.onset_s for e in events])
-    false_onsets = [e.onset_s for e, i in zip(events, onset_idx, strict=True) if not inside[i]]
     outside = ~inside
+    false_onsets, unarmed_onsets = [], []
+    for e, i in zip(events, onset_idx, strict=True):
+        if not inside[i]:
+            (unarmed_onsets if before_arming[i] else false_onsets).append(e.onset_s)
     envelope = np.max(magnitude, axis=0, where=outside[:, None], initial=0.0)
     return DetectorMetrics(
         thresholds=tuple(float(v) for v in thr),
@@ -229,10 +256,16 @@ def evaluate(
         false_alarms=FalseAlarms(
             count=len(false_onsets),
             times_s=tuple(false_onsets),
-            total_time_s=float(np.count_nonzero(alarm & outside) * dt),
+            total_time_s=float(np.count_nonzero(alarm & outside & ~before_arming) * dt),
         ),
         pushes=tuple(push_metrics),
         events=tuple(events),
+        armed_at_s=None if t_armed is None else t_armed - float(t[0]),
+        unarmed_alarms=FalseAlarms(
+            count=len(unarmed_onsets),
+            times_s=tuple(unarmed_onsets),
+            total_time_s=float(np.count_nonzero(alarm & outside & before_arming) * dt),
+        ),
     )
 
 

@@ -17,6 +17,8 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     seed = 0                        # sensor noise seed
     settle_s = 1.0                  # after each push, still its window in the metrics [s]
     event_merge_s = 0.1             # alarms less than this apart are one event [s]
+    arm_window_s = 0.5              # a detector's alarms count once its residual stayed this long [s]
+    arm_fraction = 0.5              # inside this fraction of its thresholds (0 s: count from the start)
     detector_decimation = 1         # detectors run every N physics steps
     model_error = 0.0               # default error of every detector's model (0.3: masses, centres of
                                     # mass and inertias of each link x 1.3); or a table: per-link
@@ -84,6 +86,7 @@ from detector.control.excitation import FourierExcitation
 from detector.control.trajectory import EllipsePath, HoldPath
 from detector.detectors import DETECTOR_KINDS
 from detector.episode.run import DetectorSpec, EpisodeConfig, check_schedule
+from detector.evaluation.arming import ArmingConfig
 from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
 from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
 from detector.resources import scenario_dir
@@ -613,10 +616,21 @@ def parse_scenario(
         value = top.integer(key)
         if value is not None:
             episode_kwargs[key] = value
+    arm_window, arm_fraction = top.number("arm_window_s"), top.number("arm_fraction")
+    arming = _guard(
+        top,
+        "arm_window_s" if arm_window is not None else "arm_fraction",
+        lambda: ArmingConfig(
+            window_s=ArmingConfig.window_s if arm_window is None else arm_window,
+            fraction=ArmingConfig.fraction if arm_fraction is None else arm_fraction,
+        ),
+        rename={"window_s": "arm_window_s", "fraction": "arm_fraction"},
+    )
     episode = _guard(
         top,
         "duration_s",
         lambda: EpisodeConfig(
+            arming=arming,
             arm=arm,
             controller_arm=controller_arm,
             gains=gains,

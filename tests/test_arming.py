@@ -1,0 +1,172 @@
+"""Arming (detector/evaluation/arming.py): alarms before a detector's residual has settled are not false alarms."""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from detector.evaluation.arming import ARMED_FROM_START, ArmingConfig, armed_at
+from detector.evaluation.metrics import evaluate
+from detector.exceptions import ConfigError, InvalidParameterError
+from detector.io.scenario import builtin_scenarios, load_scenario
+from detector.io.summary import push_table
+from detector.model.dynamics import AnalyticModel
+from detector.robot.arm import ArmParams
+from detector.sim.pushes import Push
+
+DT = 0.001  # [s]
+T = 2.0  # every joint's threshold [N m]
+TAU = 0.2  # [s], the start-up transient's time constant
+ARMING = ArmingConfig()  # 0.5 s at half the thresholds
+
+
+@pytest.fixture(scope="module")
+def model() -> AnalyticModel:
+    return AnalyticModel(ArmParams())
+
+
+def _record(pushes: tuple[Push, ...], bumps: tuple[tuple[float, float], ...] = ()):
+    """10 s of a residual decaying as 3 T e^{-t/tau} on every joint, 5 T during each push, and 2 T for
+    each (start, length) of ``bumps`` (alarms outside the pushes)."""
+    t = np.arange(round(10.0 / DT)) * DT
+    r = np.repeat((3 * T * np.exp(-t / TAU))[:, None], 3, axis=1)
+    for push in pushes:
+        r[(t >= push.onset_s - 1e-9) & (t < push.end_s - 1e-9)] = 5 * T
+    for start, length in bumps:
+        r[(t >= start - 1e-9) & (t < start + length - 1e-9)] = 2 * T
+    q = np.full((len(t), 3), 0.4)
+    return t, r, q
+
+
+def _first_sample_after(t_s: float) -> float:
+    """The first sample time strictly after ``t_s`` (where a decaying residual is first below a level)."""
+    return math.floor(t_s / DT + 1e-9) * DT + DT
+
+
+def test_a_decaying_residual_arms_half_a_second_after_it_is_inside_half_its_thresholds(model) -> None:
+    push = Push(5.0, 0.5, (20.0, 0.0, 0.0), "ee")
+    t, r, q = _record((push,), bumps=((8.0, 0.05),))
+    m = evaluate(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
+    # 3 T e^{-t/tau} < 0.5 T from t = tau ln 6 on; armed 0.5 s later.
+    expected = _first_sample_after(TAU * math.log(6.0)) + 0.5
+    assert m.armed_at_s == pytest.approx(expected, abs=1e-9)
+    # The start-up alarm (|r| > T until tau ln 3) is an unarmed alarm, not a false alarm ...
+    assert m.unarmed_alarms.count == 1 and m.unarmed_alarms.times_s[0] == pytest.approx(0.0)
+    assert m.unarmed_alarms.total_time_s == pytest.approx(_first_sample_after(TAU * math.log(3.0)), abs=1.5 * DT)
+    # ... and the bump at 8 s, after arming and outside the push window, is one.
+    assert m.false_alarms.count == 1 and m.false_alarms.times_s[0] == pytest.approx(8.0)
+    assert m.false_alarms.total_time_s == pytest.approx(0.05, abs=1.5 * DT)
+    (pm,) = m.pushes
+    assert pm.armed and pm.detected and pm.delay_ms == pytest.approx(0.0)
+
+
+def test_arming_off_reproduces_the_old_counts(model) -> None:
+    push = Push(5.0, 0.5, (20.0, 0.0, 0.0), "ee")
+    t, r, q = _record((push,), bumps=((8.0, 0.05),))
+    old = evaluate(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1)  # arming=None
+    off = evaluate(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMED_FROM_START)
+    on = evaluate(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
+    for m in (old, off):
+        assert m.armed_at_s == 0.0 and m.unarmed_alarms.count == 0
+        assert m.false_alarms.count == 2 and m.false_alarms.times_s == pytest.approx((0.0, 8.0))
+        assert all(p.armed for p in m.pushes)
+    # Arming only moves alarms from one count to the other.
+    assert on.false_alarms.count + on.unarmed_alarms.count == old.false_alarms.count
+    total = on.false_alarms.total_time_s + on.unarmed_alarms.total_time_s
+    assert total == pytest.approx(old.false_alarms.total_time_s, abs=1e-9)
+    assert on.pushes[0].detected == old.pushes[0].detected and on.events == old.events
+
+
+def test_a_push_before_arming_is_not_armed_and_delays_arming(model) -> None:
+    early = Push(0.1, 0.3, (20.0, 0.0, 0.0), "ee")
+    late = Push(5.0, 0.5, (20.0, 0.0, 0.0), "ee")
+    t, r, q = _record((early, late))
+    m = evaluate(t, r, T, (early, late), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
+    # No arming window may hold a push window [0.1, 0.6): the quiet run begins at 0.6 s, after tau ln 6.
+    assert TAU * math.log(6.0) < 0.6
+    assert m.armed_at_s == pytest.approx(0.6 + 0.5, abs=1e-9)
+    first, second = m.pushes
+    assert not first.armed and first.detected  # still scored, but told apart
+    assert second.armed and second.detected
+    # The start-up alarm merges with the early push's (onset 0 lies outside its window): unarmed.
+    assert m.false_alarms.count == 0 and m.unarmed_alarms.count == 1
+
+
+def test_a_residual_that_never_settles_is_never_armed(model) -> None:
+    t, r, q = _record(())
+    r[:] = 0.6 * T  # inside the thresholds, outside half of them: no alarm, never armed
+    r[5000:5100] = 2 * T
+    m = evaluate(t, r, T, (), q, model, settle_s=0.2, arming=ARMING)
+    assert m.armed_at_s is None
+    assert m.false_alarms.count == 0 and m.unarmed_alarms.count == 1
+    # A wider band (fraction 0.8) arms it after the window; a NaN (diverged) residual never arms.
+    assert evaluate(t, r, T, (), q, model, 0.2, arming=ArmingConfig(0.5, 0.8)).armed_at_s == pytest.approx(0.5)
+    r[:] = np.nan
+    assert armed_at(t, r, np.full(3, T), np.zeros(len(t), dtype=bool), ARMING) is None
+
+
+def test_arming_config_refuses_bad_values() -> None:
+    with pytest.raises(InvalidParameterError, match="window_s must be >= 0"):
+        ArmingConfig(window_s=-0.1)
+    with pytest.raises(InvalidParameterError, match=r"fraction must be in \(0, 1\]"):
+        ArmingConfig(fraction=0.0)
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ("arm_window_s = -0.5", "key 'arm_window_s': must be >= 0, got -0.5"),
+        ("arm_fraction = 2.0", "key 'arm_fraction': must be in (0, 1], got 2"),
+        ('arm_window_s = "long"', "key 'arm_window_s': must be a number"),
+    ],
+)
+def test_a_bad_arming_key_is_one_line_naming_it(tmp_path: Path, line: str, message: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(line + "\n")
+    with pytest.raises(ConfigError) as info:
+        load_scenario(path)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_the_scenario_keys_set_the_episode_arming(tmp_path: Path) -> None:
+    path = tmp_path / "s.toml"
+    path.write_text("arm_window_s = 0.0\narm_fraction = 0.7\n")
+    s = load_scenario(path)
+    assert s.episode.arming == ArmingConfig(window_s=0.0, fraction=0.7)
+    assert s.to_dict()["episode"]["arming"] == {"window_s": 0.0, "fraction": 0.7}
+    assert builtin_scenarios()["paper-collision"].episode.arming == ArmingConfig()
+
+
+def test_model_error_the_adaptive_residual_arms_and_then_has_no_false_alarm(model) -> None:
+    from detector.episode.run import run_episode
+
+    s = builtin_scenarios()["model-error"]
+    result = run_episode(s.episode, s.detectors)
+    adaptive = result.detectors["adaptive"].metrics
+    # Its warm-up adapts the +30 % model within a fraction of a second (0.61 s measured).
+    assert adaptive.armed_at_s is not None and adaptive.armed_at_s < 2.0
+    assert adaptive.false_alarms.count == 0
+    assert adaptive.unarmed_alarms.count == 1 and adaptive.unarmed_alarms.times_s[0] < 0.1
+    assert all(p.armed and p.detected for p in adaptive.pushes)
+    # The momentum observer has no adaptation: its +30 % model keeps it in alarm, it never arms, and
+    # its pushes are flagged as such rather than counted as detections of an armed detector.
+    momentum = result.detectors["momentum"].metrics
+    assert momentum.armed_at_s is None and momentum.false_alarms.count == 0
+    assert not any(p.armed for p in momentum.pushes)
+    # Without arming the start-up alarm is the adaptive residual's one false alarm, as it was.
+    trace = result.detectors["adaptive"]
+    cfg = replace(s.episode, arming=ARMED_FROM_START)
+    old = evaluate(trace.t, trace.residual, adaptive.thresholds, cfg.pushes, trace.q_sensed, model, cfg.settle_s, 0.1)
+    assert old.false_alarms.count == 1 and old.armed_at_s == 0.0
+    # The console says when each detector armed, and never for the momentum observer.
+    from detector.io.summary import summarize
+
+    line = next(x for x in push_table(summarize(s, result, "compiled")).splitlines() if x.startswith("armed at:"))
+    assert "momentum never" in line
+    shown = float(re.search(r"adaptive ([0-9.]+) s", line)[1])
+    assert shown == pytest.approx(adaptive.armed_at_s, abs=0.005)
