@@ -245,6 +245,7 @@ def test_the_paper_table_keeps_its_layout() -> None:
         "push  detector    detected  delay [ms]  joints  peak residual [N m]",
         "1     momentum    yes                0  1,3      +14.70   -1.10   -4.30",
         "false alarms: momentum 0",
+        "armed at: momentum 0.00 s",  # evaluate's default: armed from the first sample
     ]
 
 

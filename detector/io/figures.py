@@ -31,7 +31,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from detector.control.trajectory import sample_path
-from detector.episode.run import EpisodeResult
+from detector.episode.run import DetectorTrace, EpisodeResult
 from detector.robot.description import EE
 
 __all__ = ["write_figures", "residuals_figure", "COMPACT_JOINTS"]
@@ -235,6 +235,15 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
     return written
 
 
+def _shade_unarmed(ax: plt.Axes, trace: DetectorTrace) -> None:
+    """Hatch the time before the detector is armed (its alarms do not count then); all of it if never."""
+    t_armed = trace.metrics.armed_at_s
+    if not len(trace.t) or t_armed == 0.0:
+        return
+    end = float(trace.t[-1]) if t_armed is None else float(trace.t[0]) + t_armed
+    ax.axvspan(float(trace.t[0]), end, facecolor="none", edgecolor="0.6", hatch="//", lw=0, label="not armed")
+
+
 def residuals_figure(result: EpisodeResult, path: str | Path, caption: str, marks: tuple[float, ...] = ()) -> Path:
     """Each detector's residuals (solid) with thresholds (dashed), the true tau_ext (dotted), push windows
     shaded, collision events and the times in ``marks`` (changes of the arm) as vertical lines.
@@ -275,6 +284,7 @@ def residuals_figure(result: EpisodeResult, path: str | Path, caption: str, mark
                 ax.axvline(mark, color="tab:purple", lw=1.5, ls="-.", label="change" if mark == marks[0] else None)
             if trace.diverged_at_s is not None:
                 ax.axvline(trace.diverged_at_s, color="tab:red", lw=1.5, label="diverged")
+            _shade_unarmed(ax, trace)
             ax.grid(alpha=0.3)
         if compact:
             ax = panels[name, 0]

@@ -11,7 +11,8 @@ What is in it (entity paths; ``time`` is the one timeline, in seconds):
 - ``plots/q/actual``, ``plots/q/desired``, ``plots/qd``, ``plots/tau_ext`` (the true J_c^T F),
   ``plots/residual/<detector>`` with ``plots/threshold/<detector>`` (+T and -T), and
   ``plots/x_hat/<detector>`` for the adaptive detectors: every physics (or detector) sample, one series
-  per joint (``r joint 3``) in each.
+  per joint (``r joint 3``) in each; ``plots/armed/<detector>``: 1 from the time the detector is armed
+  (its alarms count, :mod:`detector.evaluation.arming`), 0 before, at the detector's samples.
 - ``events/<detector>``: a text entry at the onset of each collision event.
 
 A recording is written to a temporary file and renamed at the end, so a crash never leaves a truncated
@@ -69,6 +70,7 @@ def recording_entities(result: EpisodeResult) -> dict[str, int]:
     for name, trace in result.detectors.items():
         out[f"/plots/residual/{name}"] = len(trace.t)
         out[f"/plots/threshold/{name}"] = 2
+        out[f"/plots/armed/{name}"] = len(trace.t)
         if trace.parameters is not None:
             out[f"/plots/x_hat/{name}"] = len(trace.parameters_t)
     return out
@@ -95,6 +97,7 @@ def blueprint(result: EpisodeResult) -> rrb.Blueprint:
                 name=f"residual {name} [N m]",
             )
         )
+    plots.append(rrb.TimeSeriesView(origin="/plots/armed", name="armed (1: alarms count)"))
     adaptive = [name for name, tr in result.detectors.items() if tr.parameters is not None]
     for name in adaptive:
         plots.append(rrb.TimeSeriesView(origin=f"/plots/x_hat/{name}", name=f"X_hat {name}"))
@@ -259,6 +262,10 @@ def _log(rec: rr.RecordingStream, result: EpisodeResult, scene_hz: float) -> Non
             np.tile(np.concatenate([thr, -thr]), (2, 1)),
             [f"+T {j}" for j in joints] + [f"-T {j}" for j in joints],
         )
+        # 1 once the detector is armed (its alarms count), 0 before; all 0 when it never is.
+        t_armed = trace.metrics.armed_at_s
+        armed = np.zeros(len(trace.t)) if t_armed is None else (trace.t - trace.t[0] >= t_armed - 1e-12).astype(float)
+        _send(rec, f"/plots/armed/{name}", trace.t, armed[:, None], ["armed"])
         if trace.parameters is not None:
             _send(rec, f"/plots/x_hat/{name}", trace.parameters_t, trace.parameters, list(trace.base_names))
         for event in trace.metrics.events:

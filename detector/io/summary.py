@@ -12,12 +12,14 @@ The document (fields may be added; these stay). ``[n]`` is a list with one entry
      "detectors": {"<name>": {
          "kind", "thresholds": [n],
          "contact_free_max_abs_residual": [n],
-         "false_alarms": {"count", "times_s": [...], "total_time_s"},
+         "false_alarms": {"count", "times_s": [...], "total_time_s"},      # once armed
+         "armed_at_s": t | null,            # time to arm since the start (null: never armed)
+         "unarmed_alarms": {"count", "times_s": [...], "total_time_s"},   # before arming
          "pushes": [{"onset_s", "duration_s", "force_N": [3], "point", "link", "detected",
                      "delay_ms" (or null), "joints": [...], "peak_residual": [n],
                      "isolated_link" (or null), "isolation_correct" (or null),
                      "force_estimate_error_N", "force_estimate_error_isolated_N" (or null),
-                     "alarm_at_onset"}],
+                     "alarm_at_onset", "armed"}],
          "events": [{"onset_s", "end_s", "joints", "peak_residual": [n], "isolated_link"}],
          "diverged_at_s": null | t, "divergence": null | message,     # on_divergence = "record"
          "parameters": null | {"names": [...], "final": [...], "true": [...], "final_error_max_abs"}}}}
@@ -147,8 +149,17 @@ def validate_summary(summary: dict[str, Any]) -> list[str]:
     return problems
 
 
+def _armed_at(det: dict[str, Any]) -> str:
+    """A detector's time to arm as the console shows it (a document from before arming: armed at 0)."""
+    t = det.get("armed_at_s", 0.0)
+    return "never" if t is None else f"{t:.2f} s"
+
+
 def push_table(summary: dict[str, Any]) -> str:
     """Per push and detector: detected, delay, joints, peaks (the table ``run`` prints).
+
+    Then the false alarms (once armed), the time each detector took to arm and the alarms before it,
+    which are not false alarms (:mod:`detector.evaluation.arming`).
 
     Pushes all at the end-effector (the paper's) give the paper's table; a push at another point adds a
     column naming each detector's isolated link (``!`` where it is not the push's).
@@ -166,6 +177,8 @@ def push_table(summary: dict[str, Any]) -> str:
             delay = "-" if p["delay_ms"] is None else f"{p['delay_ms']:.0f}"
             if p.get("alarm_at_onset"):
                 delay += "*"
+            if p.get("armed") is False:
+                delay += "~"
             joints = ",".join(map(str, p["joints"])) or "-"
             peaks = " ".join(f"{v:+7.2f}" for v in p["peak_residual"])
             row = f"{i + 1:<5} {name:<11} {'yes' if p['detected'] else 'no':<9} {delay:>10}  {joints:<{width}}  "
@@ -177,11 +190,18 @@ def push_table(summary: dict[str, Any]) -> str:
         lines.append("(no pushes)")
     fa = ", ".join(f"{name} {det['false_alarms']['count']}" for name, det in dets.items())
     lines.append(f"false alarms: {fa}")
+    lines.append("armed at: " + ", ".join(f"{name} {_armed_at(det)}" for name, det in dets.items()))
+    unarmed = [(name, u) for name, det in dets.items() if (u := det.get("unarmed_alarms", {})).get("count")]
+    if unarmed:
+        text = ", ".join(f"{name} {u['count']} ({u['total_time_s']:.2f} s)" for name, u in unarmed)
+        lines.append(f"alarms before arming (not false alarms): {text}")
     for name, det in dets.items():
         if det.get("diverged_at_s") is not None:
             lines.append(f"{name} diverged at t = {det['diverged_at_s']:.3f} s and stopped: {det['divergence']}")
     if any(p.get("alarm_at_onset") for d in dets.values() for p in d["pushes"]):
         lines.append("* already in alarm when the push began")
+    if any(p.get("armed") is False for d in dets.values() for p in d["pushes"]):
+        lines.append("~ not yet armed when the push began")
     if isolation:
         at = ", ".join(f"{i + 1} at {p.get('point', EE)} (link {p.get('link')})" for i, p in enumerate(pushes))
         lines.append(f"pushes {at}; ! isolated to another link")

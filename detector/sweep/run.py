@@ -386,6 +386,9 @@ def run_point(scenario: Scenario, config: SweepConfig, point: SweepPoint, record
                 "force_estimate_error_isolated_n": push.force_estimate_error_isolated_N,
                 "false_alarms": m.false_alarms.count,
                 "false_alarm_time_s": m.false_alarms.total_time_s,
+                "armed_at_s": m.armed_at_s,
+                "unarmed_alarms": m.unarmed_alarms.count,
+                "push_armed": push.armed,
                 "diverged_at_s": trace.diverged_at_s,
                 "peak_residual": list(push.peak_residual),
                 "threshold": list(m.thresholds),
@@ -473,6 +476,9 @@ def _schema(with_joints: bool = False):
         ("force_estimate_error_isolated_n", f64),
         ("false_alarms", i64),
         ("false_alarm_time_s", f64),
+        ("armed_at_s", f64),
+        ("unarmed_alarms", i64),
+        ("push_armed", b),
         ("diverged_at_s", f64),
     ]
     if with_joints:  # the point files: each per-joint quantity as a list of n
