@@ -56,6 +56,9 @@ def long_run(hours: float, model_error: float = 0.3) -> dict[str, dict[str, floa
             "last_false_alarm_s": max(times) if times else None,
             "after_first_minute": sum(t > 60.0 for t in times),
             "diverged_at_s": trace.diverged_at_s,
+            # Alarms before arming are not false alarms (detector/evaluation/arming.py).
+            "armed_at_s": m.armed_at_s,
+            "unarmed_time_s": m.unarmed_alarms.total_time_s,
         }
     return out
 

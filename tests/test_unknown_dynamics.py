@@ -67,10 +67,12 @@ def test_fixed_observer_false_alarms_and_adaptive_does_not_after_convergence() -
     scenario = builtin_scenarios()["model-error-contact-free"]
     result = run_episode(scenario.episode, scenario.detectors)
     momentum, adaptive = result.detectors["momentum"].metrics, result.detectors["adaptive"].metrics
-    assert momentum.false_alarms.total_time_s > 30.0  # in alarm for most of the 40 s
-    # The adaptive residual's only alarm is the start-up one, shorter than 0.2 s.
-    assert [round(t, 3) for t in adaptive.false_alarms.times_s] == [0.002]
-    assert adaptive.false_alarms.total_time_s < 0.2
+    # In alarm for most of the 40 s, so never armed: those alarms are unarmed ones, not false alarms.
+    assert momentum.armed_at_s is None and momentum.unarmed_alarms.total_time_s > 30.0
+    # The adaptive residual's only alarm is the start-up one, shorter than 0.2 s, before it arms.
+    assert adaptive.false_alarms.count == 0 and adaptive.armed_at_s < 1.0
+    assert [round(t, 3) for t in adaptive.unarmed_alarms.times_s] == [0.002]
+    assert adaptive.unarmed_alarms.total_time_s < 0.2
 
 
 def test_payload_change_raises_one_alarm_and_recovers_in_the_stated_time() -> None:
@@ -113,7 +115,8 @@ def test_short_long_run() -> None:
     module = runpy.run_path(str(EXPERIMENTS / "long_run.py"), run_name="long_run")
     rows = module["long_run"](hours=3 / 60)
     assert rows["adaptive"]["after_first_minute"] == 0
-    assert rows["momentum"]["time_in_alarm_s"] > 170.0
+    # The fixed observer's wrong model keeps it in alarm: it never arms.
+    assert rows["momentum"]["armed_at_s"] is None and rows["momentum"]["unarmed_time_s"] > 170.0
 
 
 def test_scenario_files_of_unknown_dynamics() -> None:

@@ -56,9 +56,11 @@ class AdaptiveConfig:
             ``max(dead_zone * T_j, noise_sigmas * sigma_j)``, with sigma_j the residual's noise measured on
             line (below). The regressor and the residual carry the same velocity noise, so their product has
             a mean and a noisy adaptation learns a bias. Over the unknown-dynamics scenarios the dead zone
-            takes the false alarms from 23 to 14 at eta 0.8 (``experiments/unknown_dynamics.py``, the
-            ablation table in docs/unknown-dynamics.md). A fixed zone wide enough for that noise stops the refinement a
-            payload or friction drift needs, so the zone follows the measured noise and this floor is 0.
+            took the false alarms from 23 to 14 at eta 0.8 counted from the start; counted once
+            armed (the evaluation's default since arming) they are 6 and 9
+            (``experiments/unknown_dynamics.py``, the ablation table in docs/unknown-dynamics.md). A fixed
+            zone wide enough for that noise stops the refinement a payload or friction drift needs, so the
+            zone follows the measured noise and this floor is 0.
         noise_sigmas: width of the dead zone in residual noise standard deviations.
         noise_window_s: time constant [s] of the running estimate ``sigma_j^2 = mean((r_k - r_k-1)^2) / 2``;
             the observer passes the momentum's sensor noise into r unfiltered, so r's noise is nearly white
