@@ -4,7 +4,8 @@ Run from the repository root:  ``.venv/bin/python experiments/long_run.py [--hou
 
 The paper's path repeated for ``--hours`` of simulated time without contact, every detector's model
 +30 % off (``--model-error``) and the default sensor noise (``detector.sim.sensors.DEFAULT_NOISE``). For each
-detector it reports the false alarms in all, when the last one began, and how many began after the first
+detector it reports when it was armed (``never``: it never settled, and none of its alarms is then
+counted as false), the false alarms after arming, when the last one began, and how many began after the first
 minute (the adaptive residual identifies the model over its first laps: the first part of the path does
 not excite every direction); then the same conditions with the paper's pushes, to show that the
 detectors that stay quiet still catch them. Logs keep every 100th physics step (residuals and alarms
@@ -73,16 +74,20 @@ def main() -> None:
     wall = time.perf_counter() - start
     print(f"({wall:.0f} s wall time)", file=sys.stderr)
     print(f"{args.hours:g} h contact-free, model {args.model_error:+.0%}, default sensor noise:\n")
-    print("| detector | false alarms | per hour | time in alarm [s] | last one began at [s] | after the first minute |")
-    print("|---|---|---|---|---|---|")
+    print(
+        "| detector | armed at [s] | false alarms after arming | per hour | time in alarm [s] | "
+        "last one began at [s] | after the first minute | in alarm before arming [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for name, r in rows.items():
         if r["diverged_at_s"] is not None:
-            print(f"| {name} | diverged at {r['diverged_at_s']:.1f} s | | | | |")
+            print(f"| {name} | - | diverged at {r['diverged_at_s']:.1f} s | | | | | |")
             continue
+        armed = "never" if r["armed_at_s"] is None else f"{r['armed_at_s']:.2f}"
         last = "-" if r["last_false_alarm_s"] is None else f"{r['last_false_alarm_s']:.1f}"
         print(
-            f"| {name} | {r['false_alarms']} | {r['per_hour']:.1f} | {r['time_in_alarm_s']:.1f} | {last} | "
-            f"{r['after_first_minute']} |"
+            f"| {name} | {armed} | {r['false_alarms']} | {r['per_hour']:.1f} | {r['time_in_alarm_s']:.1f} | {last} | "
+            f"{r['after_first_minute']} | {r['unarmed_time_s']:.1f} |"
         )
     pushes = run_episode(replace(EpisodeConfig(), sensors=DEFAULT_NOISE), detectors(args.model_error))
     print("\nThe paper's pushes in the same conditions (40 s):\n")

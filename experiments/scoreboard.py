@@ -4,7 +4,8 @@ Run from the repository root:  ``.venv/bin/python experiments/scoreboard.py [--r
 
 For every robot (the paper's arm and, with example-robot-data installed, the UR5, the Panda and the
 xArm7) it runs the built-in unknown-dynamics scenarios with pushes (``model-error``,
-``model-error-random``, ``payload``, ``friction-drift``, ``sensor-noise``, ``all-at-once``; the paper's
+``model-error-random``, ``payload``, ``payload-announced``, ``friction-drift``, ``sensor-noise``,
+``all-at-once``; the paper's
 pushes on the paper's arm, :func:`detector.io.scenario.default_pushes` on the others) and scores each
 detector with :func:`detector.evaluation.scoreboard.score`: false alarms per hour, the pushes owed a
 detection (true ``|tau_ext,j| > 2 T_j``) that were missed or caught later than 1.2 times the first-order
@@ -33,12 +34,20 @@ from detector.robot.registry import DESCRIBED_ROBOTS, robots_directory
 from detector.sim.changes import ArmChanges
 from detector.sim.sensors import DEFAULT_NOISE
 
-SCENARIOS = ("model-error", "model-error-random", "payload", "friction-drift", "sensor-noise", "all-at-once")
+SCENARIOS = (
+    "model-error",
+    "model-error-random",
+    "payload",
+    "payload-announced",
+    "friction-drift",
+    "sensor-noise",
+    "all-at-once",
+)
 """The built-in unknown-dynamics scenarios with pushes."""
 
 HEADER = (
-    "| robot | scenario | detector | false alarms (per hour) | missed or late / owed | worst delay / theory | "
-    "worst identification [N] |\n|---|---|---|---|---|---|---|"
+    "| robot | scenario | detector | armed at [s] | false alarms after arming (per hour) | unexpected loads | "
+    "missed or late / owed | worst delay / theory | worst identification [N] |\n|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -47,12 +56,19 @@ def default_robots() -> list[str]:
     return ["arm3r", *(list(DESCRIBED_ROBOTS) if robots_directory() is not None else [])]
 
 
+def _armed(s: Score) -> str:
+    return "never" if s.armed_at_s is None else f"{s.armed_at_s:.2f}"
+
+
 def _cells(s: Score) -> str:
     if s.diverged_at_s is not None:
-        return f"diverged at {s.diverged_at_s:.1f} s | - | - | - |"
+        return f"- | diverged at {s.diverged_at_s:.1f} s | - | - | - | - |"
     ratio = "-" if s.worst_delay_ratio is None else f"{s.worst_delay_ratio:.2f}"
     ident = "-" if s.worst_identification_N is None else f"{s.worst_identification_N:.2f}"
-    return f"{s.false_alarms} ({s.false_alarms_per_hour:.0f}) | {s.missed} / {s.owed} | {ratio} | {ident} |"
+    return (
+        f"{_armed(s)} | {s.false_alarms} ({s.false_alarms_per_hour:.0f}) | {s.unexpected_loads} | "
+        f"{s.missed} / {s.owed} | {ratio} | {ident} |"
+    )
 
 
 def _run(robot: str, name: str) -> EpisodeResult:
@@ -94,8 +110,9 @@ def soak(robot: str, hours: float, seed: int = 0) -> EpisodeResult:
 def soak_table(robots: list[str], hours: float) -> str:
     """The soak's scoreboard, as Markdown: false alarms per hour, and when the last one began."""
     lines = [
-        f"| robot | detector | false alarms in {hours:g} h | per hour | last one began at [s] | payload at [s] |",
-        "|---|---|---|---|---|---|",
+        f"| robot | detector | armed at [s] | false alarms in {hours:g} h after arming | per hour | "
+        "last one began at [s] | unexpected loads | payload at [s] |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for robot in robots:
         result = soak(robot, hours)
@@ -103,12 +120,15 @@ def soak_table(robots: list[str], hours: float) -> str:
         for s in score(result):
             trace = result.detectors[s.detector]
             if s.diverged_at_s is not None:
-                lines.append(f"| {robot} | {s.detector} | diverged at {s.diverged_at_s:.1f} s | - | - | {at:.0f} |")
+                lines.append(
+                    f"| {robot} | {s.detector} | - | diverged at {s.diverged_at_s:.1f} s | - | - | - | {at:.0f} |"
+                )
                 continue
             times = trace.metrics.false_alarms.times_s
             last = "-" if not times else f"{max(times):.1f}"
             lines.append(
-                f"| {robot} | {s.detector} | {s.false_alarms} | {s.false_alarms_per_hour:.1f} | {last} | {at:.0f} |"
+                f"| {robot} | {s.detector} | {_armed(s)} | {s.false_alarms} | {s.false_alarms_per_hour:.1f} | {last} | "
+                f"{s.unexpected_loads} | {at:.0f} |"
             )
     return "\n".join(lines)
 

@@ -33,7 +33,7 @@ SCENARIOS = [
     f"{base}{variant}"
     for base in ("model-error", "model-error-random", "payload", "friction-drift", "sensor-noise")
     for variant in ("", "-contact-free")
-] + ["all-at-once"]
+] + ["payload-announced", "all-at-once"]
 
 
 def _change_time(result: EpisodeResult) -> float | None:
@@ -50,6 +50,9 @@ def _row(name: str, det: str, result: EpisodeResult) -> str:
     trace = result.detectors[det]
     m = trace.metrics
     fa = f"{m.false_alarms.count} ({m.false_alarms.total_time_s:.2f} s)"
+    for loads, what in ((m.unexpected_loads, "unexpected load"), (m.announced_loads, "announced load")):
+        if loads.count:
+            fa += f" + {loads.count} {what} ({loads.total_time_s:.2f} s)"
     delays = (
         ", ".join(
             "-" if p.delay_ms is None else f"{p.delay_ms:.0f}" + ("*" if p.alarm_at_onset else "") for p in m.pushes
@@ -66,8 +69,7 @@ def _row(name: str, det: str, result: EpisodeResult) -> str:
     envelope = ", ".join(f"{v:.2f}" for v in m.contact_free_max_abs_residual)
     x_err = "-"
     if trace.parameters is not None and trace.diverged_at_s is None:
-        truth = AnalyticModel(result.config.changes.arm_at(result.config.arm, result.config.duration_s))
-        err = np.abs(trace.parameters[-1] - truth.parameters())
+        err = np.abs(trace.parameters[-1] - result.true_parameters(det))
         k = int(np.argmax(err))
         x_err = f"{err[k]:.2f} ({trace.base_names[k]})"
     if trace.diverged_at_s is not None:

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from detector.episode.run import run_episode
 from detector.evaluation.arming import ARMED_FROM_START, ArmingConfig, armed_at
 from detector.evaluation.metrics import evaluate
 from detector.exceptions import ConfigError, InvalidParameterError
@@ -143,7 +144,6 @@ def test_the_scenario_keys_set_the_episode_arming(tmp_path: Path) -> None:
 
 
 def test_model_error_the_adaptive_residual_arms_and_then_has_no_false_alarm(model) -> None:
-    from detector.episode.run import run_episode
 
     s = builtin_scenarios()["model-error"]
     result = run_episode(s.episode, s.detectors)
@@ -170,3 +170,55 @@ def test_model_error_the_adaptive_residual_arms_and_then_has_no_false_alarm(mode
     assert "momentum never" in line
     shown = float(re.search(r"adaptive ([0-9.]+) s", line)[1])
     assert shown == pytest.approx(adaptive.armed_at_s, abs=0.005)
+
+
+# ---------------------------------------------------------------- load changes, announced or not
+def test_alarms_at_load_changes_are_neither_false_alarms_nor_detections(model) -> None:
+    """A bump at an unannounced change (within settle_s) is an unexpected load; one within the window of
+    an announced change is the announced load's; a later one is a false alarm."""
+    t, r, q = _record((), bumps=((3.0, 0.05), (6.0, 0.05), (6.5, 0.05), (9.0, 0.05)))
+    m = evaluate(
+        t, r, T, (), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING,
+        load_changes=((3.0, 1.0, False), (6.0, 1.0, True)),
+    )  # fmt: skip
+    assert m.unexpected_loads.times_s == pytest.approx((3.0,)) and m.unexpected_loads.count == 1
+    assert m.announced_loads.times_s == pytest.approx((6.0, 6.5))
+    assert m.false_alarms.times_s == pytest.approx((9.0,))
+    assert m.unexpected_loads.total_time_s == pytest.approx(0.05, abs=1.5 * DT)
+    assert m.false_alarms.total_time_s == pytest.approx(0.05, abs=1.5 * DT)
+    plain = evaluate(t, r, T, (), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
+    assert plain.false_alarms.count == 4 and plain.unexpected_loads.count == 0
+
+
+def test_an_announced_payload_is_learned_along_its_mass_alone() -> None:
+    """The paper's arm, 2 kg at the end-effector at 15 s. Unannounced: one unexpected load, the adaptive
+    residual re-arms after 3 s and catches the 33 s push in 13 ms. Announced: the alarm at the change
+    (85 ms) is the announced load's, X_hat moves along the point mass's direction only and ends within
+    0.02 of the true base parameters, and the push is caught in 10 ms (adapting every direction instead
+    left Izz3 0.65 low and the push took 360 ms)."""
+    scenarios = builtin_scenarios()
+    results = {}
+    for name in ("payload", "payload-announced"):
+        s = scenarios[name]
+        run = run_episode(s.episode, [d for d in s.detectors if d.name == "adaptive"])
+        results[name] = (run, run.detectors["adaptive"])
+    _, plain = results["payload"]
+    assert (plain.metrics.unexpected_loads.count, plain.metrics.false_alarms.count) == (1, 0)
+    assert plain.metrics.unexpected_loads.times_s[0] == pytest.approx(15.0, abs=0.01)
+    run, told = results["payload-announced"]
+    m = told.metrics
+    assert (m.announced_loads.count, m.unexpected_loads.count, m.false_alarms.count) == (1, 0, 0)
+    assert m.announced_loads.total_time_s < 0.2
+    assert m.pushes[1].detected and m.pushes[1].delay_ms <= 15.0
+    assert np.max(np.abs(told.parameters[-1] - run.true_parameters("adaptive"))) < 0.05
+
+
+def test_bad_announcement_settings_are_one_line(tmp_path: Path) -> None:
+    for text, message in (
+        ('payload_announced = "yes"', r"changes\.payload_announced'?: .*must be true or false, got 'yes'"),
+        ("announce_window_s = -1.0", r"changes\.announce_window_s'?: .*must be > 0, got -1"),
+    ):
+        path = tmp_path / "s.toml"
+        path.write_text(f"[changes]\npayload_mass_kg = 1.0\npayload_at_s = 2.0\n{text}\n")
+        with pytest.raises(ConfigError, match=message):
+            load_scenario(path)

@@ -171,6 +171,16 @@ def test_robots_table_is_the_scripts_output() -> None:
     assert _compare_text(_marked(REPO / "docs" / "robots.md", "robots"), printed) == []
 
 
+def test_scoreboard_table_is_the_scripts_output() -> None:
+    """The scenarios' scoreboard (the soak below it takes minutes and is quoted, not compared)."""
+    module = _script("scoreboard")
+    robots = module["default_robots"]()
+    if "panda" not in robots:
+        pytest.skip("example-robot-data is not installed (the robots extra)")
+    printed = module["scenario_table"](robots).splitlines()
+    assert _compare_text(_marked(REPO / "docs" / "scoreboard.md", "scoreboard"), printed) == []
+
+
 @pytest.mark.parametrize(
     ("page", "args"),
     [("reproduction.md", []), ("reproduction.md", ["--model-error", "0.3"]), ("any-arm.md", ["--robot", "chain7"])],
@@ -242,6 +252,7 @@ SHORTENED = {
     ".venv/bin/python experiments/paper_gains.py": "--k 20 --lambda1 150 --lambda2 110",
     ".venv/bin/python experiments/unknown_dynamics.py": "--scenarios sensor-noise",
     ".venv/bin/python experiments/long_run.py": "--hours 0.01",
+    ".venv/bin/python experiments/scoreboard.py": "--robots arm3r --soak-hours 0.01",
 }
 
 # Commands this test cannot run, and why.

@@ -14,7 +14,7 @@ import rerun as rr
 from detector.cli.commands import main
 from detector.episode.run import run_episode
 from detector.evaluation.thresholds import THRESHOLD_FLOOR
-from detector.exceptions import ConfigError
+from detector.exceptions import ConfigError, InvalidParameterError
 from detector.io.recording import recording_entities
 from detector.io.scenario import SCENARIO_DIR, Scenario, builtin_scenarios, load_scenario
 from detector.io.summary import validate_summary
@@ -443,3 +443,19 @@ def test_scoreboard_script_prints_every_robot_scenario_and_detector() -> None:
     rows = [line for line in table[2:] if line.startswith("| arm3r |")]
     scenarios = builtin_scenarios()
     assert len(rows) == sum(len(scenarios[name].detectors) for name in module["SCENARIOS"])
+
+
+def test_calibration_has_a_noise_floor() -> None:
+    """sigma from first differences of white noise; a threshold is at least noise_sigmas sigma even where
+    the paper's 2 m_r + 10 % is smaller (a short calibration run that never saw a noise peak)."""
+    from detector.evaluation.thresholds import calibrate_thresholds, residual_noise
+
+    rng = np.random.default_rng(3)
+    noise = rng.normal(0.0, [0.05, 0.2], size=(200_000, 2))
+    sigma = residual_noise(noise)
+    np.testing.assert_allclose(sigma, [0.05, 0.2], rtol=0.01)
+    m_r = np.array([0.15, 0.3])  # as if the run saw only 3 and 1.5 sigma
+    assert calibrate_thresholds(m_r, 0.1, 0.1, sigma, 6.0) == pytest.approx((0.33, 6 * sigma[1]), rel=1e-12)
+    assert calibrate_thresholds(m_r, 0.1, 0.1, sigma, 0.0) == pytest.approx((0.33, 0.66), rel=1e-12)
+    with pytest.raises(InvalidParameterError, match="noise_sigmas must be >= 0"):
+        calibrate_thresholds(m_r, 0.1, 0.1, sigma, -1.0)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from detector._validate import non_negative, positive
-from detector.evaluation.thresholds import THRESHOLD_FLOOR, calibrate_thresholds
+from detector.evaluation.thresholds import NOISE_SIGMAS, THRESHOLD_FLOOR, calibrate_thresholds, residual_noise
 from detector.exceptions import ConfigError, InvalidParameterError, PhysicsError, TestbedError
 from detector.io._atomic import replaced
 from detector.io._outdir import check_output_file
@@ -288,14 +288,14 @@ def _program() -> str:
 
 def _run_command(argv: Sequence[str], thresholds: Path) -> str:
     """The ``run`` command that uses a calibration: the calibrate command's own scenario and overrides
-    (its ``--out`` and ``--margin``/``--floor`` left out), and ``--thresholds FILE``."""
+    (its ``--out``, ``--margin``, ``--floor`` and ``--noise-sigmas`` left out), and ``--thresholds FILE``."""
     words, skip = [_program(), "run"], False
     for word in argv[1:]:
         if skip:
             skip = False
             continue
         flag = word.split("=", 1)[0]
-        if flag in ("--out", "--margin", "--floor"):
+        if flag in ("--out", "--margin", "--floor", "--noise-sigmas"):
             skip = "=" not in word
             continue
         words.append(word)
@@ -317,6 +317,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         floor = positive("calibrate", "floor", args.floor)
     with _Flag("--margin"):
         margin = non_negative("calibrate", "margin", args.margin)
+    with _Flag("--noise-sigmas"):
+        sigmas = non_negative("calibrate", "noise_sigmas", args.noise_sigmas)
     # Not inside runs/<scenario>/: the run that uses the file replaces that directory.
     out = check_output_file(
         args.out if args.out is not None else Path("runs") / f"{scenario.name}-thresholds.toml", CALIBRATION_HEADER
@@ -325,19 +327,30 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     result = run_episode(episode, scenario.detectors, progress=Progress(f"calibrate {scenario.name}"))
     lines = [
         f"{CALIBRATION_HEADER} scenario {scenario.name!r} without pushes, {episode.duration_s:g} s;",
-        f"# T = max(2 m_r + {margin:g} * 2 m_r, {floor:g}) (paper section 5, and a floor), m_r the largest |r|",
-        "# of each joint.",
+        f"# T = max(2 m_r + {margin:g} * 2 m_r, {floor:g}, {sigmas:g} sigma) (paper section 5, a floor and a",
+        "# noise floor), m_r the largest |r| of each joint, sigma its noise (sqrt(mean(diff(r)^2) / 2)).",
         "[thresholds]",
     ]
     floored = []
     for name, trace in result.detectors.items():
         m_r = np.max(np.abs(trace.residual), axis=0)
-        thr = calibrate_thresholds(m_r, margin, floor)
+        sigma = residual_noise(trace.residual)
+        thr = calibrate_thresholds(m_r, margin, floor, sigma, sigmas)
         # A quoted key: detector names come from scenario files and may hold any character.
         lines.append(f"{json.dumps(name)} = [{', '.join(f'{v:.6g}' for v in thr)}]")
         m_r_text, thr_text = (", ".join(f"{v:.4g}" for v in values) for values in (m_r, thr))
         print(f"{name:<10} m_r = [{m_r_text}] N m  ->  T = [{thr_text}]")
-        joints = [str(j + 1) for j, v in enumerate(m_r) if 2.0 * v * (1.0 + margin) < floor]
+        noisy = [
+            str(j + 1)
+            for j, (v, sd) in enumerate(zip(m_r, sigma, strict=True))
+            if sigmas * sd > max(2.0 * v * (1.0 + margin), floor)
+        ]
+        if noisy:
+            print(
+                f"collision-testbed: note: {name}: the noise floor ({sigmas:g} sigma) sets joint {', '.join(noisy)}",
+                file=sys.stderr,
+            )
+        joints = [str(j + 1) for j, v in enumerate(m_r) if max(2.0 * v * (1.0 + margin), sigmas * sigma[j]) < floor]
         if joints:
             floored.append(f"{name} (joint {', '.join(joints)})")
     if floored:
@@ -638,6 +651,13 @@ def _parser() -> argparse.ArgumentParser:
     _add_scenario_args(cal, pushes=False)
     cal.add_argument("--out", metavar="FILE", help="thresholds file (default: runs/<scenario>-thresholds.toml)")
     cal.add_argument("--margin", type=float, default=0.1, help="safety margin as a fraction of 2 m_r (default 0.1)")
+    cal.add_argument(
+        "--noise-sigmas",
+        type=float,
+        default=NOISE_SIGMAS,
+        help=f"each threshold at least this many standard deviations of its residual's noise "
+        f"(default {NOISE_SIGMAS:g}; 0: none)",
+    )
     cal.add_argument(
         "--floor",
         type=float,

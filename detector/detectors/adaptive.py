@@ -126,6 +126,9 @@ class AdaptiveSettings(NamedTuple):
     noise_window_s: float
     limit: float
     lower: np.ndarray
+    open_from: np.ndarray
+    open_to: np.ndarray
+    load_direction: np.ndarray
 
 
 class AdaptiveState(NamedTuple):
@@ -160,18 +163,30 @@ class AdaptiveState(NamedTuple):
 
 @kernels.inline
 def _gate(settings, timers, t, suspect):
-    """Open unless a collision is suspected: always open in the warm-up, closed for ``holdoff_s`` after the
-    last suspect sample, re-opened once a suspicion has lasted ``rearm_after_s`` (a payload, not a contact)."""
+    """Open unless a collision is suspected: always open in the warm-up and in an announced load change's
+    window, closed for ``holdoff_s`` after the last suspect sample, re-opened once a suspicion has lasted
+    ``rearm_after_s`` (a payload, not a contact)."""
     if t <= settings.warmup_s:
         return True
     if suspect:
         if math.isnan(timers[1]):
             timers[1] = t
         timers[0] = t
+    if _announced(settings, t):
+        return True
     if t - timers[0] >= settings.holdoff_s:
         timers[1] = math.nan
         return True
     return (not math.isnan(timers[1])) and t - timers[1] >= settings.rearm_after_s
+
+
+@kernels.inline
+def _announced(settings, t):
+    """Whether t [s] lies in the window of an announced load change."""
+    for w in range(settings.open_from.shape[0]):  # noqa: SIM110 - numba compiles no generator in any()
+        if settings.open_from[w] <= t < settings.open_to[w]:
+            return True
+    return False
 
 
 @kernels.jit
@@ -238,7 +253,25 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                 if abs(rj) > max(settings.dead_zone * thr[j], settings.noise_sigmas * math.sqrt(noise_var[j])):
                     lively = True
             adapt = _gate(settings, timers, (g + 1) * dt, suspect) and lively
-            if adapt:
+            if adapt and _announced(settings, (g + 1) * dt):
+                # Told of a load change at the tool: the one unknown is its mass, so X_hat moves along the
+                # direction d a point mass there gives X (its gravity, first moments and inertia together):
+                # alpha = -dt gamma (Phi d)^T r / (|Phi d|^2 + lambda0), X_hat += alpha d.
+                d = settings.load_direction
+                num, den = 0.0, settings.lambda0
+                for j in range(n):
+                    acc = 0.0
+                    for b in range(c):
+                        acc += phi[j, b] * d[b]
+                    num += acc * r[j]
+                    den += acc * acc
+                alpha = -dt * settings.gamma * num / den
+                for b in range(c):
+                    x[b] += alpha * d[b]
+                    x0[b] += alpha * d[b]  # the told load joins the nominal the leakage relaxes towards
+                    if bad < 0 and not abs(x[b]) <= settings.limit:
+                        bad = b
+            elif adapt:
                 for a in range(n):
                     for a2 in range(a, n):  # symmetric: the upper triangle, mirrored
                         acc = 0.0
@@ -276,6 +309,14 @@ def _lower_bounds(model: AnalyticModel) -> np.ndarray:
     return np.array([0.0 if col >= 11 * n else -np.inf for col in model.base.columns])
 
 
+def _load_direction(model: AnalyticModel) -> np.ndarray:
+    """d: the change of the base parameters X that 1 kg at the end-effector makes (exactly linear in the
+    mass: ``m``, ``m p`` and ``m [p]x^T [p]x`` of the last link, grouped), the one direction an announced
+    load at the tool is learned along."""
+    loaded = AnalyticModel(model.arm.with_payload(1.0), coulomb=model.coulomb)
+    return loaded.parameters() - model.parameters()
+
+
 class AdaptiveResidual(CompiledDetector):
     """Momentum residual through a filtered regressor, with normalized gradient adaptation of X_hat.
 
@@ -302,6 +343,13 @@ class AdaptiveResidual(CompiledDetector):
         dt_s: sample time [s].
         config: settings.
         thresholds: detection thresholds T_j [N m] the gate is relative to: one number or one per joint.
+        announcements: ``(from, to)`` windows [s] in which the robot was told its load changes
+            (:meth:`~detector.sim.changes.ArmChanges.announcements`): the gate stays open in them, so an
+            announced payload is learned at once instead of after ``rearm_after_s`` of alarm; there X_hat
+            moves only along the change a point mass at the tool makes (:func:`_load_direction`), its mass
+            the one unknown. Adapting every direction on the load's torque instead learned its gravity but
+            not its inertia (the slow path hardly excites it), and the residual then saw the next push
+            through ``M_hat M^-1``, a third of it on joint 3 (delay 360 ms instead of 13).
     """
 
     name = "adaptive"
@@ -313,6 +361,7 @@ class AdaptiveResidual(CompiledDetector):
         dt_s: float,
         config: AdaptiveConfig | None = None,
         thresholds: float | tuple[float, ...] = 2.0,
+        announcements: tuple[tuple[float, float], ...] = (),
     ) -> None:
         super().__init__(model, dt_s)
         self.config = cfg = config if config is not None else AdaptiveConfig()
@@ -338,6 +387,9 @@ class AdaptiveResidual(CompiledDetector):
             cfg.noise_window_s,
             cfg.divergence_limit,
             _lower_bounds(model),
+            np.array([a for a, _ in announcements], dtype=float),
+            np.array([b for _, b in announcements], dtype=float),
+            _load_direction(model),
         )
         z = np.zeros
         self._state = AdaptiveState(

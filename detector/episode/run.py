@@ -109,14 +109,21 @@ def model_has_coulomb(spec: DetectorSpec) -> bool:
     return bool(getattr(spec.config, "coulomb", True))
 
 
-def build_detector(spec: DetectorSpec, dt_s: float) -> Detector:
-    """Instantiate the detector a spec describes, on its own nominal model."""
+def build_detector(spec: DetectorSpec, dt_s: float, announcements: tuple[tuple[float, float], ...] = ()) -> Detector:
+    """Instantiate the detector a spec describes, on its own nominal model; ``announcements`` are the
+    ``(from, to)`` windows [s] of announced load changes, which the adaptive residual is told of."""
     cls = DETECTOR_KINDS[spec.kind][0]
     model = AnalyticModel(spec.arm, coulomb=model_has_coulomb(spec))
     if isinstance(spec.config, PythonConfig):
         return load_python_detector(spec.config, model, dt_s, spec.name)
     if cls is AdaptiveResidual:
-        return AdaptiveResidual(model, dt_s, spec.config, thresholds=spec.thresholds)  # type: ignore[arg-type]
+        return AdaptiveResidual(
+            model,
+            dt_s,
+            spec.config,  # type: ignore[arg-type]
+            thresholds=spec.thresholds,
+            announcements=announcements,
+        )
     return cls(model, dt_s, spec.config)  # type: ignore[call-arg]
 
 
@@ -277,6 +284,20 @@ class EpisodeResult:
     mujoco_warnings: dict[str, int]
     engine: str = "compiled"  # the step loop that produced it (one since issue 12)
 
+    def true_parameters(self, name: str, t_s: float | None = None) -> np.ndarray:
+        """The simulated arm's base parameters X at ``t_s`` [s] (default: the end), as detector ``name``'s
+        model parameterizes them: what its adaptation should find. The arm as its changes left it (payload
+        attached, viscous friction drifted), with the changes' Coulomb friction (MuJoCo's frictionloss) as
+        the level f_c of the model's smooth term."""
+        spec = self.detectors[name].spec
+        t_s = self.config.duration_s if t_s is None else t_s
+        arm = as_serial_arm(self.config.changes.arm_at(self.config.arm, t_s))
+        coulomb = np.add(arm.coulomb_friction, self.config.changes.coulomb_frictions(arm.n))
+        model = AnalyticModel(
+            arm.with_friction(coulomb=tuple(float(v) for v in coulomb)), coulomb=model_has_coulomb(spec)
+        )
+        return model.parameters()
+
     @property
     def qdd(self) -> np.ndarray:
         """Actual joint accelerations by differences of the true velocity, N x n [rad/s^2]."""
@@ -315,7 +336,8 @@ class _Plan:
         self.trajectory = desired_motion(self.controller_model, config.path, np.array(self.arm.q_home))
         self.sensors = Sensors(config.sensors, seed=config.seed, n=self.n)
         self.changes = config.changes.per_joint(self.n)
-        self.detectors = [build_detector(spec, self.dt * self.decimation) for spec in self.specs]
+        told = config.changes.announcements()
+        self.detectors = [build_detector(spec, self.dt * self.decimation, told) for spec in self.specs]
         self.detector_models = [d.model for d in self.detectors]
         self.push_points = []
         for i, push in enumerate(config.pushes):
@@ -645,6 +667,7 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
             config.settle_s,
             config.event_merge_s,
             config.arming,
+            tuple((at, config.changes.announce_window_s, told) for at, told in config.changes.load_changes()),
         )
         traces[spec.name] = DetectorTrace(
             spec=spec,

@@ -92,6 +92,11 @@ class DetectorMetrics:
             None: never armed, and then no alarm of the record is a false alarm.
         unarmed_alarms: events that begin outside every push window before arming: the start-up
             transient. ``false_alarms`` plus these are the false alarms counted without arming.
+        unexpected_loads: events (after arming, outside the push windows) that begin within ``settle_s``
+            of a load change nobody announced: what a collision detector is for, so neither a false alarm
+            nor a push's detection.
+        announced_loads: events that begin in the window of an announced load change
+            (:class:`~detector.sim.changes.ArmChanges`): expected, not false alarms.
     """
 
     thresholds: tuple[float, ...]
@@ -101,6 +106,8 @@ class DetectorMetrics:
     events: tuple[CollisionEvent, ...]
     armed_at_s: float | None = 0.0
     unarmed_alarms: FalseAlarms = FalseAlarms(0, (), 0.0)
+    unexpected_loads: FalseAlarms = FalseAlarms(0, (), 0.0)
+    announced_loads: FalseAlarms = FalseAlarms(0, (), 0.0)
 
     def to_dict(self) -> dict:
         out = asdict(self)
@@ -153,6 +160,7 @@ def evaluate(
     settle_s: float,
     merge_gap_s: float = 0.0,
     arming: ArmingConfig | None = None,
+    load_changes: tuple[tuple[float, float, bool], ...] = (),
 ) -> DetectorMetrics:
     """Score a residual record against the pushes that really happened (any n; pushes at any named point).
 
@@ -171,6 +179,9 @@ def evaluate(
             Events beginning before t_a are ``unarmed_alarms``, not false alarms; pushes beginning before
             it are ``armed=False``. The contact-free envelope covers the whole record either way (the
             calibration scales it).
+        load_changes: ``(time [s], window [s], announced)`` of each change of the arm's load; events that
+            begin within ``window`` of an announced one, or ``settle_s`` of an unannounced one, are
+            ``announced_loads`` or ``unexpected_loads``, not false alarms.
 
     Raises:
         InvalidParameterError: arrays that do not fit the n-joint model, or a push at a point the arm
@@ -246,9 +257,36 @@ def evaluate(
     onset_idx = np.searchsorted(t, [e.onset_s for e in events])
     outside = ~inside
     false_onsets, unarmed_onsets = [], []
+    unexpected, announced = [], []
     for e, i in zip(events, onset_idx, strict=True):
-        if not inside[i]:
-            (unarmed_onsets if before_arming[i] else false_onsets).append(e.onset_s)
+        if inside[i]:
+            continue
+        if before_arming[i]:
+            unarmed_onsets.append(e.onset_s)
+            continue
+        load = next(
+            (
+                told
+                for at, window, told in load_changes
+                if at - 1e-12 <= e.onset_s < at + (window if told else settle_s) - 1e-12
+            ),
+            None,
+        )
+        if load is None:
+            false_onsets.append(e.onset_s)
+        else:
+            (announced if load else unexpected).append(e)
+    in_load = {id(e): _span(t, e.onset_s, e.end_s) for e in (*unexpected, *announced)}
+    load_mask = np.zeros(len(t), dtype=bool)
+    for span in in_load.values():
+        load_mask[span] = True
+
+    def record(group: list[CollisionEvent]) -> FalseAlarms:
+        mask = np.zeros(len(t), dtype=bool)
+        for e in group:
+            mask[in_load[id(e)]] = True
+        return FalseAlarms(len(group), tuple(e.onset_s for e in group), float(np.count_nonzero(alarm & mask) * dt))
+
     envelope = np.max(magnitude, axis=0, where=outside[:, None], initial=0.0)
     return DetectorMetrics(
         thresholds=tuple(float(v) for v in thr),
@@ -256,7 +294,7 @@ def evaluate(
         false_alarms=FalseAlarms(
             count=len(false_onsets),
             times_s=tuple(false_onsets),
-            total_time_s=float(np.count_nonzero(alarm & outside & ~before_arming) * dt),
+            total_time_s=float(np.count_nonzero(alarm & outside & ~before_arming & ~load_mask) * dt),
         ),
         pushes=tuple(push_metrics),
         events=tuple(events),
@@ -266,6 +304,8 @@ def evaluate(
             times_s=tuple(unarmed_onsets),
             total_time_s=float(np.count_nonzero(alarm & outside & before_arming) * dt),
         ),
+        unexpected_loads=record(unexpected),
+        announced_loads=record(announced),
     )
 
 

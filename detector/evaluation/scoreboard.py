@@ -2,11 +2,15 @@ r"""The scoreboard: how a detector does under unknown dynamics, in the numbers i
 
 For one episode and one detector (:func:`score`), from its metrics and the ground truth:
 
+- **time to arm** (:mod:`detector.evaluation.arming`; None: never armed, and then it has no false alarm
+  to count, which the scoreboard must show next to its zero);
 - **false alarms per hour** after arming (events that begin outside every push window, over the episode's
-  time; :class:`~detector.evaluation.metrics.FalseAlarms`);
+  time; :class:`~detector.evaluation.metrics.FalseAlarms`), and apart from them the **unexpected loads**
+  (alarms at a load change nobody announced: what a collision detector is for);
 - **missed pushes**: of the pushes strong enough to be owed a detection, those not detected within
-  :data:`DELAY_TOLERANCE` times the first-order theory's delay plus one detector step. A push is owed one
-  when its true ``|tau_ext,j|`` at the onset exceeds :data:`OWED_RATIO` times ``T_j`` on some joint;
+  :data:`DELAY_TOLERANCE` times the first-order theory's delay plus one detector step, or that began
+  before the detector was armed or while it was in alarm (its detection then says nothing). A push is owed
+  one when its true ``|tau_ext,j|`` at the onset exceeds :data:`OWED_RATIO` times ``T_j`` on some joint;
 - **delay / theory**: the largest ratio of a detected push's delay to its theory delay (:func:`theory_delay_s`);
 - **identification error**: the largest ``|F_hat - F|`` (RMS over the second half of the push) with the
   isolated link's contact Jacobian, over the detected pushes.
@@ -60,8 +64,10 @@ class Score:
     Attributes:
         detector: its name.
         hours: the episode's simulated time [h].
+        armed_at_s: time to arm [s] (None: never armed).
         false_alarms: false alarms after arming (outside every push window).
         false_alarms_per_hour: ``false_alarms / hours`` [1/h].
+        unexpected_loads: alarms at an unannounced load change (not false alarms).
         owed: pushes owed a detection (:data:`OWED_RATIO`).
         missed: owed pushes not caught within :data:`DELAY_TOLERANCE` x theory + one step.
         worst_delay_ratio: the largest delay / theory delay over the detected pushes (None: none).
@@ -71,8 +77,10 @@ class Score:
 
     detector: str
     hours: float
+    armed_at_s: float | None
     false_alarms: int
     false_alarms_per_hour: float
+    unexpected_loads: int
     owed: int
     missed: int
     worst_delay_ratio: float | None
@@ -96,7 +104,8 @@ def score(result: EpisodeResult) -> list[Score]:
         for push in m.pushes:
             tau = result.tau_ext[int(np.searchsorted(t, push.onset_s))]
             theory = theory_delay_s(tau, thr, k)
-            if push.detected and not push.alarm_at_onset:
+            fair = push.armed and not push.alarm_at_onset  # else the detection says nothing of this push
+            if push.detected and fair:
                 if theory:
                     ratios.append(float(push.delay_ms / 1e3 / theory))
                 if push.force_estimate_error_isolated_N is not None:
@@ -106,7 +115,7 @@ def score(result: EpisodeResult) -> list[Score]:
             owed += 1
             caught = (
                 push.detected
-                and not push.alarm_at_onset
+                and fair
                 and theory is not None
                 and push.delay_ms / 1e3 <= DELAY_TOLERANCE * theory + step_s + 1e-9
             )
@@ -116,8 +125,10 @@ def score(result: EpisodeResult) -> list[Score]:
             Score(
                 detector=name,
                 hours=hours,
+                armed_at_s=m.armed_at_s,
                 false_alarms=count,
                 false_alarms_per_hour=count / hours if hours > 0 else math.nan,
+                unexpected_loads=m.unexpected_loads.count,
                 owed=owed,
                 missed=missed,
                 worst_delay_ratio=max(ratios) if ratios else None,

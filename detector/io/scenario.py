@@ -51,6 +51,8 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     [changes]                       # what happens to the simulated arm, unknown to every model:
     payload_mass_kg = 2.0           # a payload attached at the end-effector [kg] ...
     payload_at_s = 15.0             # ... at this time [s]
+    payload_announced = false       # true: the detectors are told of it then (not its mass): the adaptive
+    announce_window_s = 3.0         # residual adapts freely this long [s], and alarms in it are expected
     viscous_friction_rate = 0.05    # f_v rising by this much per second [N m s/rad per s]
     coulomb_friction = 0.3          # Coulomb friction [N m] (MuJoCo frictionloss), one number or one
                                     # per joint, or "robot": the levels of the robot's friction table

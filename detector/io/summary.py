@@ -15,6 +15,8 @@ The document (fields may be added; these stay). ``[n]`` is a list with one entry
          "false_alarms": {"count", "times_s": [...], "total_time_s"},      # once armed
          "armed_at_s": t | null,            # time to arm since the start (null: never armed)
          "unarmed_alarms": {"count", "times_s": [...], "total_time_s"},   # before arming
+         "unexpected_loads": {"count", "times_s": [...], "total_time_s"}, # at an unannounced load change
+         "announced_loads": {"count", "times_s": [...], "total_time_s"},  # in an announced one's window
          "pushes": [{"onset_s", "duration_s", "force_N": [3], "point", "link", "detected",
                      "delay_ms" (or null), "joints": [...], "peak_residual": [n],
                      "isolated_link" (or null), "isolation_correct" (or null),
@@ -34,10 +36,10 @@ from typing import Any
 
 import numpy as np
 
-from detector.episode.run import EpisodeResult, model_has_coulomb
+from detector.episode.run import EpisodeResult
 from detector.evaluation.metrics import push_windows
 from detector.io.scenario import Scenario
-from detector.model.dynamics import AnalyticModel, as_serial_arm
+from detector.model.dynamics import as_serial_arm
 from detector.robot.description import EE
 
 __all__ = ["SUMMARY_DETECTOR_FIELDS", "summarize", "software_versions", "push_table", "validate_summary"]
@@ -77,20 +79,14 @@ def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[st
     free = ~push_windows(result.t, result.config.pushes, result.config.settle_s)
     joint_err = np.abs(result.q - result.q_des)[free]
     ee_err = np.linalg.norm(result.ee - result.ee_des, axis=1)[free]
-    # The simulated arm as it is at the end (payload attached, friction drifted, and the Coulomb friction of
-    # the changes, MuJoCo's frictionloss, as the level f_c its smooth model stands for).
     end = float(result.t[-1]) if len(result.t) else 0.0
-    true_arm = as_serial_arm(result.config.changes.arm_at(result.config.arm, end))
-    coulomb = np.add(true_arm.coulomb_friction, result.config.changes.coulomb_frictions(n))
-    true_arm = true_arm.with_friction(coulomb=tuple(float(v) for v in coulomb))
     detectors = {}
     for name, trace in result.detectors.items():
         entry = {"kind": trace.spec.kind, **trace.metrics.to_dict()}
         entry["diverged_at_s"] = trace.diverged_at_s
         entry["divergence"] = trace.divergence
         if trace.parameters is not None:
-            true_x = AnalyticModel(true_arm, coulomb=model_has_coulomb(trace.spec))
-            truth = true_x.base.from_standard(true_x.standard_parameters())
+            truth = result.true_parameters(name, end)
             final = trace.parameters[-1]
             entry["parameters"] = {
                 "names": list(trace.base_names),
@@ -199,6 +195,14 @@ def push_table(summary: dict[str, Any]) -> str:
     if unarmed:
         text = ", ".join(f"{name} {u['count']} ({u['total_time_s']:.2f} s)" for name, u in unarmed)
         lines.append(f"alarms before arming (not false alarms): {text}")
+    for key, what in (
+        ("unexpected_loads", "at an unannounced load change"),
+        ("announced_loads", "in an announced one"),
+    ):
+        loads = [(name, u) for name, det in dets.items() if (u := det.get(key, {})).get("count")]
+        if loads:
+            text = ", ".join(f"{name} {u['count']} ({u['total_time_s']:.2f} s)" for name, u in loads)
+            lines.append(f"alarms {what} (not false alarms): {text}")
     for name, det in dets.items():
         if det.get("diverged_at_s") is not None:
             lines.append(f"{name} diverged at t = {det['diverged_at_s']:.3f} s and stopped: {det['divergence']}")

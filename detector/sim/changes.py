@@ -15,7 +15,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from detector._validate import fail, non_negative, show, vector
+from detector._validate import fail, flag, non_negative, positive, show, vector
 from detector.exceptions import InvalidParameterError
 from detector.robot.arm import ArmParams
 from detector.robot.description import SerialArm
@@ -40,17 +40,28 @@ class ArmChanges:
         viscous_friction_rate: increase of each joint's f_v per second [N m s/rad per s], from the arm's
             own f_v at t = 0 (eq. 2.2's f_v drifting: wear).
         coulomb_friction: Coulomb friction of each joint [N m] (MuJoCo ``frictionloss``).
+        payload_announced: the detectors are told, at ``payload_at_s``, that the load changes (as a real
+            robot is told it grasped something; not what it weighs): the adaptive residual opens its
+            adaptation for ``announce_window_s``, and alarms that begin in that window are the announced
+            load's, not false alarms. Unannounced (the default), the payload is what a collision detector
+            is for: its alarm counts as an unexpected load, apart from false alarms.
+        announce_window_s: how long an announced change keeps the adaptation open [s] (3 s: the adaptive
+            residual's own re-arm time, after which an unannounced load is learned too).
     """
 
     payload_mass_kg: float = 0.0
     payload_at_s: float = 0.0
     viscous_friction_rate: tuple[float, ...] = (0.0,)
     coulomb_friction: tuple[float, ...] = (0.0,)
+    payload_announced: bool = False
+    announce_window_s: float = 3.0
 
     def __post_init__(self) -> None:
         owner = "ArmChanges"
         for name in ("payload_mass_kg", "payload_at_s"):
             object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
+        object.__setattr__(self, "payload_announced", flag(owner, "payload_announced", self.payload_announced))
+        object.__setattr__(self, "announce_window_s", positive(owner, "announce_window_s", self.announce_window_s))
         for name in _PER_JOINT:
             value = getattr(self, name)
             if isinstance(value, int | float | np.number) and not isinstance(value, bool):
@@ -70,6 +81,14 @@ class ArmChanges:
     @property
     def has_payload(self) -> bool:
         return self.payload_mass_kg > 0.0
+
+    def load_changes(self) -> tuple[tuple[float, bool], ...]:
+        """The episode's load changes as ``(time [s], announced)``: the payload's, if any."""
+        return ((self.payload_at_s, self.payload_announced),) if self.has_payload else ()
+
+    def announcements(self) -> tuple[tuple[float, float], ...]:
+        """What the detectors are told: ``(from [s], to [s])`` windows of announced load changes."""
+        return tuple((t, t + self.announce_window_s) for t, announced in self.load_changes() if announced)
 
     def per_joint(self, n: int) -> ArmChanges:
         """These changes with both per-joint fields written out for an n-joint arm.
