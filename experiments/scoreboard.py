@@ -20,6 +20,7 @@ middle 80 % of the run). Logs keep every 100th step.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from dataclasses import replace
@@ -28,9 +29,10 @@ import numpy as np
 
 from detector.episode.run import EpisodeResult, run_episode
 from detector.evaluation.scoreboard import Score, score
+from detector.exceptions import TestbedError
 from detector.io.scenario import builtin_scenarios, default_pushes
 from detector.model.dynamics import as_serial_arm
-from detector.robot.registry import DESCRIBED_ROBOTS, robots_directory
+from detector.robot.registry import DESCRIBED_ROBOTS, load_robot, robots_directory
 from detector.sim.changes import ArmChanges
 from detector.sim.sensors import DEFAULT_NOISE
 
@@ -46,7 +48,7 @@ SCENARIOS = (
 """The built-in unknown-dynamics scenarios with pushes."""
 
 HEADER = (
-    "| robot | scenario | detector | armed at [s] | false alarms after arming (per hour) | unexpected loads | "
+    "| robot | scenario | detector | armed at [s] | false alarms after arming (per hour armed) | unexpected loads | "
     "missed or late / owed | worst delay / theory | worst identification [N] |\n|---|---|---|---|---|---|---|---|---|"
 )
 
@@ -65,8 +67,9 @@ def _cells(s: Score) -> str:
         return f"- | diverged at {s.diverged_at_s:.1f} s | - | - | - | - |"
     ratio = "-" if s.worst_delay_ratio is None else f"{s.worst_delay_ratio:.2f}"
     ident = "-" if s.worst_identification_N is None else f"{s.worst_identification_N:.2f}"
+    per_hour = "-" if math.isnan(s.false_alarms_per_hour) else f"{s.false_alarms_per_hour:.0f}"
     return (
-        f"{_armed(s)} | {s.false_alarms} ({s.false_alarms_per_hour:.0f}) | {s.unexpected_loads} | "
+        f"{_armed(s)} | {s.false_alarms} ({per_hour}) | {s.unexpected_loads} | "
         f"{s.missed} / {s.owed} | {ratio} | {ident} |"
     )
 
@@ -127,7 +130,8 @@ def soak_table(robots: list[str], hours: float) -> str:
             times = trace.metrics.false_alarms.times_s
             last = "-" if not times else f"{max(times):.1f}"
             lines.append(
-                f"| {robot} | {s.detector} | {_armed(s)} | {s.false_alarms} | {s.false_alarms_per_hour:.1f} | {last} | "
+                f"| {robot} | {s.detector} | {_armed(s)} | {s.false_alarms} | "
+                f"{'-' if math.isnan(s.false_alarms_per_hour) else f'{s.false_alarms_per_hour:.1f}'} | {last} | "
                 f"{s.unexpected_loads} | {at:.0f} |"
             )
     return "\n".join(lines)
@@ -138,9 +142,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--robots", help="comma list of robots (default: every built-in one)")
     parser.add_argument("--soak-hours", type=float, default=1.0, help="simulated hours of the soak (0: none)")
     args = parser.parse_args(argv)
-    if not args.soak_hours >= 0.0:
-        parser.error(f"--soak-hours must be >= 0, got {args.soak_hours!r}")
+    if not (math.isfinite(args.soak_hours) and args.soak_hours >= 0.0):
+        parser.error(f"--soak-hours must be a finite number >= 0, got {args.soak_hours!r}")
     robots = args.robots.split(",") if args.robots else default_robots()
+    for robot in robots:  # every name checked before minutes of runs, not after
+        try:
+            load_robot(robot)
+        except TestbedError as exc:
+            parser.error(f"--robots: {exc}")
     start = time.perf_counter()
     print(scenario_table(robots))
     if args.soak_hours > 0.0:

@@ -23,7 +23,7 @@ from detector.sim.pushes import Push
 DT = 0.001  # [s]
 T = 2.0  # every joint's threshold [N m]
 TAU = 0.2  # [s], the start-up transient's time constant
-ARMING = ArmingConfig()  # 0.5 s at half the thresholds
+ARMING = ArmingConfig(smoothing_s=0.0)  # 0.5 s at half the thresholds, on the raw samples (exact times)
 
 
 @pytest.fixture(scope="module")
@@ -106,9 +106,21 @@ def test_a_residual_that_never_settles_is_never_armed(model) -> None:
     assert m.armed_at_s is None
     assert m.false_alarms.count == 0 and m.unarmed_alarms.count == 1
     # A wider band (fraction 0.8) arms it after the window; a NaN (diverged) residual never arms.
-    assert evaluate(t, r, T, (), q, model, 0.2, arming=ArmingConfig(0.5, 0.8)).armed_at_s == pytest.approx(0.5)
+    assert evaluate(t, r, T, (), q, model, 0.2, arming=ArmingConfig(0.5, 0.8, 0.0)).armed_at_s == pytest.approx(0.5)
     r[:] = np.nan
     assert armed_at(t, r, np.full(3, T), np.zeros(len(t), dtype=bool), ARMING) is None
+
+
+def test_noise_peaks_do_not_keep_a_settled_residual_unarmed(model) -> None:
+    """White noise of 0.2 T with a 0.7 T spike every 0.2 s: settled, but never 0.5 s inside half the
+    thresholds sample by sample. Averaged over 20 ms (the default) it arms at the first full average
+    plus the window."""
+    t, _, q = _record(())
+    r = np.random.default_rng(5).normal(0.0, 0.2 * T, size=(len(t), 3))
+    r[::200] = 0.7 * T
+    assert armed_at(t, r, np.full(3, T), np.zeros(len(t), dtype=bool), ARMING) is None
+    armed = evaluate(t, r, T, (), q, model, settle_s=0.2, arming=ArmingConfig()).armed_at_s
+    assert armed == pytest.approx(0.019 + 0.5, abs=1e-9)
 
 
 def test_arming_config_refuses_bad_values() -> None:
@@ -139,7 +151,7 @@ def test_the_scenario_keys_set_the_episode_arming(tmp_path: Path) -> None:
     path.write_text("arm_window_s = 0.0\narm_fraction = 0.7\n")
     s = load_scenario(path)
     assert s.episode.arming == ArmingConfig(window_s=0.0, fraction=0.7)
-    assert s.to_dict()["episode"]["arming"] == {"window_s": 0.0, "fraction": 0.7}
+    assert s.to_dict()["episode"]["arming"] == {"window_s": 0.0, "fraction": 0.7, "smoothing_s": 0.02}
     assert builtin_scenarios()["paper-collision"].episode.arming == ArmingConfig()
 
 
@@ -217,8 +229,12 @@ def test_bad_announcement_settings_are_one_line(tmp_path: Path) -> None:
     for text, message in (
         ('payload_announced = "yes"', r"changes\.payload_announced'?: .*must be true or false, got 'yes'"),
         ("announce_window_s = -1.0", r"changes\.announce_window_s'?: .*must be > 0, got -1"),
+        ('coulomb_friction = "Robot"', r"coulomb_friction'?: must be one number, one per joint, or \"robot\""),
     ):
         path = tmp_path / "s.toml"
         path.write_text(f"[changes]\npayload_mass_kg = 1.0\npayload_at_s = 2.0\n{text}\n")
         with pytest.raises(ConfigError, match=message):
             load_scenario(path)
+    path.write_text("[changes]\npayload_announced = true\n")
+    with pytest.raises(ConfigError, match=r"payload_announced'?: announces a payload, but there is none"):
+        load_scenario(path)

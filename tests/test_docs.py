@@ -174,11 +174,11 @@ def test_robots_table_is_the_scripts_output() -> None:
 def test_scoreboard_table_is_the_scripts_output() -> None:
     """The scenarios' scoreboard (the soak below it takes minutes and is quoted, not compared)."""
     module = _script("scoreboard")
-    robots = module["default_robots"]()
-    if "panda" not in robots:
-        pytest.skip("example-robot-data is not installed (the robots extra)")
+    robots = module["default_robots"]()  # without the robots extra: the paper's arm's rows only
     printed = module["scenario_table"](robots).splitlines()
-    assert _compare_text(_marked(REPO / "docs" / "scoreboard.md", "scoreboard"), printed) == []
+    quoted = _marked(REPO / "docs" / "scoreboard.md", "scoreboard")
+    quoted = quoted[:2] + [line for line in quoted[2:] if line.split("|")[1].strip() in robots]
+    assert _compare_text(quoted, printed) == []
 
 
 @pytest.mark.parametrize(

@@ -431,7 +431,10 @@ def test_scoreboard_scores_the_paper_episode() -> None:
         assert 1.0 <= x.worst_delay_ratio <= 1.3 and x.worst_identification_N < 0.5, x
     paper = scores["paper"]
     assert (paper.owed, paper.missed) == (2, 2) and paper.worst_delay_ratio == pytest.approx(1.35, abs=0.05)
-    assert paper.false_alarms_per_hour == 0.0 and paper.hours == pytest.approx(40.0 / 3600.0, rel=1e-9)
+    # Hours armed: from 0.519 s (the first full 20-sample average at 0.019 s, then the 0.5 s window) to the
+    # end of the 40 s episode.
+    assert paper.armed_at_s == pytest.approx(0.519, abs=1e-9)
+    assert paper.false_alarms_per_hour == 0.0 and paper.hours == pytest.approx((40.0 - 0.519) / 3600.0, rel=1e-9)
 
 
 def test_scoreboard_script_prints_every_robot_scenario_and_detector() -> None:

@@ -167,6 +167,18 @@ def test_an_mjcf_file_loads_back_to_the_same_dynamics(tmp_path) -> None:
         np.testing.assert_allclose(a.point_position(q), b.point_position(q), atol=1e-12)
 
 
+def test_coulomb_friction_round_trips_through_the_mjcf(tmp_path) -> None:
+    """A description's f_c is the MJCF's frictionloss, and load_mjcf reads it back."""
+    from detector.robot.arm import ArmParams
+
+    arm = ArmParams().description().with_friction(coulomb=(0.3, 0.2, 0.1))
+    path = tmp_path / "dry.xml"
+    path.write_text(to_mjcf(arm))
+    assert load_mjcf(path).coulomb_friction == pytest.approx((0.3, 0.2, 0.1), abs=1e-12)
+    model = mujoco.MjModel.from_xml_path(str(path))
+    np.testing.assert_allclose(model.dof_frictionloss, [0.3, 0.2, 0.1], atol=1e-12)
+
+
 def test_a_branching_urdf_is_refused_in_one_line(tmp_path) -> None:
     link = '<link name="{0}"><inertial><mass value="1"/><inertia ixx="1" iyy="1" izz="1"/></inertial></link>'
     joint = '<joint name="{0}" type="revolute"><parent link="{1}"/><child link="{2}"/><axis xyz="0 0 1"/></joint>'

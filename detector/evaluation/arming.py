@@ -6,7 +6,8 @@ evaluation therefore scores alarms and pushes only from the moment t_a the detec
 
     t_a is the end of the first window of ``window_s`` seconds, beginning at or after the record's start
     and holding no sample of any push window ([onset, end + settle), :func:`push_windows`), over which
-    every joint's residual stayed inside ``fraction`` of its threshold, ``|r_j| < fraction * T_j``.
+    every joint's residual, averaged over the last ``smoothing_s``, stayed inside ``fraction`` of its
+    threshold, ``|mean(r_j)| < fraction * T_j``.
 
 A detector that never gets there is never armed (t_a = None): none of its alarms is then a false alarm,
 and the console summary says ``never`` for it so that this is seen rather than taken for a quiet detector.
@@ -47,13 +48,22 @@ class ArmingConfig:
             the next small disturbance, so "inside the thresholds" is not yet "settled"; half of them
             leaves the margin a running detector has. (The adaptive residual's gate, eta = 0.8, is a
             different band: where adaptation stops, not where alarms start to count.)
+        smoothing_s: the residual is averaged over this trailing window [s] before the test (0: the raw
+            samples). Settling is about the residual's slow part (a model still wrong), not its sensor
+            noise: with the default noise and 0.3 N m Coulomb friction the raw adaptive residual has peaks
+            of 1.1 to 1.5 N m a few times a second however well it has adapted, so against the raw samples
+            the paper's arm under every unknown at once armed only at 18 s and the UR5 never. 20 ms, one
+            time constant 1/K at K = 50 1/s, averages white noise down by sqrt(20) = 4.5 and delays the
+            arming by about 10 ms.
     """
 
     window_s: float = 0.5
     fraction: float = 0.5
+    smoothing_s: float = 0.02
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "window_s", non_negative("ArmingConfig", "window_s", self.window_s))
+        object.__setattr__(self, "smoothing_s", non_negative("ArmingConfig", "smoothing_s", self.smoothing_s))
         fraction = finite("ArmingConfig", "fraction", self.fraction)
         if not 0.0 < fraction <= 1.0:
             raise fail("ArmingConfig", "fraction", f"must be in (0, 1], got {fraction:g}")
@@ -66,6 +76,18 @@ class ArmingConfig:
 
 
 ARMED_FROM_START = ArmingConfig(window_s=0.0)
+
+
+def _trailing_mean(residual: np.ndarray, t: np.ndarray, window_s: float) -> np.ndarray:
+    """Each sample's mean over the trailing ``window_s`` (its own and the earlier samples; NaN where the
+    record is shorter than the window, or a NaN is in it)."""
+    k = int(np.rint(window_s / (t[1] - t[0]))) if len(t) > 1 and window_s > 0.0 else 1
+    if k <= 1:
+        return residual
+    sums = np.cumsum(np.vstack([np.zeros((1, residual.shape[1])), residual]), axis=0)
+    out = np.full_like(residual, np.nan)
+    out[k - 1 :] = (sums[k:] - sums[:-k]) / k
+    return out
 
 
 def armed_at(
@@ -84,7 +106,8 @@ def armed_at(
         in_push_window: N booleans, the samples inside some push window (:func:`push_windows`).
         arming: the window and band; None or ``window_s = 0``: ``t[0]`` (armed from the start).
 
-    The window is sampled: it begins at a quiet sample t_s (all |r_j| < fraction T_j, not in a push window)
+    The window is sampled: it begins at a quiet sample t_s (every trailing mean ``|mean r_j| < fraction T_j``,
+    not in a push window)
     and t_a = t_s + window_s is reached when every sample of [t_s, t_s + window_s] is quiet. The record
     ending first: never armed.
     """
@@ -93,8 +116,9 @@ def armed_at(
         return None
     if arming is None or not arming.enabled:
         return float(t[0])
+    level = _trailing_mean(np.asarray(residual, dtype=float), t, arming.smoothing_s)
     with np.errstate(invalid="ignore"):  # NaN compares False: a diverged residual is never quiet
-        quiet = np.all(np.abs(residual) < arming.fraction * np.asarray(thresholds, dtype=float), axis=1)
+        quiet = np.all(np.abs(level) < arming.fraction * np.asarray(thresholds, dtype=float), axis=1)
     quiet &= ~np.asarray(in_push_window, dtype=bool)
     # For every sample, the first sample of the quiet run it belongs to (the sample after the last loud one).
     idx = np.arange(len(t))

@@ -69,7 +69,8 @@ class FalseAlarms:
     Attributes:
         count: how many.
         times_s: their onsets [s].
-        total_time_s: time in alarm outside the push windows [s] (after, or before, arming).
+        total_time_s: time in alarm of these events outside the push windows [s] (an event that began
+            inside a push window is the push's, whatever its length).
     """
 
     count: int
@@ -256,13 +257,13 @@ def evaluate(
     events = find_events(t, residual, thr, over, merge_gap_s)
     onset_idx = np.searchsorted(t, [e.onset_s for e in events])
     outside = ~inside
-    false_onsets, unarmed_onsets = [], []
-    unexpected, announced = [], []
+    # Each event that begins outside every push window is one of four kinds, by where its onset falls.
+    groups: dict[str, list[CollisionEvent]] = {"false": [], "unarmed": [], "unexpected": [], "announced": []}
     for e, i in zip(events, onset_idx, strict=True):
         if inside[i]:
             continue
         if before_arming[i]:
-            unarmed_onsets.append(e.onset_s)
+            groups["unarmed"].append(e)
             continue
         load = next(
             (
@@ -272,40 +273,28 @@ def evaluate(
             ),
             None,
         )
-        if load is None:
-            false_onsets.append(e.onset_s)
-        else:
-            (announced if load else unexpected).append(e)
-    in_load = {id(e): _span(t, e.onset_s, e.end_s) for e in (*unexpected, *announced)}
-    load_mask = np.zeros(len(t), dtype=bool)
-    for span in in_load.values():
-        load_mask[span] = True
+        groups["false" if load is None else "announced" if load else "unexpected"].append(e)
 
     def record(group: list[CollisionEvent]) -> FalseAlarms:
+        """Count, onsets, and the time in alarm of these events outside the push windows [s]."""
         mask = np.zeros(len(t), dtype=bool)
         for e in group:
-            mask[in_load[id(e)]] = True
-        return FalseAlarms(len(group), tuple(e.onset_s for e in group), float(np.count_nonzero(alarm & mask) * dt))
+            mask[_span(t, e.onset_s, e.end_s)] = True
+        return FalseAlarms(
+            len(group), tuple(e.onset_s for e in group), float(np.count_nonzero(alarm & mask & outside) * dt)
+        )
 
     envelope = np.max(magnitude, axis=0, where=outside[:, None], initial=0.0)
     return DetectorMetrics(
         thresholds=tuple(float(v) for v in thr),
         contact_free_max_abs_residual=tuple(float(v) for v in envelope),
-        false_alarms=FalseAlarms(
-            count=len(false_onsets),
-            times_s=tuple(false_onsets),
-            total_time_s=float(np.count_nonzero(alarm & outside & ~before_arming & ~load_mask) * dt),
-        ),
+        false_alarms=record(groups["false"]),
         pushes=tuple(push_metrics),
         events=tuple(events),
         armed_at_s=None if t_armed is None else t_armed - float(t[0]),
-        unarmed_alarms=FalseAlarms(
-            count=len(unarmed_onsets),
-            times_s=tuple(unarmed_onsets),
-            total_time_s=float(np.count_nonzero(alarm & outside & before_arming) * dt),
-        ),
-        unexpected_loads=record(unexpected),
-        announced_loads=record(announced),
+        unarmed_alarms=record(groups["unarmed"]),
+        unexpected_loads=record(groups["unexpected"]),
+        announced_loads=record(groups["announced"]),
     )
 
 

@@ -4,8 +4,8 @@ For one episode and one detector (:func:`score`), from its metrics and the groun
 
 - **time to arm** (:mod:`detector.evaluation.arming`; None: never armed, and then it has no false alarm
   to count, which the scoreboard must show next to its zero);
-- **false alarms per hour** after arming (events that begin outside every push window, over the episode's
-  time; :class:`~detector.evaluation.metrics.FalseAlarms`), and apart from them the **unexpected loads**
+- **false alarms per hour** after arming (events that begin outside every push window, over the time it
+  was armed; :class:`~detector.evaluation.metrics.FalseAlarms`), and apart from them the **unexpected loads**
   (alarms at a load change nobody announced: what a collision detector is for);
 - **missed pushes**: of the pushes strong enough to be owed a detection, those not detected within
   :data:`DELAY_TOLERANCE` times the first-order theory's delay plus one detector step, or that began
@@ -63,10 +63,10 @@ class Score:
 
     Attributes:
         detector: its name.
-        hours: the episode's simulated time [h].
+        hours: the simulated time it was armed for [h] (0: never armed).
         armed_at_s: time to arm [s] (None: never armed).
         false_alarms: false alarms after arming (outside every push window).
-        false_alarms_per_hour: ``false_alarms / hours`` [1/h].
+        false_alarms_per_hour: ``false_alarms / hours`` [1/h], per hour armed (NaN: never armed).
         unexpected_loads: alarms at an unannounced load change (not false alarms).
         owed: pushes owed a detection (:data:`OWED_RATIO`).
         missed: owed pushes not caught within :data:`DELAY_TOLERANCE` x theory + one step.
@@ -91,12 +91,15 @@ class Score:
 def score(result: EpisodeResult) -> list[Score]:
     """A :class:`Score` per detector of the episode ``result``: one cell of the scoreboard per detector, for a
     sweep's point as for the scoreboard's own runs."""
-    t = result.t
-    hours = float(t[-1] - t[0] + (t[1] - t[0] if len(t) > 1 else 0.0)) / 3600.0
-    step_s = result.config.detector_decimation * float(t[1] - t[0]) if len(t) > 1 else 0.0
+    t = result.t  # the log's clock (tau_ext is on it)
     scores = []
     for name, trace in result.detectors.items():
         m = trace.metrics
+        td = trace.t  # the detector's clock: its step, and the time it was armed for
+        step_s = float(td[1] - td[0]) if len(td) > 1 else 0.0
+        end_s = float(td[-1]) + step_s if len(td) else 0.0
+        armed_from = None if m.armed_at_s is None else float(td[0]) + m.armed_at_s
+        hours = max(end_s - armed_from, 0.0) / 3600.0 if armed_from is not None else 0.0
         thr = np.asarray(m.thresholds)
         k = np.broadcast_to(np.asarray(trace.spec.config.k, dtype=float), thr.shape)
         owed = missed = 0
@@ -104,7 +107,9 @@ def score(result: EpisodeResult) -> list[Score]:
         for push in m.pushes:
             tau = result.tau_ext[int(np.searchsorted(t, push.onset_s))]
             theory = theory_delay_s(tau, thr, k)
-            fair = push.armed and not push.alarm_at_onset  # else the detection says nothing of this push
+            # Else the detection says nothing of this push: not armed, already in alarm, or an alarm on the
+            # onset sample itself (the push's torque reaches the sensors a step later: a noise hit).
+            fair = push.armed and not push.alarm_at_onset and (push.delay_ms is None or push.delay_ms > 1e-9)
             if push.detected and fair:
                 if theory:
                     ratios.append(float(push.delay_ms / 1e3 / theory))

@@ -18,7 +18,8 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     settle_s = 1.0                  # after each push, still its window in the metrics [s]
     event_merge_s = 0.1             # alarms less than this apart are one event [s]
     arm_window_s = 0.5              # a detector's alarms count once its residual stayed this long [s]
-    arm_fraction = 0.5              # inside this fraction of its thresholds (0 s: count from the start)
+    arm_fraction = 0.5              # inside this fraction of its thresholds (0 s: count from the start),
+    arm_smoothing_s = 0.02          # averaged over this long [s] (0: the raw samples)
     detector_decimation = 1         # detectors run every N physics steps
     model_error = 0.0               # default error of every detector's model (0.3: masses, centres of
                                     # mass and inertias of each link x 1.3); or a table: per-link
@@ -590,7 +591,13 @@ def parse_scenario(
     changes = ArmChanges()
     if changes_reader:
         table_coulomb = None
-        if changes_reader.table.get("coulomb_friction") == "robot":
+        given = changes_reader.table.get("coulomb_friction")
+        if isinstance(given, str) and given != "robot":
+            raise changes_reader.error(
+                "coulomb_friction",
+                f'must be one number, one per joint, or "robot" (the friction table\'s), got {given!r}',
+            )
+        if given == "robot":
             changes_reader.raw("coulomb_friction")
             table_coulomb = coulomb_friction_of(robot_name)
             if table_coulomb is None or len(table_coulomb) != arm.n:
@@ -602,6 +609,10 @@ def parse_scenario(
         changes = _dataclass_from(changes_reader, ArmChanges, skip=("coulomb_friction",) if table_coulomb else ())
         if table_coulomb is not None:
             changes = replace(changes, coulomb_friction=table_coulomb)
+        if changes.payload_announced and not changes.has_payload:
+            raise changes_reader.error(
+                "payload_announced", "announces a payload, but there is none: give payload_mass_kg (> 0) too"
+            )
         changes_reader.finish()
 
     sensors_reader = top.table_("sensors")
@@ -619,14 +630,16 @@ def parse_scenario(
         if value is not None:
             episode_kwargs[key] = value
     arm_window, arm_fraction = top.number("arm_window_s"), top.number("arm_fraction")
+    arm_smoothing = top.number("arm_smoothing_s")
     arming = _guard(
         top,
-        "arm_window_s" if arm_window is not None else "arm_fraction",
+        "arm_window_s" if arm_window is not None else "arm_fraction" if arm_fraction is not None else "arm_smoothing_s",
         lambda: ArmingConfig(
             window_s=ArmingConfig.window_s if arm_window is None else arm_window,
             fraction=ArmingConfig.fraction if arm_fraction is None else arm_fraction,
+            smoothing_s=ArmingConfig.smoothing_s if arm_smoothing is None else arm_smoothing,
         ),
-        rename={"window_s": "arm_window_s", "fraction": "arm_fraction"},
+        rename={"window_s": "arm_window_s", "fraction": "arm_fraction", "smoothing_s": "arm_smoothing_s"},
     )
     episode = _guard(
         top,

@@ -445,7 +445,8 @@ def load_mjcf(
     ``body_quat``), its hinge (``jnt_axis`` through ``jnt_pos``: the body frame is moved to the joint's
     position so that the axis passes through its origin), its inertia (``body_ipos``, ``body_iquat``,
     ``body_inertia``) and the joint ranges; bodies without a joint are merged into their parent.
-    Friction: the file's ``damping`` unless ``viscous_friction`` is given.
+    Friction: the file's ``damping`` unless ``viscous_friction`` is given, and its ``frictionloss`` as the
+    Coulomb level f_c.
 
     Args:
         path: the ``.xml`` file.
@@ -482,7 +483,7 @@ def load_mjcf(
     if model.nkey:
         key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
         home = model.key_qpos[key if key >= 0 else 0].copy()
-    damping = []
+    damping, dry = [], []
     for b in range(1, model.nbody):
         parent = int(model.body_parentid[b])
         pb, pr, pp = owner[parent]
@@ -510,6 +511,7 @@ def load_mjcf(
                 bodies[pb].bone_end = np.asarray(joint.position)
             bodies.append(_Body(joint))
             damping.append(float(model.dof_damping[model.jnt_dofadr[j]]))
+            dry.append(float(model.dof_frictionloss[model.jnt_dofadr[j]]))
             owner[b] = (len(bodies) - 1, np.eye(3), -jpos)
             shift[len(bodies) - 1] = jpos
         ob, r, p = owner[b]
@@ -538,4 +540,6 @@ def load_mjcf(
     if q_home is None and home is not None:
         q_home = tuple(float(v) for v in home)
     fv = tuple(damping) if viscous_friction is None else viscous_friction
-    return _serial_arm(name or path.stem, bodies, [], ee, fv, q_home, source or where)
+    # frictionloss is MuJoCo's dry friction: the Coulomb level f_c (to_mjcf writes it from f_c).
+    arm = _serial_arm(name or path.stem, bodies, [], ee, fv, q_home, source or where)
+    return arm.with_friction(coulomb=tuple(dry))
