@@ -56,11 +56,11 @@ class AdaptiveConfig:
             ``max(dead_zone * T_j, noise_sigmas * sigma_j)``, with sigma_j the residual's noise measured on
             line (below). The regressor and the residual carry the same velocity noise, so their product has
             a mean and a noisy adaptation learns a bias. Over the unknown-dynamics scenarios the dead zone
-            took the false alarms from 23 to 14 at eta 0.8 counted from the start; counted once
-            armed (the evaluation's default since arming) they are 6 and 9
-            (``experiments/unknown_dynamics.py``, the ablation table in docs/unknown-dynamics.md). A fixed
-            zone wide enough for that noise stops the refinement a payload or friction drift needs, so the
-            zone follows the measured noise and this floor is 0.
+            took the false alarms from 23 to 14 at eta 0.8 when it was chosen (viscous friction only,
+            counted from the start); the ablation table of docs/unknown-dynamics.md
+            (``experiments/unknown_dynamics.py``) gives today's counts. A fixed zone wide enough for that
+            noise stops the refinement a payload or friction drift needs, so the zone follows the measured
+            noise and this floor is 0.
         noise_sigmas: width of the dead zone in residual noise standard deviations.
         noise_window_s: time constant [s] of the running estimate ``sigma_j^2 = mean((r_k - r_k-1)^2) / 2``;
             the observer passes the momentum's sensor noise into r unfiltered, so r's noise is nearly white
@@ -203,7 +203,9 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
     3. adapt if the gate is open (at ``t = (g + 1) dt``) and some ``|r_j| > max(dead_zone T_j,
        noise_sigmas sigma_j)``: ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r + leakage (X_hat - X0))``,
        the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`), then each Coulomb level
-       projected onto ``f_c >= 0`` (a parameter projection, not in the paper).
+       projected onto ``f_c >= 0`` (a parameter projection, not in the paper); in the window of an
+       announced load change, instead, along the load's direction d alone (:func:`_load_direction`):
+       ``X_hat += alpha d``, ``alpha = -dt gamma (Phi d)^T r / (|Phi d|^2 + lambda0)``, d added to X0 too.
 
     Returns ``(sample, parameter, value)`` of the first adapted sample with an entry of X_hat beyond the
     limit or not finite, else (-1, -1, 0).
