@@ -225,6 +225,23 @@ def test_an_announced_payload_is_learned_along_its_mass_alone() -> None:
     assert np.max(np.abs(told.parameters[-1] - run.true_parameters("adaptive"))) < 0.05
 
 
+def test_a_rearmed_adaptation_learns_an_unannounced_payload_as_a_load() -> None:
+    """With ``rearm_as_load`` (off by default), an unannounced payload is learned after the 3 s re-arm
+    first along the point mass's direction: the 33 s push is caught in 10 ms, against 13 ms when every
+    direction is adapted from the re-arm on."""
+    from detector.detectors import AdaptiveConfig
+
+    s = builtin_scenarios()["payload"]
+    base = next(d for d in s.detectors if d.name == "adaptive")
+    specs = [replace(base, config=AdaptiveConfig(rearm_as_load=b), name=f"as-load-{b}") for b in (True, False)]
+    run = run_episode(s.episode, specs)
+    delays = {b: run.detectors[f"as-load-{b}"].metrics.pushes[1].delay_ms for b in (True, False)}
+    assert delays[True] == pytest.approx(10.0, abs=1.5) and delays[False] == pytest.approx(13.0, abs=1.5)
+    for b in (True, False):
+        m = run.detectors[f"as-load-{b}"].metrics
+        assert (m.unexpected_loads.count, m.false_alarms.count) == (1, 0)
+
+
 def test_bad_announcement_settings_are_one_line(tmp_path: Path) -> None:
     for text, message in (
         ('payload_announced = "yes"', r"changes\.payload_announced'?: .*must be true or false, got 'yes'"),

@@ -69,6 +69,16 @@ class AdaptiveConfig:
         coulomb: the model has the Coulomb term ``f_c tanh(qd / w)`` of each joint, its levels among the
             parameters it adapts (:class:`~detector.model.dynamics.AnalyticModel`); False: viscous
             friction only, as the paper's eq. 2.2.
+        rearm_as_load: when a suspicion held ``rearm_after_s`` re-arms the adaptation, learn it first as a
+            load at the end-effector (along the direction a point mass there moves X, its mass the one
+            unknown, as an announced load is) for another ``rearm_after_s``, then in every direction. A
+            payload is then learned with its inertia, not only its gravity: the push after an unannounced
+            2 kg payload is caught in 10 ms instead of 13 on the paper's arm
+            (``tests/test_arming.py``), within 1.2 times the first-order theory on the four built-in
+            robots; a change that is not a load at the tool is learned in the second window. Off by
+            default: where the long suspicion is a wrong model still being identified (the one-hour run of
+            ``experiments/long_run.py``, the soaks), learning it first as a load brought more false alarms
+            than it saved. False: every direction from the re-arm on.
     """
 
     k: float | tuple[float, ...] = 50.0
@@ -84,10 +94,12 @@ class AdaptiveConfig:
     noise_window_s: float = 1.0
     divergence_limit: float = 1e4
     coulomb: bool = True
+    rearm_as_load: bool = False
 
     def __post_init__(self) -> None:
         owner = "AdaptiveConfig"
         object.__setattr__(self, "coulomb", flag(owner, "coulomb", self.coulomb))
+        object.__setattr__(self, "rearm_as_load", flag(owner, "rearm_as_load", self.rearm_as_load))
         object.__setattr__(self, "k", gain_vector(owner, "k", self.k))
         for name in ("lambda0", "gate_ratio", "rearm_after_s", "noise_window_s", "divergence_limit"):
             object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
@@ -129,6 +141,7 @@ class AdaptiveSettings(NamedTuple):
     open_from: np.ndarray
     open_to: np.ndarray
     load_direction: np.ndarray
+    rearm_as_load: bool
 
 
 class AdaptiveState(NamedTuple):
@@ -204,7 +217,8 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
        noise_sigmas sigma_j)``: ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r + leakage (X_hat - X0))``,
        the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`), then each Coulomb level
        projected onto ``f_c >= 0`` (a parameter projection, not in the paper); in the window of an
-       announced load change, instead, along the load's direction d alone (:func:`_load_direction`):
+       announced load change, or for ``rearm_after_s`` after a re-arm (``rearm_as_load``), instead, along
+       the load's direction d alone (:func:`_load_direction`):
        ``X_hat += alpha d``, ``alpha = -dt gamma (Phi d)^T r / (|Phi d|^2 + lambda0)``, d added to X0 too.
 
     Returns ``(sample, parameter, value)`` of the first adapted sample with an entry of X_hat beyond the
@@ -255,7 +269,12 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                 if abs(rj) > max(settings.dead_zone * thr[j], settings.noise_sigmas * math.sqrt(noise_var[j])):
                     lively = True
             adapt = _gate(settings, timers, (g + 1) * dt, suspect) and lively
-            if adapt and _announced(settings, (g + 1) * dt):
+            tg = (g + 1) * dt
+            # Re-armed after a long suspicion, which is taken for a load (rearm_after_s): learned first as a
+            # load at the tool, along d, for as long again, then in every direction.
+            held = tg - timers[1]
+            as_load = settings.rearm_as_load and settings.rearm_after_s <= held < 2.0 * settings.rearm_after_s
+            if adapt and (as_load or _announced(settings, tg)):
                 # Told of a load change at the tool: the one unknown is its mass, so X_hat moves along the
                 # direction d a point mass there gives X (its gravity, first moments and inertia together):
                 # alpha = -dt gamma (Phi d)^T r / (|Phi d|^2 + lambda0), X_hat += alpha d.
@@ -392,6 +411,7 @@ class AdaptiveResidual(CompiledDetector):
             np.array([a for a, _ in announcements], dtype=float),
             np.array([b for _, b in announcements], dtype=float),
             _load_direction(model),
+            cfg.rearm_as_load,
         )
         z = np.zeros
         self._state = AdaptiveState(
