@@ -292,11 +292,8 @@ class EpisodeResult:
         spec = self.detectors[name].spec
         t_s = self.config.duration_s if t_s is None else t_s
         arm = as_serial_arm(self.config.changes.arm_at(self.config.arm, t_s))
-        coulomb = np.add(arm.coulomb_friction, self.config.changes.coulomb_frictions(arm.n))
-        model = AnalyticModel(
-            arm.with_friction(coulomb=tuple(float(v) for v in coulomb)), coulomb=model_has_coulomb(spec)
-        )
-        return model.parameters()
+        arm = arm.with_friction(coulomb=self.config.changes.coulomb_of(arm))
+        return AnalyticModel(arm, coulomb=model_has_coulomb(spec)).parameters()
 
     @property
     def qdd(self) -> np.ndarray:
@@ -401,8 +398,7 @@ class _Plan:
         """The simulated arm at rest at q0 with its Coulomb friction and the episode's on top."""
         self.sim.reset(np.array(self.arm.q_home))
         if any(self.changes.coulomb_friction):
-            own = np.asarray(self.arm.coulomb_friction)
-            self.sim.set_coulomb_friction(tuple(own + self.changes.coulomb_frictions(self.n)))
+            self.sim.set_coulomb_friction(self.changes.coulomb_of(self.arm))
 
     def attach_payload(self) -> None:
         """Give the simulated last link the payload (at ``payload_step``)."""

@@ -189,8 +189,9 @@ class AnalyticModel:
     def friction(self, qd: np.ndarray) -> np.ndarray:
         """Joint friction ``tau_f = f_v qd + f_c tanh(qd / w)`` [N m] (eq. 2.2, viscous, and the Coulomb
         term of :data:`~detector.model.kernels.COULOMB_WIDTH_RAD_S`; 0 where f_c is)."""
-        n, qd = self.n, np.asarray(qd, dtype=float)
-        return self._pi[10 * n : 11 * n] * qd + self._pi[11 * n :] * np.tanh(qd / kernels.COULOMB_WIDTH_RAD_S)
+        out = np.zeros(self.n)
+        kernels.friction(self._pi, np.ascontiguousarray(qd, dtype=float), out)
+        return out
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """Joint torque tau = M qdd + C qd + G + tau_f of eq. 2.1 with tau_ext = 0 (Newton-Euler) [N m]."""

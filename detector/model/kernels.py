@@ -66,6 +66,7 @@ __all__ = [
     "poses",
     "chain",
     "rnea",
+    "friction",
     "momentum_beta",
     "mass_matrix",
     "coriolis_matrix",
@@ -328,9 +329,25 @@ def chain(kin, q, qd, rot, org, ch):
 
 # ---------------------------------------------------------------- dynamics
 @inline
-def _coulomb(fc, qd):
-    """``f_c tanh(qd / w)`` [N m]; no tanh where f_c = 0 (the paper's arm, every nominal model)."""
-    return fc * math.tanh(qd / COULOMB_WIDTH_RAD_S) if fc != 0.0 else 0.0
+def _smooth_sign(qd):
+    """``tanh(qd / w)``: the Coulomb term's sign, and its column of the friction regressors."""
+    return math.tanh(qd / COULOMB_WIDTH_RAD_S)
+
+
+@inline
+def _joint_friction(pi, n, j, qd):
+    """Joint j's ``tau_f = f_v qd + f_c tanh(qd / w)`` [N m] (eq. 2.2 and the Coulomb term); no tanh where
+    f_c = 0 (the paper's arm, every nominal model)."""
+    fc = pi[11 * n + j]
+    return pi[10 * n + j] * qd + (fc * _smooth_sign(qd) if fc != 0.0 else 0.0)
+
+
+@jit
+def friction(pi, qd, out):
+    """Joint friction ``tau_f`` of every joint [N m] (:func:`_joint_friction`)."""
+    n = qd.shape[0]
+    for j in range(n):
+        out[j] = _joint_friction(pi, n, j, qd[j])
 
 
 @jit
@@ -339,7 +356,7 @@ def rnea(ch, pi, qd, qdd, tau):
     ``tau_f = f_v qd + f_c tanh(qd / w)``."""
     n = ch.shape[0]
     for j in range(n):
-        tau[j] = pi[10 * n + j] * qd[j] + _coulomb(pi[11 * n + j], qd[j])
+        tau[j] = _joint_friction(pi, n, j, qd[j])
     for i in range(n):
         vi = _v6(ch, i, n + i)
         ia = _inertia_times(pi, i, _acceleration(ch, i, qdd))
@@ -355,7 +372,7 @@ def momentum_beta(ch, pi, qd, p, beta):
     n = ch.shape[0]
     for j in range(n):
         p[j] = 0.0
-        beta[j] = pi[10 * n + j] * qd[j] + _coulomb(pi[11 * n + j], qd[j])
+        beta[j] = _joint_friction(pi, n, j, qd[j])
     for i in range(n):
         h = _inertia_times(pi, i, _v6(ch, i, n + i))  # h_i = I_i v_i
         w = _inertia_times(pi, i, _v6(ch, i, 2 * n + 1))  # I_i a_g
@@ -441,7 +458,7 @@ def beta_regressor(ch, qd, y):
             _sk(y, j, 10 * i, -1.0, s, gi)
     for j in range(n):
         y[j, 10 * n + j] = qd[j]
-        y[j, 11 * n + j] = math.tanh(qd[j] / COULOMB_WIDTH_RAD_S)
+        y[j, 11 * n + j] = _smooth_sign(qd[j])
 
 
 @jit
@@ -458,7 +475,7 @@ def id_regressor(ch, qd, qdd, y):
             _sk(y, j, 10 * i, -1.0, _mcross(vi, s), vi)
     for j in range(n):
         y[j, 10 * n + j] = qd[j]
-        y[j, 11 * n + j] = math.tanh(qd[j] / COULOMB_WIDTH_RAD_S)
+        y[j, 11 * n + j] = _smooth_sign(qd[j])
 
 
 # ---------------------------------------------------------------- points of links

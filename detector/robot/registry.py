@@ -271,13 +271,15 @@ def load_robot(name: str | RobotChoice) -> ArmParams | SerialArm:
     """
     choice = name if isinstance(name, RobotChoice) else RobotChoice(name)
     name = choice.name
-    if name == "arm3r" or (_CHAIN.fullmatch(name) and 1 <= int(name[5:]) <= MAX_CHAIN):
+    chain = _CHAIN.fullmatch(name)
+    joints = int(chain.group(1)) if chain else 0
+    if name == "arm3r" or 1 <= joints <= MAX_CHAIN:
         if choice.locked is not None or choice.tool_frame is not None:
             raise InvalidParameterError(
                 f"the robot {name!r} is a DH arm with no URDF: it has no joints to lock and no tool frame to name",
                 field="robot",
             )
-        arm = ArmParams() if name == "arm3r" else random_chain(int(name[5:]), seed=int(name[5:]))
+        arm = ArmParams() if name == "arm3r" else random_chain(joints, seed=joints)
         return arm if choice.q_home is None else replace(arm, q_home=choice.q_home)
     if name in DESCRIBED_ROBOTS:
         entry = DESCRIBED_ROBOTS[name]

@@ -118,6 +118,10 @@ class ArmChanges:
         """:attr:`coulomb_friction` for an n-joint arm [N m]."""
         return self.per_joint(n).coulomb_friction
 
+    def coulomb_of(self, arm: SerialArm) -> tuple[float, ...]:
+        """Each joint's Coulomb level of the simulated arm [N m]: its description's plus these changes'."""
+        return tuple(float(a + b) for a, b in zip(arm.coulomb_friction, self.coulomb_frictions(arm.n), strict=True))
+
     def viscous_friction_at(self, arm: ArmParams | SerialArm, t: float) -> tuple[float, ...]:
         """Each joint's f_v at time t [N m s/rad]: ``f_v(t) = f_v(0) + rate t``."""
         fv0 = arm.viscous_friction
