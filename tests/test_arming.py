@@ -181,7 +181,7 @@ def test_model_error_the_adaptive_residual_arms_and_then_has_no_false_alarm(mode
     line = next(x for x in push_table(summarize(s, result, "compiled")).splitlines() if x.startswith("armed at:"))
     assert "momentum never" in line
     shown = float(re.search(r"adaptive ([0-9.]+) s", line)[1])
-    assert shown == pytest.approx(adaptive.armed_at_s, abs=0.005)
+    assert shown == pytest.approx(adaptive.armed_at_s, abs=0.0051)  # shown to 2 decimals
 
 
 # ---------------------------------------------------------------- load changes, announced or not

@@ -111,10 +111,11 @@ def test_noise_hurts_the_papers_adaptation_not_its_differencing() -> None:
 
 
 def test_short_long_run() -> None:
-    """Three minutes of experiments/long_run.py: no adaptive false alarm after the first minute."""
+    """Three minutes of experiments/long_run.py: no adaptive false alarm once armed (there were two in the
+    first minute while its gate judged the raw residual)."""
     module = runpy.run_path(str(EXPERIMENTS / "long_run.py"), run_name="long_run")
     rows = module["long_run"](hours=3 / 60)
-    assert rows["adaptive"]["after_first_minute"] == 0
+    assert rows["adaptive"]["false_alarms"] == 0 and rows["adaptive"]["armed_at_s"] < 2.0
     # The fixed observer's wrong model keeps it in alarm: it never arms.
     assert rows["momentum"]["armed_at_s"] is None and rows["momentum"]["unarmed_time_s"] > 170.0
 

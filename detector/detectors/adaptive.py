@@ -41,9 +41,10 @@ class AdaptiveConfig:
         gamma: adaptation rate gamma [1/s]; the step is stable while ``dt * gamma < 2``. 0 freezes X_hat,
             and the detector is then exactly the momentum observer.
         lambda0: regularization lambda_0 [(N m)^2] of the residual-space normalization.
-        gate_ratio: eta; adaptation stops while any ``|r_j| > eta * T_j``. 0.8 rather than 0.5: with the
-            noise-aware dead zone below it, a narrower band leaves too little room to adapt when several
-            changes add up (experiments/unknown_dynamics.py, the ablation table).
+        gate_ratio: eta; adaptation stops while any ``|r_f,j| > eta * T_j`` (r_f: the residual smoothed over
+            ``smoothing_s``). 0.8 rather than 0.5: with the noise-aware dead zone below it, a narrower band
+            leaves too little room to adapt when several changes add up (experiments/unknown_dynamics.py,
+            the ablation table).
         holdoff_s: and stays off this long after the last such sample [s].
         rearm_after_s: a suspicion held this long [s] is taken for a change of the arm (a payload), not a
             contact, and adaptation resumes: a contact held that long is learned as load.
@@ -52,15 +53,16 @@ class AdaptiveConfig:
             alarm, and a contact present at start-up is learned.
         leakage: rate [1/s] at which X_hat relaxes towards the nominal parameters while adapting, so that
             directions the motion does not excite do not drift over long runs.
-        dead_zone: no adaptation while every ``|r_j|`` is inside its dead zone,
-            ``max(dead_zone * T_j, noise_sigmas * sigma_j)``, with sigma_j the residual's noise measured on
-            line (below). The regressor and the residual carry the same velocity noise, so their product has
-            a mean and a noisy adaptation learns a bias. Over the unknown-dynamics scenarios the dead zone
-            took the false alarms from 23 to 14 at eta 0.8 when it was chosen (viscous friction only,
-            counted from the start); the ablation table of docs/unknown-dynamics.md
-            (``experiments/unknown_dynamics.py``) gives today's counts. A fixed zone wide enough for that
-            noise stops the refinement a payload or friction drift needs, so the zone follows the measured
-            noise and this floor is 0.
+        dead_zone: no adaptation while every ``|r_f,j|`` is inside its dead zone,
+            ``max(dead_zone * T_j, noise_sigmas * sigma_f,j)``, with sigma_f,j the noise of r_f: the
+            residual's noise measured on line (below), times ``sqrt(a / (2 - a))``, ``a = dt / smoothing_s``
+            (white noise through the smoothing). The regressor and the residual carry the same velocity
+            noise, so their product has a mean and a noisy adaptation learns a bias. Over the
+            unknown-dynamics scenarios the dead zone took the false alarms from 23 to 14 at eta 0.8 when it
+            was chosen (viscous friction only, raw r, counted from the start); the ablation table of
+            docs/unknown-dynamics.md (``experiments/unknown_dynamics.py``) gives today's counts. A fixed
+            zone wide enough for that noise stops the refinement a payload or friction drift needs, so the
+            zone follows the measured noise and this floor is 0.
         noise_sigmas: width of the dead zone in residual noise standard deviations.
         noise_window_s: time constant [s] of the running estimate ``sigma_j^2 = mean((r_k - r_k-1)^2) / 2``;
             the observer passes the momentum's sensor noise into r unfiltered, so r's noise is nearly white
@@ -69,6 +71,17 @@ class AdaptiveConfig:
         coulomb: the model has the Coulomb term ``f_c tanh(qd / w)`` of each joint, its levels among the
             parameters it adapts (:class:`~detector.model.dynamics.AnalyticModel`); False: viscous
             friction only, as the paper's eq. 2.2.
+        smoothing_s: time constant [s] of the residual r_f the gate, the dead zone and the step act on,
+            ``r_f += (dt / smoothing_s) (r - r_f)`` (0: r itself, as before). The detection itself, and the
+            residual reported, stay raw r. Why: sensor noise puts r's own noise at 0.2-0.5 N m on the
+            heavier joints (``K M(q) sigma_qd``: K = 50 /s, 2 mrad/s of velocity noise), so with raw r the
+            noise peaks crossed ``eta T`` = 1.6 N m several times a second and each closed the gate for
+            ``holdoff_s``, and the dead zone (3 sigma = 1.4 N m) left a band of 0.2 N m to adapt in: under
+            every unknown at once the paper's arm adapted on 11 % of its samples, the payload's error was
+            never learned and 16 false alarms followed. Smoothed over 5 ms (noise / 3.2) it adapts on
+            45 %, with no false alarm after arming and both pushes caught (3 and 12 ms); a contact closes
+            the gate about 5 ms later than with raw r. The ablation table of docs/unknown-dynamics.md
+            compares 0 and 5 ms.
         rearm_as_load: when a suspicion held ``rearm_after_s`` re-arms the adaptation, learn it first as a
             load at the end-effector (along the direction a point mass there moves X, its mass the one
             unknown, as an announced load is) for another ``rearm_after_s``, then in every direction. A
@@ -95,6 +108,7 @@ class AdaptiveConfig:
     divergence_limit: float = 1e4
     coulomb: bool = True
     rearm_as_load: bool = False
+    smoothing_s: float = 0.005
 
     def __post_init__(self) -> None:
         owner = "AdaptiveConfig"
@@ -103,7 +117,7 @@ class AdaptiveConfig:
         object.__setattr__(self, "k", gain_vector(owner, "k", self.k))
         for name in ("lambda0", "gate_ratio", "rearm_after_s", "noise_window_s", "divergence_limit"):
             object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
-        for name in ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas"):
+        for name in ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas", "smoothing_s"):
             object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
 
 
@@ -142,6 +156,7 @@ class AdaptiveSettings(NamedTuple):
     open_to: np.ndarray
     load_direction: np.ndarray
     rearm_as_load: bool
+    smoothing: float  # a = dt / smoothing_s, at most 1
 
 
 class AdaptiveState(NamedTuple):
@@ -150,12 +165,13 @@ class AdaptiveState(NamedTuple):
     Attributes:
         x: X_hat (c,); x0: the nominal X, target of the leakage (c,).
         phi: the filtered regressor Phi (n x c); z: the filtered torque (n,) [N m].
-        r_last: the previous residual (n,) [N m]; noise_var: the running sigma_j^2 (n,) [(N m)^2].
+        r_last: the previous residual (n,) [N m]; noise_var: the running sigma_j^2 (n,) [(N m)^2];
+        r_f: the smoothed residual (n,) [N m].
         timers: [time of the last suspect sample, start of the current suspicion (NaN: none)] [s].
         y_p, y_beta: the standard Y_p and Y_beta (2 x n x 12 n) of the current and the previous sample, the
             sample of global index g in slot ``g % 2`` (read at the base columns: no copy per sample).
         tau0: the previous sample's torque (n,) [N m].
-        r, s: scratch (n,); gram, factor: scratch (n x n).
+        s: scratch (n,); gram, factor: scratch (n x n).
     """
 
     x: np.ndarray
@@ -164,11 +180,11 @@ class AdaptiveState(NamedTuple):
     z: np.ndarray
     r_last: np.ndarray
     noise_var: np.ndarray
+    r_f: np.ndarray
     timers: np.ndarray
     y_p: np.ndarray
     y_beta: np.ndarray
     tau0: np.ndarray
-    r: np.ndarray
     s: np.ndarray
     gram: np.ndarray
     factor: np.ndarray
@@ -212,24 +228,28 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
     1. ``Phi += K[(Y_p - Y_p0) + dt (Y_beta0 - Phi)]`` (entries below 1e-150 flushed to 0: decaying entries
        would sink into denormals, which slow the arithmetic severalfold), ``z += K dt (tau0 - z)``,
        ``r = Phi X_hat - z``;
-    2. ``sigma^2 += dt / noise_window (0.5 (r - r_last)^2 - sigma^2)``;
-    3. adapt if the gate is open (at ``t = (g + 1) dt``) and some ``|r_j| > max(dead_zone T_j,
-       noise_sigmas sigma_j)``: ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r + leakage (X_hat - X0))``,
+    2. ``r_f += a (r - r_f)`` with ``a = dt / smoothing_s``, and, unless a collision is suspected (some
+       ``|r_f,j| > eta T_j``), ``sigma^2 += dt / noise_window (0.5 (r - r_last)^2 - sigma^2)``;
+    3. adapt if the gate is open (at ``t = (g + 1) dt``) and some
+       ``|r_f,j| > max(dead_zone T_j, noise_sigmas sigma_j sqrt(a / (2 - a)))``:
+       ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r_f + leakage (X_hat - X0))``,
        the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`), then each Coulomb level
        projected onto ``f_c >= 0`` (a parameter projection, not in the paper); in the window of an
        announced load change, or for ``rearm_after_s`` after a re-arm (``rearm_as_load``), instead, along
        the load's direction d alone (:func:`_load_direction`):
-       ``X_hat += alpha d``, ``alpha = -dt gamma (Phi d)^T r / (|Phi d|^2 + lambda0)``, d added to X0 too.
+       ``X_hat += alpha d``, ``alpha = -dt gamma (Phi d)^T r_f / (|Phi d|^2 + lambda0)``, d added to X0 too.
 
     Returns ``(sample, parameter, value)`` of the first adapted sample with an entry of X_hat beyond the
     limit or not finite, else (-1, -1, 0).
     """
     dt, k, thr = settings.dt, settings.k, settings.thresholds
     x, x0, phi, z, r_last, noise_var = state.x, state.x0, state.phi, state.z, state.r_last, state.noise_var
-    y_p, y_beta, tau0, r, s = state.y_p, state.y_beta, state.tau0, state.r, state.s
+    y_p, y_beta, tau0, s, r_f = state.y_p, state.y_beta, state.tau0, state.s, state.r_f
     gram, factor, timers, cols = state.gram, state.factor, state.timers, model.columns
     n, c = q.shape[1], cols.shape[0]
     rate = dt / settings.noise_window_s
+    sm = settings.smoothing
+    shrink = math.sqrt(sm / (2.0 - sm))  # r_f's noise over r's, for white noise
     for i in range(q.shape[0]):
         g = start + i
         cur, prev = g % 2, (g + 1) % 2
@@ -259,14 +279,20 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                 for b in range(c):
                     acc += phi[j, b] * x[b]
                 rj = acc - z[j]
-                r[j] = rj
                 residual[i, j] = rj
-                step = rj - r_last[j]
-                noise_var[j] += rate * (0.5 * step * step - noise_var[j])
+                s[j] = rj - r_last[j]
                 r_last[j] = rj
-                if abs(rj) > settings.gate_ratio * thr[j]:
+                r_f[j] += sm * (rj - r_f[j])
+                if abs(r_f[j]) > settings.gate_ratio * thr[j]:
                     suspect = True
-                if abs(rj) > max(settings.dead_zone * thr[j], settings.noise_sigmas * math.sqrt(noise_var[j])):
+            for j in range(n):
+                # Sensor noise, not a contact: a push's first steps of K dt tau_ext each would widen the dead
+                # zone for seconds after it (the noise window), and with it stall the adaptation.
+                if not suspect:
+                    noise_var[j] += rate * (0.5 * s[j] * s[j] - noise_var[j])
+                if abs(r_f[j]) > max(
+                    settings.dead_zone * thr[j], settings.noise_sigmas * shrink * math.sqrt(noise_var[j])
+                ):
                     lively = True
             adapt = _gate(settings, timers, (g + 1) * dt, suspect) and lively
             tg = (g + 1) * dt
@@ -277,14 +303,14 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
             if adapt and (as_load or _announced(settings, tg)):
                 # Told of a load change at the tool: the one unknown is its mass, so X_hat moves along the
                 # direction d a point mass there gives X (its gravity, first moments and inertia together):
-                # alpha = -dt gamma (Phi d)^T r / (|Phi d|^2 + lambda0), X_hat += alpha d.
+                # alpha = -dt gamma (Phi d)^T r_f / (|Phi d|^2 + lambda0), X_hat += alpha d.
                 d = settings.load_direction
                 num, den = 0.0, settings.lambda0
                 for j in range(n):
                     acc = 0.0
                     for b in range(c):
                         acc += phi[j, b] * d[b]
-                    num += acc * r[j]
+                    num += acc * r_f[j]
                     den += acc * acc
                 alpha = -dt * settings.gamma * num / den
                 for b in range(c):
@@ -300,7 +326,7 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                             acc += phi[a, b] * phi[a2, b]
                         gram[a, a2] = acc + (settings.lambda0 if a == a2 else 0.0)
                         gram[a2, a] = gram[a, a2]
-                    s[a] = r[a]
+                    s[a] = r_f[a]
                 if not kernels.solve_spd(gram, s, factor):
                     s[:] = math.nan  # only a non-finite Phi makes the Gram matrix indefinite: diverge
                 gamma, leak, limit = settings.gamma, settings.leakage, settings.limit
@@ -356,7 +382,8 @@ class AdaptiveResidual(CompiledDetector):
     .. math:: \\hat X \\leftarrow \\hat X - \\Delta t\\,\\gamma\\,\\Phi^T(\\Phi\\Phi^T + \\lambda_0 I)^{-1} r,
 
     is taken only while no collision is suspected (the gate in :class:`AdaptiveConfig`) and some residual
-    is outside its noise-aware dead zone (so that sensor noise does not drive it). The compiled step is
+    is outside its noise-aware dead zone (so that sensor noise does not drive it); the gate, the dead zone
+    and the step see r smoothed over ``smoothing_s`` (5 ms), the detection sees r. The compiled step is
     :func:`adaptive_run`.
 
     Args:
@@ -412,6 +439,7 @@ class AdaptiveResidual(CompiledDetector):
             np.array([b for _, b in announcements], dtype=float),
             _load_direction(model),
             cfg.rearm_as_load,
+            min(1.0, self.dt_s / cfg.smoothing_s) if cfg.smoothing_s > 0 else 1.0,
         )
         z = np.zeros
         self._state = AdaptiveState(
@@ -421,11 +449,11 @@ class AdaptiveResidual(CompiledDetector):
             z=z(n),
             r_last=z(n),
             noise_var=z(n),
+            r_f=z(n),
             timers=np.array([-np.inf, np.nan]),
             y_p=z((2, n, model.n_standard)),
             y_beta=z((2, n, model.n_standard)),
             tau0=z(n),
-            r=z(n),
             s=z(n),
             gram=z((n, n)),
             factor=z((n, n)),

@@ -25,7 +25,7 @@ from detector.episode import loop
 from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT, ChunkInputs, Logs, LoopState, MjViews, StepConfig
 from detector.evaluation.arming import ArmingConfig
 from detector.evaluation.metrics import DetectorMetrics, evaluate
-from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
+from detector.evaluation.thresholds import PAPER_THRESHOLDS, StateThresholds, validate_thresholds
 from detector.exceptions import DivergenceError, InvalidParameterError, SensorError
 from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.robot.arm import ArmParams
@@ -75,6 +75,9 @@ class DetectorSpec:
         on_divergence: ``stop`` (the episode stops with :class:`DivergenceError`) or ``record`` (this
             detector stops, its residual and X_hat are NaN from then on, and its trace and summary say when
             and why; the others run on).
+        state_thresholds: its alarms judged against thresholds that follow the state
+            (:class:`~detector.evaluation.thresholds.StateThresholds`) instead of the fixed ``thresholds``;
+            None: fixed (the paper's).
     """
 
     kind: str
@@ -83,6 +86,7 @@ class DetectorSpec:
     thresholds: tuple[float, ...] = PAPER_THRESHOLDS
     name: str = ""
     on_divergence: str = "stop"
+    state_thresholds: StateThresholds | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in DETECTOR_KINDS:
@@ -101,6 +105,20 @@ class DetectorSpec:
             raise InvalidParameterError(f"DetectorSpec.on_divergence {problem}", field="on_divergence", problem=problem)
         if not self.name:
             object.__setattr__(self, "name", self.kind)
+        rule = self.state_thresholds
+        if rule is not None and not isinstance(rule, StateThresholds):
+            raise InvalidParameterError(f"DetectorSpec.state_thresholds must be a StateThresholds, got {rule!r}")
+        if rule is not None and rule.noise_sigmas > 0.0 and not hasattr(self.config, "k"):
+            raise InvalidParameterError(
+                f"detector {self.name!r}: state_thresholds.noise_sigmas needs the detector's observer gain k, "
+                f"which a {type(self.config).__name__} does not have"
+            )
+
+    @property
+    def threshold_gains(self) -> np.ndarray:
+        """The observer gains k_j [1/s] the noise of its residual scales with (n)."""
+        n = len(self.thresholds)
+        return np.broadcast_to(np.asarray(getattr(self.config, "k", 0.0), dtype=float), (n,)).copy()
 
 
 def model_has_coulomb(spec: DetectorSpec) -> bool:
@@ -242,6 +260,9 @@ class DetectorTrace:
         base_names: names of the base parameters (the columns of ``parameters``).
         diverged_at_s: when the detector diverged (``on_divergence = "record"``), else None.
         divergence: what diverged, else None.
+        parameters_t: the times of the rows of ``parameters`` [s].
+        threshold_series: T_j(t), M x n [N m], with state-dependent thresholds
+            (:attr:`DetectorSpec.state_thresholds`); None: the fixed ``spec.thresholds``.
     """
 
     spec: DetectorSpec
@@ -255,6 +276,7 @@ class DetectorTrace:
     diverged_at_s: float | None = None
     divergence: str | None = None
     parameters_t: np.ndarray | None = None
+    threshold_series: np.ndarray | None = None
 
 
 @dataclass
@@ -357,7 +379,8 @@ class _Plan:
 
         The physics-rate logs (``LOG_FIELDS``, N x n or N x 3 each, and their times), per detector its
         residual, gate and time at the detector rate and, for adapting detectors, X_hat at every
-        ``log_every``-th sample, and the sensed positions at the detector rate.
+        ``log_every``-th sample, and the sensed positions (and velocities, for thresholds that follow them)
+        at the detector rate.
         """
         every = self.log_every if log_every is None else log_every
         n_log = -(-self.n_steps // every)
@@ -365,7 +388,13 @@ class _Plan:
         physics = n_log * (len(LOG_JOINT) * self.n + len(LOG_CARTESIAN) * 3 + 1) * 8
         per_detector = self.n_det * (self.n * 8 + 1 + 8)  # residual, gate, time
         parameters = sum(n_param * d.model.base.size * 8 for d in self.detectors if d.parameters is not None)
-        return physics + len(self.detectors) * per_detector + self.n_det * self.n * 8 + parameters
+        sensed = self.n_det * self.n * 8 * (2 if self.keeps_velocity else 1)  # q (and qd) at the detector rate
+        return physics + len(self.detectors) * per_detector + sensed + parameters
+
+    @property
+    def keeps_velocity(self) -> bool:
+        """Whether a detector's thresholds follow the sensed velocity, which is then kept at its rate."""
+        return any(s.state_thresholds is not None and s.state_thresholds.velocity_gain > 0.0 for s in self.specs)
 
     def _check_memory(self) -> None:
         """Refuse, before any work, an episode whose logs would not fit in the memory available."""
@@ -587,6 +616,7 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
     det_gate = [np.zeros(m_det, dtype=bool) for _ in dets]
     det_x = [np.zeros((plan.n_param_log, d.model.base.size)) if d.parameters is not None else None for d in dets]
     det_q = np.zeros((m_det, n))
+    det_qd = np.zeros((m_det, n)) if plan.keeps_velocity else None
     diverged: list[tuple[float, str] | None] = [None] * len(dets)
     per_chunk = -(-loop.CHUNK_STEPS // plan.decimation) + 1
     stream = loop.Stream(np.zeros((per_chunk, n)), np.zeros((per_chunk, n)), np.zeros((per_chunk, n)))
@@ -606,6 +636,8 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
         m = int(loop.run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream))
         i0 = int(st.counters[1]) - m
         det_q[i0 : i0 + m] = stream.q[:m]
+        if det_qd is not None:
+            det_qd[i0 : i0 + m] = stream.qd[:m]
         for j, det in enumerate(dets):
             # Each detector over the chunk's samples, in its own loop (compiled for the built-in ones);
             # X_hat goes to the rows of the samples whose index is a multiple of log_every.
@@ -630,6 +662,7 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
         "parameters": det_x,
         "adapting": det_gate,
         "q_sensed": det_q,
+        "qd_sensed": det_qd,
         "diverged": diverged,
     }
 
@@ -653,6 +686,17 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
     traces = {}
     for j, (spec, model) in enumerate(zip(plan.specs, plan.detector_models, strict=True)):
         residual = raw["residuals"][j]
+        rule = spec.state_thresholds
+        series = None
+        if rule is not None and rule.active:
+            series = rule.series(
+                np.asarray(spec.thresholds),
+                model,
+                spec.threshold_gains,
+                raw["q_sensed"],
+                raw["qd_sensed"],
+                config.sensors.velocity_noise_std,
+            )
         metrics = evaluate(
             t_det,
             residual,
@@ -664,6 +708,7 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
             config.event_merge_s,
             config.arming,
             tuple((at, config.changes.announce_window_s, told) for at, told in config.changes.load_changes()),
+            series,
         )
         traces[spec.name] = DetectorTrace(
             spec=spec,
@@ -677,6 +722,7 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
             diverged_at_s=raw["diverged"][j][0] if raw["diverged"][j] else None,
             divergence=raw["diverged"][j][1] if raw["diverged"][j] else None,
             parameters_t=t_det[:: plan.log_every] if raw["parameters"][j] is not None else None,
+            threshold_series=series,
         )
     return EpisodeResult(
         config=config,

@@ -102,7 +102,7 @@ def armed_at(
     Args:
         t: N sorted sample times [s].
         residual: N x n residuals [N m] (NaN, a diverged detector: never inside the band).
-        thresholds: the n thresholds T_j [N m].
+        thresholds: the n thresholds T_j [N m], or N x n of them (state-dependent thresholds).
         in_push_window: N booleans, the samples inside some push window (:func:`push_windows`).
         arming: the window and band; None or ``window_s = 0``: ``t[0]`` (armed from the start).
 

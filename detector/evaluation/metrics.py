@@ -42,6 +42,8 @@ class PushMetrics:
         armed: the detector was armed (:mod:`detector.evaluation.arming`) at the onset. A push before
             arming is still scored (detected, delay ...), but it fell into the start-up transient of the
             detector, so its detection says little; summaries keep it apart.
+        thresholds: T_j at the onset [N m] (n): the detector's fixed thresholds, or with state-dependent
+            ones (:class:`~detector.evaluation.thresholds.StateThresholds`) their value at that sample.
     """
 
     onset_s: float
@@ -59,6 +61,7 @@ class PushMetrics:
     isolation_correct: bool | None = None
     force_estimate_error_isolated_N: float | None = None
     armed: bool = True
+    thresholds: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -162,6 +165,7 @@ def evaluate(
     merge_gap_s: float = 0.0,
     arming: ArmingConfig | None = None,
     load_changes: tuple[tuple[float, float, bool], ...] = (),
+    threshold_series: np.ndarray | None = None,
 ) -> DetectorMetrics:
     """Score a residual record against the pushes that really happened (any n; pushes at any named point).
 
@@ -183,6 +187,9 @@ def evaluate(
         load_changes: ``(time [s], window [s], announced)`` of each change of the arm's load; events that
             begin within ``window`` of an announced one, or ``settle_s`` of an unannounced one, are
             ``announced_loads`` or ``unexpected_loads``, not false alarms.
+        threshold_series: T_j(t), N x n [N m], judged against instead of ``thresholds`` sample by sample
+            (state-dependent thresholds: :class:`~detector.evaluation.thresholds.StateThresholds`); the
+            arming too. ``thresholds`` stays what the metrics report as the detector's own.
 
     Raises:
         InvalidParameterError: arrays that do not fit the n-joint model, or a push at a point the arm
@@ -197,17 +204,24 @@ def evaluate(
     if thr.ndim == 0 or thr.shape == (1,):
         thr = np.full(n, float(thr.reshape(-1)[0]))
     _check_shapes(residual, q_sensed, t, thr, n)
+    level = thr  # what each sample is judged against
+    if threshold_series is not None:
+        level = np.asarray(threshold_series, dtype=float)
+        if level.shape != residual.shape:
+            raise InvalidParameterError(
+                f"evaluate: threshold_series must have the residual's shape {residual.shape}, got {level.shape}"
+            )
     links = [model.arm.point(push.point).link + 1 for push in pushes]  # an unknown point: one clear line
     magnitude = np.abs(residual)
     # A detector that diverged (on_divergence = "record") has NaN residuals from then to the end.
     if len(residual) and np.isnan(residual[-1]).any():
         magnitude = np.nan_to_num(magnitude, nan=0.0)
         residual = np.nan_to_num(residual, nan=0.0)
-    over = magnitude > thr
+    over = magnitude > level
     alarm = np.any(over, axis=1)
     inside = push_windows(t, pushes, settle_s)
     dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
-    t_armed = armed_at(t, residual_raw, thr, inside, arming)
+    t_armed = armed_at(t, residual_raw, level, inside, arming)
     # Never armed: every sample is before arming.
     before_arming = t < t_armed - 1e-12 if t_armed is not None else np.ones(len(t), dtype=bool)
 
@@ -217,6 +231,7 @@ def evaluate(
         idx = np.flatnonzero(alarm[window])
         detected = idx.size > 0
         before = window.start - 1
+        at_onset = level[min(window.start, len(t) - 1)] if level.ndim == 2 and len(t) else level
         alarm_at_onset = bool(before >= 0 and alarm[before])
         seg = residual[window]
         if seg.size:
@@ -251,10 +266,11 @@ def evaluate(
                 isolation_correct=None if isolated is None else isolated == link,
                 force_estimate_error_isolated_N=err_isolated,
                 armed=t_armed is not None and push.onset_s >= t_armed - 1e-12,
+                thresholds=tuple(float(v) for v in np.broadcast_to(at_onset, (n,))),
             )
         )
 
-    events = find_events(t, residual, thr, over, merge_gap_s)
+    events = find_events(t, residual, level, over, merge_gap_s)
     onset_idx = np.searchsorted(t, [e.onset_s for e in events])
     outside = ~inside
     # Each event that begins outside every push window is one of four kinds, by where its onset falls.

@@ -10,7 +10,8 @@ For one episode and one detector (:func:`score`), from its metrics and the groun
 - **missed pushes**: of the pushes strong enough to be owed a detection, those not detected within
   :data:`DELAY_TOLERANCE` times the first-order theory's delay plus one detector step, or that began
   before the detector was armed or while it was in alarm (its detection then says nothing). A push is owed
-  one when its true ``|tau_ext,j|`` at the onset exceeds :data:`OWED_RATIO` times ``T_j`` on some joint;
+  one when its true ``|tau_ext,j|`` at the onset exceeds :data:`OWED_RATIO` times ``T_j`` on some joint
+  (with state-dependent thresholds, T_j at the onset, as for the theory delay);
 - **delay / theory**: the largest ratio of a detected push's delay to its theory delay (:func:`theory_delay_s`);
 - **identification error**: the largest ``|F_hat - F|`` (RMS over the second half of the push) with the
   isolated link's contact Jacobian, over the detected pushes.
@@ -106,7 +107,8 @@ def score(result: EpisodeResult) -> list[Score]:
         ratios, errors = [], []
         for push in m.pushes:
             tau = result.tau_ext[int(np.searchsorted(t, push.onset_s))]
-            theory = theory_delay_s(tau, thr, k)
+            at = np.asarray(push.thresholds) if push.thresholds else thr  # T_j at the onset
+            theory = theory_delay_s(tau, at, k)
             # Else the detection says nothing of this push: not armed, already in alarm, or an alarm on the
             # onset sample itself (the push's torque reaches the sensors a step later: a noise hit).
             fair = push.armed and not push.alarm_at_onset and (push.delay_ms is None or push.delay_ms > 1e-9)
@@ -115,7 +117,7 @@ def score(result: EpisodeResult) -> list[Score]:
                     ratios.append(float(push.delay_ms / 1e3 / theory))
                 if push.force_estimate_error_isolated_N is not None:
                     errors.append(float(push.force_estimate_error_isolated_N))
-            if np.max(np.abs(tau) / thr) <= OWED_RATIO:
+            if np.max(np.abs(tau) / at) <= OWED_RATIO:
                 continue
             owed += 1
             caught = (

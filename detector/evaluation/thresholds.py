@@ -1,13 +1,21 @@
-"""Static collision thresholds and the paper's calibration formula (section 5)."""
+"""Collision thresholds: static ones, the paper's calibration formula (section 5), and thresholds that
+follow the arm's state (:class:`StateThresholds`, an option to compare, not in the paper)."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from detector._validate import fail, non_negative, positive, show, vector
 
+if TYPE_CHECKING:  # only the annotations need the model
+    from detector.model.dynamics import AnalyticModel
+
 __all__ = [
     "PAPER_THRESHOLD",
+    "StateThresholds",
     "PAPER_THRESHOLDS",
     "THRESHOLD_FLOOR",
     "NOISE_SIGMAS",
@@ -110,3 +118,88 @@ def calibrate_thresholds(
             raise fail("calibrate_thresholds", "noise_std", f"must be >= 0, got {show(noise)}")
     paper = 2.0 * m_r * (1.0 + margin)
     return tuple(max(float(v), floor, noise_sigmas * float(s)) for v, s in zip(paper, noise, strict=True))
+
+
+@dataclass(frozen=True)
+class StateThresholds:
+    r"""Thresholds that follow the arm's state, sample by sample (not in the paper; off by default):
+
+    .. math:: T_j(t) = \max\big(T_j,\ \kappa\, K_j\, \sigma_v \lVert M_{j\cdot}(q(t)) \rVert_2\big)
+              + c\,|\dot q_j(t)|
+
+    with T_j the detector's fixed thresholds, q and q̇ the sensed state, M the detector's own (nominal)
+    inertia matrix and K_j its observer gain.
+
+    - **Noise.** A first-order momentum residual of bandwidth K (all three built-in detectors: the
+      paper's ``M(q) q̈`` by differences telescopes into the same momentum difference) passes white velocity
+      noise of std ``sigma_v`` into r as ``K M(q) n_qd``, so r_j's noise is ``K_j sigma_v ||row j of M(q)||``:
+      0.44 N m on the paper's arm's shoulder with the default noise and a +30 % model, where
+      ``experiments/scoreboard.py``'s all-at-once measures 0.47 (``tests/test_thresholds.py`` holds the
+      prediction to the measured noise). Where kappa times that exceeds T_j the threshold follows it: the
+      paper's 2 N m is 4 sigma there, crossed by noise alone several times an hour.
+    - **Velocity.** ``c |q̇_j|`` widens the threshold where the friction model is least sure: a viscous
+      error ``delta f_v`` gives ``delta f_v |q̇|``, and a Coulomb level is learned only once the joint moves.
+
+    Both are causal (the state of the same sample), so a real robot can compute them too. The metrics, the
+    arming and the scoreboard judge the same residual against T_j(t) instead of T_j; a push is owed a
+    detection, and its theory delay computed, with T_j(t) at its onset.
+
+    Attributes:
+        noise_sigmas: kappa, in standard deviations of the predicted noise (:data:`NOISE_SIGMAS`, 6, is
+            the calibration's floor); 0: no noise term.
+        velocity_noise_std: sigma_v of the velocity sensor [rad/s] (a datasheet number); None: the
+            episode's ``SensorConfig.velocity_noise_std``.
+        velocity_gain: c [N m s/rad], the same on every joint; 0: no velocity term.
+    """
+
+    noise_sigmas: float = 0.0
+    velocity_noise_std: float | None = None
+    velocity_gain: float = 0.0
+
+    def __post_init__(self) -> None:
+        owner = "StateThresholds"
+        object.__setattr__(self, "noise_sigmas", non_negative(owner, "noise_sigmas", self.noise_sigmas))
+        if self.velocity_noise_std is not None:
+            object.__setattr__(
+                self, "velocity_noise_std", non_negative(owner, "velocity_noise_std", self.velocity_noise_std)
+            )
+        object.__setattr__(self, "velocity_gain", non_negative(owner, "velocity_gain", self.velocity_gain))
+
+    @property
+    def active(self) -> bool:
+        """Whether it changes anything (a term with a non-zero factor)."""
+        return self.noise_sigmas > 0.0 or self.velocity_gain > 0.0
+
+    def series(
+        self,
+        thresholds: np.ndarray,
+        model: AnalyticModel,
+        k: np.ndarray,
+        q: np.ndarray,
+        qd: np.ndarray | None,
+        velocity_noise_std: float,
+    ) -> np.ndarray:
+        """T_j(t) (N x n) [N m] at the samples q (N x n [rad]) and qd (N x n [rad/s]; None only without a
+        velocity term), from the fixed ``thresholds`` (n) [N m] and observer gains ``k`` (n) [1/s];
+        ``velocity_noise_std`` [rad/s] is used where :attr:`velocity_noise_std` is None."""
+        q = np.asarray(q, dtype=float)
+        out = np.broadcast_to(np.asarray(thresholds, dtype=float), q.shape).copy()
+        sigma_v = self.velocity_noise_std if self.velocity_noise_std is not None else velocity_noise_std
+        if self.noise_sigmas > 0.0 and sigma_v > 0.0 and len(q):
+            noise = model.mass_row_norms(q) * (np.asarray(k, dtype=float) * sigma_v)
+            np.maximum(out, self.noise_sigmas * noise, out=out)
+        if self.velocity_gain > 0.0:
+            if qd is None:
+                raise fail("StateThresholds", "velocity_gain", "needs the sensed velocities, got none")
+            out += self.velocity_gain * np.abs(np.asarray(qd, dtype=float))
+        return out
+
+    def describe(self) -> str:
+        """One line for a console or a table: what it adds to the fixed thresholds."""
+        parts = []
+        if self.noise_sigmas > 0.0:
+            sv = "the sensor's" if self.velocity_noise_std is None else f"{self.velocity_noise_std:g} rad/s"
+            parts.append(f"at least {self.noise_sigmas:g} sigma of K M(q) x {sv} velocity noise")
+        if self.velocity_gain > 0.0:
+            parts.append(f"+ {self.velocity_gain:g} N m s/rad x |qd|")
+        return ", ".join(parts) if parts else "fixed"

@@ -90,7 +90,7 @@ from detector.control.trajectory import EllipsePath, HoldPath
 from detector.detectors import DETECTOR_KINDS
 from detector.episode.run import DetectorSpec, EpisodeConfig, check_schedule
 from detector.evaluation.arming import ArmingConfig
-from detector.evaluation.thresholds import PAPER_THRESHOLDS, validate_thresholds
+from detector.evaluation.thresholds import PAPER_THRESHOLDS, StateThresholds, validate_thresholds
 from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
 from detector.resources import scenario_dir
 from detector.robot.arm import ArmParams
@@ -690,13 +690,18 @@ def parse_scenario(
                 own = own[det_name]
             thresholds = own if own is not None else by_name.get(det_name, default_thresholds)
             on_divergence = r.string("on_divergence", "stop")
+            rule_reader = r.table_("state_thresholds")
+            rule = None
+            if rule_reader is not None:
+                rule = _dataclass_from(rule_reader, StateThresholds)
+                rule_reader.finish()
             nominal = _guard(r, "model_error", lambda e=error: with_model_error(arm, e))
             specs.append(
                 _guard(
                     r,
                     "thresholds",
-                    lambda k=kind, c=config, n=nominal, t=thresholds, d=det_name, o=on_divergence: DetectorSpec(
-                        k, c, arm=n, thresholds=t, name=d, on_divergence=o
+                    lambda k=kind, c=config, n=nominal, t=thresholds, d=det_name, o=on_divergence, s=rule: DetectorSpec(
+                        k, c, arm=n, thresholds=t, name=d, on_divergence=o, state_thresholds=s
                     ),
                 )
             )

@@ -174,6 +174,15 @@ class AnalyticModel:
         kernels.mass_matrix(self._state(q), self._pi, out)
         return out
 
+    def mass_row_norms(self, q: np.ndarray) -> np.ndarray:
+        """``||row j of M(q)||_2`` of every joint at many configurations: q is N x n, the result N x n
+        [kg m^2] (the scale of the velocity noise a momentum residual passes on:
+        :class:`~detector.evaluation.thresholds.StateThresholds`)."""
+        qs = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, self.n))
+        out = np.zeros((len(qs), self.n))
+        kernels.mass_row_norms(self.kinematics, qs, self._pi, out)
+        return out
+
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Coriolis/centrifugal matrix C(q, qd) with M_dot = C + C^T (eq. 3.1); ``C qd`` is eq. 2.1's term."""
         out = np.zeros((self.n, self.n))

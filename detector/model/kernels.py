@@ -568,6 +568,24 @@ def point_jacobians(kin, qs, link, point, out):
         point_jacobian(kin, rot, org, link, point, p, out[k])
 
 
+@jit
+def mass_row_norms(kin, qs, pi, out):
+    """``out[k, j] = ||row j of M(q_k)||_2`` (N, n) at many configurations qs (N, n) (:func:`mass_matrix`)."""
+    n = qs.shape[1]
+    rot, org = np.empty((n, 3, 3)), np.empty((n, 3))
+    ch = np.zeros((n, 2 * n + 2, 6))  # chain_rows(n), which numba cannot call
+    m = np.empty((n, n))
+    qd = np.zeros(n)
+    for k in range(qs.shape[0]):
+        chain(kin, qs[k], qd, rot, org, ch)
+        mass_matrix(ch, pi, m)
+        for j in range(n):
+            acc = 0.0
+            for i in range(n):
+                acc += m[j, i] * m[j, i]
+            out[k, j] = math.sqrt(acc)
+
+
 # ---------------------------------------------------------------- linear algebra
 @jit
 def solve_spd(a, b, work):
