@@ -9,7 +9,12 @@ xArm7) it runs the built-in unknown-dynamics scenarios with pushes (``model-erro
 pushes on the paper's arm, :func:`detector.io.scenario.default_pushes` on the others) and scores each
 detector with :func:`detector.evaluation.scoreboard.score`: false alarms per hour, the pushes owed a
 detection (true ``|tau_ext,j| > 2 T_j``) that were missed or caught later than 1.2 times the first-order
-theory's delay plus one step, the worst delay / theory ratio and the worst identification error.
+theory's delay plus one step, the worst delay / theory ratio and the worst identification error. Next to the
+four detectors come two options of the adaptive residual, each judged by the same metrics:
+``adaptive-state``, the same residual judged against thresholds that follow the state
+(:class:`~detector.evaluation.thresholds.StateThresholds`: at least 6 sigma of the velocity noise its model
+predicts in r), and ``adaptive-state-load``, that with ``rearm_as_load`` on as well (a long suspicion is
+learned first as a load at the tool).
 
 Then the soak (``--soak-hours``, default 1; 0 leaves it out): per robot, that many simulated hours without
 contact, every detector's model +30 %, the default sensor noise, 0.3 N m Coulomb friction, the viscous
@@ -27,8 +32,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from detector.episode.run import EpisodeResult, run_episode
+from detector.episode.run import DetectorSpec, EpisodeResult, run_episode
 from detector.evaluation.scoreboard import Score, score
+from detector.evaluation.thresholds import NOISE_SIGMAS, StateThresholds
 from detector.exceptions import TestbedError
 from detector.io.scenario import builtin_scenarios, default_pushes
 from detector.model.dynamics import as_serial_arm
@@ -74,13 +80,26 @@ def _cells(s: Score) -> str:
     )
 
 
+STATE = StateThresholds(noise_sigmas=NOISE_SIGMAS)
+"""The state-dependent thresholds compared: the calibration's noise floor, from the predicted noise."""
+
+
+def _detectors(specs: tuple[DetectorSpec, ...]) -> tuple[DetectorSpec, ...]:
+    """The scenario's detectors, divergence recorded, and the adaptive one again with :data:`STATE`, without
+    and with ``rearm_as_load``."""
+    out = tuple(replace(d, on_divergence="record") for d in specs)
+    adaptive = next(d for d in out if d.name == "adaptive")
+    state = replace(adaptive, name="adaptive-state", state_thresholds=STATE)
+    load = replace(state, name="adaptive-state-load", config=replace(adaptive.config, rearm_as_load=True))
+    return (*out, state, load)
+
+
 def _run(robot: str, name: str) -> EpisodeResult:
     scenario = builtin_scenarios(robot)[name]
     episode = scenario.episode
     if robot != "arm3r":  # the scenario files' pushes are the paper's, drawn for its arm
         episode = replace(episode, pushes=default_pushes(episode.arm, episode.path))
-    detectors = tuple(replace(d, on_divergence="record") for d in scenario.detectors)
-    return run_episode(episode, detectors)
+    return run_episode(episode, _detectors(scenario.detectors))
 
 
 def scenario_table(robots: list[str]) -> str:
@@ -90,6 +109,21 @@ def scenario_table(robots: list[str]) -> str:
         for name in SCENARIOS:
             for s in score(_run(robot, name)):
                 lines.append(f"| {robot} | {name} | {s.detector} | {_cells(s)}")
+    return "\n".join(lines)
+
+
+def state_threshold_table(robots: list[str]) -> str:
+    """How high :data:`STATE` lifts each joint's threshold: the largest and the median ``T_j(t)`` of
+    ``adaptive-state`` over ``all-at-once``, per robot, as Markdown."""
+    lines = [
+        "| robot | adaptive-state in all-at-once: largest T_j(t) [N m] | median T_j(t) [N m] |",
+        "|---|---|---|",
+    ]
+    for robot in robots:
+        series = _run(robot, "all-at-once").detectors["adaptive-state"].threshold_series
+        assert series is not None
+        top, mid = np.max(series, axis=0), np.median(series, axis=0)
+        lines.append(f"| {robot} | {', '.join(f'{v:.2f}' for v in top)} | {', '.join(f'{v:.2f}' for v in mid)} |")
     return "\n".join(lines)
 
 
@@ -106,8 +140,7 @@ def soak(robot: str, hours: float, seed: int = 0) -> EpisodeResult:
         coulomb_friction=0.3,
     )
     episode = replace(scenario.episode, sensors=DEFAULT_NOISE, changes=changes, log_every=100, duration_s=duration)
-    detectors = tuple(replace(d, on_divergence="record") for d in scenario.detectors)
-    return run_episode(episode, detectors)
+    return run_episode(episode, _detectors(scenario.detectors))
 
 
 def soak_table(robots: list[str], hours: float) -> str:
@@ -152,6 +185,8 @@ def main(argv: list[str] | None = None) -> None:
             parser.error(f"--robots: {exc}")
     start = time.perf_counter()
     print(scenario_table(robots))
+    print()
+    print(state_threshold_table(robots))
     if args.soak_hours > 0.0:
         print()
         print(soak_table(robots, args.soak_hours))

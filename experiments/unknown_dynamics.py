@@ -128,14 +128,18 @@ def noise_comparison() -> str:
 
 
 def ablation(names: list[str] = SCENARIOS) -> str:
-    """The adaptive residual's dead zone and gate ratio over the scenarios: why the defaults are what they are."""
+    """The adaptive residual's smoothing, dead zone and gate ratio over the scenarios: why the defaults are
+    what they are."""
     variants = {
-        "no dead zone, η 0.5": AdaptiveConfig(noise_sigmas=0.0, gate_ratio=0.5),
-        "no dead zone, η 0.8": AdaptiveConfig(noise_sigmas=0.0, gate_ratio=0.8),
-        "noise-aware dead zone, η 0.5": AdaptiveConfig(gate_ratio=0.5),
-        "noise-aware dead zone, η 0.8 (default)": AdaptiveConfig(),
+        "raw r, no dead zone, η 0.8": AdaptiveConfig(smoothing_s=0.0, noise_sigmas=0.0),
+        "raw r, noise-aware dead zone, η 0.8 (the default before)": AdaptiveConfig(smoothing_s=0.0),
+        "r over 5 ms, no dead zone, η 0.5": AdaptiveConfig(noise_sigmas=0.0, gate_ratio=0.5),
+        "r over 5 ms, no dead zone, η 0.8": AdaptiveConfig(noise_sigmas=0.0),
+        "r over 5 ms, noise-aware dead zone, η 0.5": AdaptiveConfig(gate_ratio=0.5),
+        "r over 5 ms, noise-aware dead zone, η 0.8 (default)": AdaptiveConfig(),
     }
     totals = {name: [0, 0.0, 0] for name in variants}
+    share = dict.fromkeys(variants, "-")  # of the samples that adapted, in all-at-once
     scenarios = builtin_scenarios()
     for name in names:
         scenario = scenarios[name]
@@ -147,12 +151,14 @@ def ablation(names: list[str] = SCENARIOS) -> str:
             totals[v][0] += m.false_alarms.count
             totals[v][1] += m.false_alarms.total_time_s
             totals[v][2] += sum(not p.detected or p.alarm_at_onset for p in m.pushes)
+            if name == "all-at-once":
+                share[v] = f"{100.0 * float(np.mean(trace.adapting)):.0f} %"
     rows = [
         f"| adaptive residual over the {len(names)} scenarios above | false alarms | time in alarm [s] "
-        "| pushes missed or masked |",
-        "|---|---|---|---|",
+        "| pushes missed or masked | samples adapted in all-at-once |",
+        "|---|---|---|---|---|",
     ]
-    rows += [f"| {v} | {fa} | {tt:.1f} | {miss} |" for v, (fa, tt, miss) in totals.items()]
+    rows += [f"| {v} | {fa} | {tt:.1f} | {miss} | {share[v]} |" for v, (fa, tt, miss) in totals.items()]
     return "\n".join(rows)
 
 
