@@ -10,11 +10,11 @@ pushes on the paper's arm, :func:`detector.io.scenario.default_pushes` on the ot
 detector with :func:`detector.evaluation.scoreboard.score`: false alarms per hour, the pushes owed a
 detection (true ``|tau_ext,j| > 2 T_j``) that were missed or caught later than 1.2 times the first-order
 theory's delay plus one step, the worst delay / theory ratio and the worst identification error. Next to the
-four detectors come two options of the adaptive residual, each judged by the same metrics:
-``adaptive-state``, the same residual judged against thresholds that follow the state
+four detectors come three options of the adaptive residual, each judged by the same metrics:
+``adaptive-load``, with ``rearm_as_load`` on (a long suspicion is learned first as a load at the tool);
+``adaptive-state``, the default residual judged against thresholds that follow the state
 (:class:`~detector.evaluation.thresholds.StateThresholds`: at least 6 sigma of the velocity noise its model
-predicts in r), and ``adaptive-state-load``, that with ``rearm_as_load`` on as well (a long suspicion is
-learned first as a load at the tool).
+predicts in r); and ``adaptive-state-load``, both.
 
 Then the soak (``--soak-hours``, default 1; 0 leaves it out): per robot, that many simulated hours without
 contact, every detector's model +30 %, the default sensor noise, 0.3 N m Coulomb friction, the viscous
@@ -32,12 +32,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from detector.episode.run import DetectorSpec, EpisodeResult, run_episode
+from detector.episode.run import DetectorSpec, EpisodeResult, model_has_coulomb, run_episode
+from detector.evaluation.metrics import push_windows
 from detector.evaluation.scoreboard import Score, score
-from detector.evaluation.thresholds import NOISE_SIGMAS, StateThresholds
+from detector.evaluation.thresholds import NOISE_SIGMAS, StateThresholds, residual_noise
 from detector.exceptions import TestbedError
 from detector.io.scenario import builtin_scenarios, default_pushes
-from detector.model.dynamics import as_serial_arm
+from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.robot.registry import DESCRIBED_ROBOTS, load_robot, robots_directory
 from detector.sim.changes import ArmChanges
 from detector.sim.sensors import DEFAULT_NOISE
@@ -85,13 +86,17 @@ STATE = StateThresholds(noise_sigmas=NOISE_SIGMAS)
 
 
 def _detectors(specs: tuple[DetectorSpec, ...]) -> tuple[DetectorSpec, ...]:
-    """The scenario's detectors, divergence recorded, and the adaptive one again with :data:`STATE`, without
-    and with ``rearm_as_load``."""
+    """The scenario's detectors, divergence recorded, and the adaptive one again with ``rearm_as_load``,
+    with :data:`STATE`, and with both."""
     out = tuple(replace(d, on_divergence="record") for d in specs)
     adaptive = next(d for d in out if d.name == "adaptive")
+    load = replace(adaptive, name="adaptive-load", config=replace(adaptive.config, rearm_as_load=True))
     state = replace(adaptive, name="adaptive-state", state_thresholds=STATE)
-    load = replace(state, name="adaptive-state-load", config=replace(adaptive.config, rearm_as_load=True))
-    return (*out, state, load)
+    return (*out, load, state, replace(load, name="adaptive-state-load", state_thresholds=STATE))
+
+
+_ALL_AT_ONCE: dict[str, EpisodeResult] = {}
+"""Each robot's all-at-once run of :func:`scenario_table`, for :func:`state_threshold_table`."""
 
 
 def _run(robot: str, name: str) -> EpisodeResult:
@@ -107,23 +112,47 @@ def scenario_table(robots: list[str]) -> str:
     lines = [HEADER]
     for robot in robots:
         for name in SCENARIOS:
-            for s in score(_run(robot, name)):
+            result = _run(robot, name)
+            if name == "all-at-once":
+                _ALL_AT_ONCE[robot] = result
+            for s in score(result):
                 lines.append(f"| {robot} | {name} | {s.detector} | {_cells(s)}")
     return "\n".join(lines)
 
 
 def state_threshold_table(robots: list[str]) -> str:
-    """How high :data:`STATE` lifts each joint's threshold: the largest and the median ``T_j(t)`` of
-    ``adaptive-state`` over ``all-at-once``, per robot, as Markdown."""
+    """How high :data:`STATE` lifts each joint's threshold over ``all-at-once`` (the largest and the median
+    ``T_j(t)`` of ``adaptive-state``), and how well it predicts the noise: on the joint where the predicted
+    noise ``K_j sigma_v ||M_j(q)||`` is largest, the measured noise (:func:`residual_noise`) over its
+    prediction, per second without a push: median, least and largest. As Markdown."""
     lines = [
-        "| robot | adaptive-state in all-at-once: largest T_j(t) [N m] | median T_j(t) [N m] |",
-        "|---|---|---|",
+        "| robot | adaptive-state in all-at-once: largest T_j(t) [N m] | median T_j(t) [N m] | "
+        "noise measured / predicted, joint: median (least, largest) of 1 s windows |",
+        "|---|---|---|---|",
     ]
     for robot in robots:
-        series = _run(robot, "all-at-once").detectors["adaptive-state"].threshold_series
+        result = _ALL_AT_ONCE.get(robot) or _run(robot, "all-at-once")
+        trace = result.detectors["adaptive-state"]
+        series = trace.threshold_series
         assert series is not None
         top, mid = np.max(series, axis=0), np.median(series, axis=0)
-        lines.append(f"| {robot} | {', '.join(f'{v:.2f}' for v in top)} | {', '.join(f'{v:.2f}' for v in mid)} |")
+        spec = trace.spec
+        model = AnalyticModel(spec.arm, coulomb=model_has_coulomb(spec))
+        sigma_v = result.config.sensors.velocity_noise_std
+        predicted = StateThresholds(noise_sigmas=1.0).series(
+            np.zeros(model.n), model, spec.threshold_gains, trace.q_sensed, None, sigma_v
+        )
+        j = int(np.argmax(np.median(predicted, axis=0)))
+        quiet = ~push_windows(trace.t, result.config.pushes, result.config.settle_s)
+        ratios = []
+        for t0 in np.arange(0.0, result.config.duration_s, 1.0):
+            rows = (trace.t >= t0) & (trace.t < t0 + 1.0)
+            if np.all(quiet[rows]):
+                ratios.append(float(residual_noise(trace.residual[rows])[j] / np.mean(predicted[rows, j])))
+        lines.append(
+            f"| {robot} | {', '.join(f'{v:.2f}' for v in top)} | {', '.join(f'{v:.2f}' for v in mid)} | "
+            f"{j + 1}: {np.median(ratios):.2f} ({min(ratios):.2f}, {max(ratios):.2f}) |"
+        )
     return "\n".join(lines)
 
 

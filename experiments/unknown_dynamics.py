@@ -140,6 +140,7 @@ def ablation(names: list[str] = SCENARIOS) -> str:
     }
     totals = {name: [0, 0.0, 0] for name in variants}
     share = dict.fromkeys(variants, "-")  # of the samples that adapted, in all-at-once
+    drift = dict.fromkeys(variants, "-")  # max |X_hat - X| at the end of sensor-noise
     scenarios = builtin_scenarios()
     for name in names:
         scenario = scenarios[name]
@@ -153,12 +154,14 @@ def ablation(names: list[str] = SCENARIOS) -> str:
             totals[v][2] += sum(not p.detected or p.alarm_at_onset for p in m.pushes)
             if name == "all-at-once":
                 share[v] = f"{100.0 * float(np.mean(trace.adapting)):.0f} %"
+            if name == "sensor-noise" and trace.parameters is not None:
+                drift[v] = f"{float(np.max(np.abs(trace.parameters[-1] - result.true_parameters(v)))):.2f}"
     rows = [
         f"| adaptive residual over the {len(names)} scenarios above | false alarms | time in alarm [s] "
-        "| pushes missed or masked | samples adapted in all-at-once |",
-        "|---|---|---|---|---|",
+        "| pushes missed or masked | samples adapted in all-at-once | max abs (X̂ − X) at the end of sensor-noise |",
+        "|---|---|---|---|---|---|",
     ]
-    rows += [f"| {v} | {fa} | {tt:.1f} | {miss} | {share[v]} |" for v, (fa, tt, miss) in totals.items()]
+    rows += [f"| {v} | {fa} | {tt:.1f} | {miss} | {share[v]} | {drift[v]} |" for v, (fa, tt, miss) in totals.items()]
     return "\n".join(rows)
 
 

@@ -181,6 +181,16 @@ def test_scoreboard_table_is_the_scripts_output() -> None:
     assert _compare_text(quoted, printed) == []
 
 
+def test_state_threshold_table_is_the_scripts_output() -> None:
+    """The scoreboard's table of how high the state-dependent thresholds go (the rows of the robots here)."""
+    module = _script("scoreboard")
+    robots = module["default_robots"]()
+    printed = module["state_threshold_table"](robots).splitlines()
+    quoted = _marked(REPO / "docs" / "scoreboard.md", "state-thresholds")
+    quoted = quoted[:2] + [line for line in quoted[2:] if line.split("|")[1].strip() in robots]
+    assert _compare_text(quoted, printed) == []
+
+
 @pytest.mark.parametrize(
     ("page", "args"),
     [("reproduction.md", []), ("reproduction.md", ["--model-error", "0.3"]), ("any-arm.md", ["--robot", "chain7"])],

@@ -439,15 +439,16 @@ def test_scoreboard_scores_the_paper_episode() -> None:
 
 def test_scoreboard_script_prints_every_robot_scenario_and_detector() -> None:
     """The script's table has one row per scenario and detector of each robot (the paper's arm here), and
-    two more for the adaptive residual's options (``adaptive-state``, ``adaptive-state-load``)."""
+    three more for the adaptive residual's options (``adaptive-load``, ``adaptive-state``,
+    ``adaptive-state-load``)."""
     import runpy
 
     module = runpy.run_path(str(Path(__file__).resolve().parent.parent / "experiments" / "scoreboard.py"))
     table = module["scenario_table"](["arm3r"]).splitlines()
     rows = [line for line in table[2:] if line.startswith("| arm3r |")]
     scenarios = builtin_scenarios()
-    assert len(rows) == sum(len(scenarios[name].detectors) + 2 for name in module["SCENARIOS"])
-    for option in ("adaptive-state", "adaptive-state-load"):
+    assert len(rows) == sum(len(scenarios[name].detectors) + 3 for name in module["SCENARIOS"])
+    for option in ("adaptive-load", "adaptive-state", "adaptive-state-load"):
         assert sum(f"| {option} |" in row for row in rows) == len(module["SCENARIOS"])
 
 

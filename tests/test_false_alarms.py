@@ -42,8 +42,8 @@ def test_every_unknown_at_once_no_false_alarm_after_arming_and_both_pushes_caugh
 
 
 def test_smoothing_changes_nothing_without_noise() -> None:
-    """Noise-free, the smoothed gate adapts like the raw one: the exact-model paper case keeps its delays to
-    the step, and the +30 % model its two detections."""
+    """Noise-free, the smoothed gate adapts like the raw one: with every model +30 % off, the same two
+    detections within one step of each other and no false alarm."""
     s = builtin_scenarios()["model-error"]
     base = next(d for d in s.detectors if d.name == "adaptive")
     specs = [base, replace(base, config=replace(base.config, smoothing_s=0.0), name="raw")]
@@ -60,7 +60,8 @@ def test_a_push_does_not_widen_the_dead_zone_after_it() -> None:
     (at its light flange, ``default_pushes``) moves r by up to 176 N m in a few steps; measured through it,
     sigma rose so far that the dead zone kept the adaptation off for seconds after the push, r drifted
     to 1.9 T on joint 2 and a false alarm followed at 6.8 s. Now it adapts again half a second after the
-    push, as the hold-off says, and has no false alarm."""
+    push, as the hold-off says, and has no false alarm. (Both runs had the smoothed gate: it is the
+    freeze that this checks; without it no sample adapted between 1 and 2 s after the push.)"""
     s = builtin_scenarios("xarm7")["model-error"]
     episode = replace(s.episode, pushes=default_pushes(s.episode.arm, s.episode.path))
     result = run_episode(episode, [d for d in s.detectors if d.name == "adaptive"])
@@ -71,7 +72,7 @@ def test_a_push_does_not_widen_the_dead_zone_after_it() -> None:
     assert trace.metrics.false_alarms.count == 0
 
 
-@pytest.mark.parametrize("value", [-0.001, float("nan"), "5 ms"])
+@pytest.mark.parametrize("value", [-0.001, float("nan"), "5 ms", 5.0])
 def test_a_bad_smoothing_time_is_one_line(value: object) -> None:
     with pytest.raises(InvalidParameterError, match="smoothing_s"):
         AdaptiveConfig(smoothing_s=value)  # type: ignore[arg-type]
@@ -138,20 +139,41 @@ def test_noise_aware_thresholds_remove_the_false_alarms_of_noise_alone() -> None
     series = result.detectors["state"].threshold_series
     assert series is not None and series.shape == result.detectors["state"].residual.shape
     assert result.detectors["fixed"].threshold_series is None
-    # The push is scored against the threshold at its onset: the theory delay and what is owed use it.
-    onset = b.pushes[0]
-    assert onset.thresholds[0] > 2.0 and a.pushes[0].thresholds == (2.0, 2.0, 2.0)
-    assert score(result)[1].owed == 1
+    assert b.pushes[0].thresholds[0] > 2.0 and a.pushes[0].thresholds == (2.0, 2.0, 2.0)
+
+
+def test_a_push_is_owed_and_timed_against_the_threshold_at_its_onset() -> None:
+    """The scoreboard judges a push against T_j(t) at its onset: a push of about 6 N m is owed a detection
+    by fixed 2 N m thresholds (over 2 T) but not by noise-aware ones near 4 N m (under 2 T(t)), and the
+    delay ratio of a detected push is its delay over the theory delay with T_j(t) at the onset."""
+    from detector.evaluation.scoreboard import OWED_RATIO, theory_delay_s
+    from detector.sim.pushes import PAPER_PUSHES
+
+    weak = replace(PAPER_PUSHES[0], force_world=tuple(0.4 * f for f in PAPER_PUSHES[0].force_world))
+    episode = replace(_noisy(4e-3, duration_s=8.0), pushes=(weak,))
+    fixed = DetectorSpec("momentum", MomentumConfig(), arm=ArmParams(), name="fixed")
+    state = replace(fixed, name="state", state_thresholds=StateThresholds(noise_sigmas=6.0))
+    result = run_episode(episode, [fixed, state])
+    tau = np.abs(result.tau_ext[int(np.searchsorted(result.t, weak.onset_s))])
+    at_onset = np.asarray(result.detectors["state"].metrics.pushes[0].thresholds)
+    assert np.max(tau / 2.0) > OWED_RATIO > np.max(tau / at_onset)
+    by_name = {s.detector: s for s in score(result)}
+    assert (by_name["fixed"].owed, by_name["state"].owed) == (1, 0)
+    push = result.detectors["state"].metrics.pushes[0]
+    assert push.detected
+    theory = theory_delay_s(tau, at_onset, np.full(3, 50.0))
+    assert by_name["state"].worst_delay_ratio == pytest.approx(push.delay_ms / 1e3 / theory, rel=1e-12)
 
 
 def test_velocity_thresholds_keep_the_sensed_velocity_and_widen_with_it() -> None:
-    """With a velocity gain the episode keeps the sensed velocities at the detector rate, and T_j(t) - T_j
-    is c |qd_j| of the sensed state of the same sample."""
+    """With a velocity gain the episode keeps the sensed velocities at the detector rate (every second
+    physics step here), and T_j(t) - T_j is c |qd_j| of the sensed state of the same sample."""
     rule = StateThresholds(velocity_gain=2.0)
     spec = DetectorSpec("momentum", MomentumConfig(), arm=ArmParams(), state_thresholds=rule)
-    result = run_episode(_noisy(0.0, duration_s=1.0), [spec])
+    result = run_episode(replace(_noisy(1e-3, duration_s=1.0), detector_decimation=2), [spec])
     series = result.detectors["momentum"].threshold_series
-    np.testing.assert_allclose(series - 2.0, 2.0 * np.abs(result.qd_sensed), atol=1e-12)
+    assert series.shape == (len(result.t) // 2, 3)
+    np.testing.assert_allclose(series - 2.0, 2.0 * np.abs(result.qd_sensed[::2]), atol=1e-12)
 
 
 def test_state_thresholds_from_a_scenario_file_and_bad_ones_are_one_line() -> None:
@@ -166,3 +188,29 @@ def test_state_thresholds_from_a_scenario_file_and_bad_ones_are_one_line() -> No
         assert "\n" not in str(info.value)
     with pytest.raises(ConfigError, match="sigmas"):
         parse("[detectors.adaptive.state_thresholds]\nsigmas = 6\n")
+    # A Python detector has no observer gain to predict its noise from: said at the key.
+    text = '[detectors.mine]\nkind = "python"\ntarget = "m:D"\n[detectors.mine.state_thresholds]\nnoise_sigmas = 6\n'
+    with pytest.raises(ConfigError, match=r"state_thresholds.noise_sigmas.*observer gain"):
+        parse(text)
+
+
+def test_a_run_with_state_thresholds_shows_them_in_every_output(tmp_path) -> None:
+    """A scenario file with state thresholds: the console and summary.json say what they add, each push
+    keeps its T_j at the onset, and the figures and the recording are written with T_j(t)."""
+    import json
+
+    from detector.cli.commands import main
+
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        "duration_s = 8.0\n[[pushes]]\nonset_s = 4.0\nduration_s = 1.0\nforce_N = [-30.0, 40.0, 20.0]\n"
+        "[sensors]\nvelocity_noise_std = 4e-3\n"
+        "[detectors.momentum]\n[detectors.momentum.state_thresholds]\nnoise_sigmas = 6\n"
+    )
+    out = tmp_path / "run"
+    assert main(["run", str(scenario), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    det = summary["detectors"]["momentum"]
+    assert det["state_thresholds"].startswith("at least 6 sigma")
+    assert det["pushes"][0]["thresholds"][0] > 2.0 and det["thresholds"] == [2.0, 2.0, 2.0]
+    assert any(p.suffix == ".png" for p in out.rglob("*")) and any(p.suffix == ".rrd" for p in out.rglob("*"))

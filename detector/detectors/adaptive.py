@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from detector._validate import flag, non_negative, positive
+from detector._validate import fail, flag, non_negative, positive, show
 from detector.detectors.detector import (
     CompiledDetector,
     check_step,
@@ -78,10 +78,11 @@ class AdaptiveConfig:
             noise peaks crossed ``eta T`` = 1.6 N m several times a second and each closed the gate for
             ``holdoff_s``, and the dead zone (3 sigma = 1.4 N m) left a band of 0.2 N m to adapt in: under
             every unknown at once the paper's arm adapted on 11 % of its samples, the payload's error was
-            never learned and 16 false alarms followed. Smoothed over 5 ms (noise / 3.2) it adapts on
-            45 %, with no false alarm after arming and both pushes caught (3 and 12 ms); a contact closes
-            the gate about 5 ms later than with raw r. The ablation table of docs/unknown-dynamics.md
-            compares 0 and 5 ms.
+            never learned and 16 false alarms followed. Smoothed over 5 ms (noise / 3.0) it adapts on
+            45 %, with no false alarm after arming and both pushes detected (3 and 12 ms); a contact closes
+            the gate about 5 ms later than with raw r. Closing it on an alarm of raw r as well brought the
+            false alarms back (5 there): each noise peak over T closed the gate. The ablation table of
+            docs/unknown-dynamics.md compares 0 and 5 ms. At most 0.1 s.
         rearm_as_load: when a suspicion held ``rearm_after_s`` re-arms the adaptation, learn it first as a
             load at the end-effector (along the direction a point mass there moves X, its mass the one
             unknown, as an announced load is) for another ``rearm_after_s``, then in every direction. A
@@ -119,6 +120,8 @@ class AdaptiveConfig:
             object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
         for name in ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas", "smoothing_s"):
             object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
+        if self.smoothing_s > 0.1:  # a time constant of milliseconds: 5 ms is 0.005
+            raise fail(owner, "smoothing_s", f"must be at most 0.1 s (5 ms is 0.005), got {show(self.smoothing_s)}")
 
 
 def adaptive_divergence(config: AdaptiveConfig, dt_s: float, t_s: float, index: int, name: str, value: float) -> str:

@@ -379,8 +379,8 @@ class _Plan:
 
         The physics-rate logs (``LOG_FIELDS``, N x n or N x 3 each, and their times), per detector its
         residual, gate and time at the detector rate and, for adapting detectors, X_hat at every
-        ``log_every``-th sample, and the sensed positions (and velocities, for thresholds that follow them)
-        at the detector rate.
+        ``log_every``-th sample, the sensed positions (and velocities, for thresholds that follow them)
+        at the detector rate, and the thresholds that follow the state (with their temporaries).
         """
         every = self.log_every if log_every is None else log_every
         n_log = -(-self.n_steps // every)
@@ -389,7 +389,10 @@ class _Plan:
         per_detector = self.n_det * (self.n * 8 + 1 + 8)  # residual, gate, time
         parameters = sum(n_param * d.model.base.size * 8 for d in self.detectors if d.parameters is not None)
         sensed = self.n_det * self.n * 8 * (2 if self.keeps_velocity else 1)  # q (and qd) at the detector rate
-        return physics + len(self.detectors) * per_detector + sensed + parameters
+        # T_j(t) of each detector whose thresholds follow the state, and two temporaries of its size
+        following = sum(1 for s in self.specs if s.state_thresholds is not None and s.state_thresholds.active)
+        series = following * self.n_det * self.n * 8 + (2 * self.n_det * self.n * 8 if following else 0)
+        return physics + len(self.detectors) * per_detector + sensed + parameters + series
 
     @property
     def keeps_velocity(self) -> bool:

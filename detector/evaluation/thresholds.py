@@ -132,17 +132,20 @@ class StateThresholds:
 
     - **Noise.** A first-order momentum residual of bandwidth K (all three built-in detectors: the
       paper's ``M(q) q̈`` by differences telescopes into the same momentum difference) passes white velocity
-      noise of std ``sigma_v`` into r as ``K M(q) n_qd``, so r_j's noise is ``K_j sigma_v ||row j of M(q)||``:
-      0.44 N m on the paper's arm's shoulder with the default noise and a +30 % model, where
-      ``experiments/scoreboard.py``'s all-at-once measures 0.47 (``tests/test_thresholds.py`` holds the
-      prediction to the measured noise). Where kappa times that exceeds T_j the threshold follows it: the
-      paper's 2 N m is 4 sigma there, crossed by noise alone several times an hour.
+      noise of std ``sigma_v`` into r as ``K M(q) n_qd``, so r_j's noise is ``K_j sigma_v ||row j of M(q)||``
+      (``tests/test_false_alarms.py`` holds the momentum observer's to it within 10 %). M is the detector's
+      nominal model: an adapting detector's estimate drifts from it, towards the arm's own (and above the
+      nominal one once a payload is learned), so for it this is an approximation; the state-threshold
+      table of ``experiments/scoreboard.py`` prints the measured noise over the prediction (0.89 to 1.50
+      under every unknown at once). Where kappa times the noise exceeds T_j the threshold follows it.
     - **Velocity.** ``c |q̇_j|`` widens the threshold where the friction model is least sure: a viscous
       error ``delta f_v`` gives ``delta f_v |q̇|``, and a Coulomb level is learned only once the joint moves.
 
-    Both are causal (the state of the same sample), so a real robot can compute them too. The metrics, the
-    arming and the scoreboard judge the same residual against T_j(t) instead of T_j; a push is owed a
-    detection, and its theory delay computed, with T_j(t) at its onset.
+    Both are causal (the sensed state of the same sample), so a real robot could compute them too; here
+    they are computed after the run, for the evaluation, and the adaptive residual's own gate stays
+    relative to the fixed T_j. The metrics, the arming and the scoreboard judge the same residual against
+    T_j(t) instead of T_j; a push is owed a detection, and its theory delay computed, with T_j(t) at its
+    onset (so a higher threshold owes fewer pushes).
 
     Attributes:
         noise_sigmas: kappa, in standard deviations of the predicted noise (:data:`NOISE_SIGMAS`, 6, is

@@ -274,8 +274,12 @@ def residuals_figure(result: EpisodeResult, path: str | Path, caption: str, mark
             ax.plot(trace.t[ds], trace.residual[ds, k], color=color, label=f"r{k + 1}")
             if collision:
                 ax.plot(t, result.tau_ext[s, k], color=color, ls=":", lw=1)
-            ax.axhline(thresholds[k], color=color, ls="--", lw=0.8)
-            ax.axhline(-thresholds[k], color=color, ls="--", lw=0.8)
+            if trace.threshold_series is not None:  # thresholds that follow the state
+                ax.plot(trace.t[ds], trace.threshold_series[ds, k], color=color, ls="--", lw=0.8)
+                ax.plot(trace.t[ds], -trace.threshold_series[ds, k], color=color, ls="--", lw=0.8)
+            else:
+                ax.axhline(thresholds[k], color=color, ls="--", lw=0.8)
+                ax.axhline(-thresholds[k], color=color, ls="--", lw=0.8)
         for ax in dict.fromkeys(panels[name, k] for k in range(n_joints)):
             _shade_pushes(ax, result)
             for event in trace.metrics.events:

@@ -253,15 +253,14 @@ def _log(rec: rr.RecordingStream, result: EpisodeResult, scene_hz: float) -> Non
     _send(rec, "/plots/tau_ext", t, result.tau_ext, [f"tau_ext {j}" for j in joints])
     for name, trace in result.detectors.items():
         _send(rec, f"/plots/residual/{name}", trace.t, trace.residual, [f"r {j}" for j in joints])
-        thr = np.asarray(trace.metrics.thresholds)  # n of them (the spec may give one for all)
-        ends = np.array([trace.t[0], trace.t[-1]])
-        _send(
-            rec,
-            f"/plots/threshold/{name}",
-            ends,
-            np.tile(np.concatenate([thr, -thr]), (2, 1)),
-            [f"+T {j}" for j in joints] + [f"-T {j}" for j in joints],
-        )
+        labels = [f"+T {j}" for j in joints] + [f"-T {j}" for j in joints]
+        if trace.threshold_series is not None:  # thresholds that follow the state, sample by sample
+            series = trace.threshold_series
+            _send(rec, f"/plots/threshold/{name}", trace.t, np.concatenate([series, -series], axis=1), labels)
+        else:
+            thr = np.asarray(trace.metrics.thresholds)  # n of them (the spec may give one for all)
+            ends = np.array([trace.t[0], trace.t[-1]])
+            _send(rec, f"/plots/threshold/{name}", ends, np.tile(np.concatenate([thr, -thr]), (2, 1)), labels)
         # 1 once the detector is armed (its alarms count), 0 before; all 0 when it never is.
         t_armed = trace.metrics.armed_at_s
         armed = np.zeros(len(trace.t)) if t_armed is None else (trace.t - trace.t[0] >= t_armed - 1e-12).astype(float)

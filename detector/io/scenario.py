@@ -67,6 +67,10 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     thresholds = [2.0, 2.0, 2.0]    # AdaptiveConfig), model_error, thresholds and
     on_divergence = "stop"          # "stop" the episode, or "record" it and stop only this detector
 
+    [detectors.adaptive.state_thresholds]   # optional: thresholds that follow the state (StateThresholds)
+    noise_sigmas = 6.0              # at least this many sigma of the predicted noise K sigma_v ||M_j(q)||
+    velocity_gain = 0.0             # + c |qd_j| [N m s/rad]; velocity_noise_std [rad/s]: the sensors' if absent
+
 An unknown key, a wrong type or a value out of range raises :class:`ConfigError` naming the key and the
 file.
 """
@@ -694,6 +698,10 @@ def parse_scenario(
             rule = None
             if rule_reader is not None:
                 rule = _dataclass_from(rule_reader, StateThresholds)
+                if rule.noise_sigmas > 0.0 and not hasattr(config, "k"):
+                    raise rule_reader.error(
+                        "noise_sigmas", f"needs the detector's observer gain k, which a {kind} detector does not have"
+                    )
                 rule_reader.finish()
             nominal = _guard(r, "model_error", lambda e=error: with_model_error(arm, e))
             specs.append(

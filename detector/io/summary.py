@@ -10,7 +10,8 @@ The document (fields may be added; these stay). ``[n]`` is a list with one entry
      "engine": "compiled" | "reference", "wall_time_s": ...,
      "tracking": {"max_abs_joint_error_rad": [n], "max_ee_error_m": ...},   # outside the push windows
      "detectors": {"<name>": {
-         "kind", "thresholds": [n],
+         "kind", "thresholds": [n],         # the fixed ones; with state_thresholds, each push's at its onset
+         "state_thresholds": null | "what they add",
          "contact_free_max_abs_residual": [n],
          "false_alarms": {"count", "times_s": [...], "total_time_s"},      # once armed
          "armed_at_s": t | null,            # time to arm since the start (null: never armed)
@@ -21,7 +22,7 @@ The document (fields may be added; these stay). ``[n]`` is a list with one entry
                      "delay_ms" (or null), "joints": [...], "peak_residual": [n],
                      "isolated_link" (or null), "isolation_correct" (or null),
                      "force_estimate_error_N", "force_estimate_error_isolated_N" (or null),
-                     "alarm_at_onset", "armed"}],
+                     "alarm_at_onset", "armed", "thresholds": [n]}],
          "events": [{"onset_s", "end_s", "joints", "peak_residual": [n], "isolated_link"}],
          "diverged_at_s": null | t, "divergence": null | message,     # on_divergence = "record"
          "parameters": null | {"names": [...], "final": [...], "true": [...], "final_error_max_abs"}}}}
@@ -82,7 +83,12 @@ def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[st
     end = float(result.t[-1]) if len(result.t) else 0.0
     detectors = {}
     for name, trace in result.detectors.items():
-        entry = {"kind": trace.spec.kind, **trace.metrics.to_dict()}
+        rule = trace.spec.state_thresholds
+        entry = {
+            "kind": trace.spec.kind,
+            **trace.metrics.to_dict(),
+            "state_thresholds": rule.describe() if rule is not None and rule.active else None,
+        }
         entry["diverged_at_s"] = trace.diverged_at_s
         entry["divergence"] = trace.divergence
         if trace.parameters is not None:
@@ -191,6 +197,9 @@ def push_table(summary: dict[str, Any]) -> str:
     fa = ", ".join(f"{name} {det['false_alarms']['count']}" for name, det in dets.items())
     lines.append(f"false alarms: {fa}")
     lines.append("armed at: " + ", ".join(f"{name} {_armed_at(det)}" for name, det in dets.items()))
+    following = [(name, rule) for name, det in dets.items() if (rule := det.get("state_thresholds"))]
+    if following:
+        lines.append("thresholds that follow the state: " + "; ".join(f"{name} {rule}" for name, rule in following))
     unarmed = [(name, u) for name, det in dets.items() if (u := det.get("unarmed_alarms", {})).get("count")]
     if unarmed:
         text = ", ".join(f"{name} {u['count']} ({u['total_time_s']:.2f} s)" for name, u in unarmed)

@@ -391,7 +391,7 @@ def run_point(scenario: Scenario, config: SweepConfig, point: SweepPoint, record
                 "push_armed": push.armed,
                 "diverged_at_s": trace.diverged_at_s,
                 "peak_residual": list(push.peak_residual),
-                "threshold": list(m.thresholds),
+                "threshold": list(push.thresholds or m.thresholds),  # at the onset (state thresholds)
                 "crossed": [j + 1 in push.joints for j in range(len(push.peak_residual))],
                 "contact_free_max_abs_residual": list(m.contact_free_max_abs_residual),
             }
