@@ -131,12 +131,13 @@ def ablation(names: list[str] = SCENARIOS) -> str:
     """The adaptive residual's smoothing, dead zone and gate ratio over the scenarios: why the defaults are
     what they are."""
     variants = {
-        "raw r, no dead zone, η 0.8": AdaptiveConfig(smoothing_s=0.0, noise_sigmas=0.0),
-        "raw r, noise-aware dead zone, η 0.8 (the default before)": AdaptiveConfig(smoothing_s=0.0),
+        "raw r, no dead zone, η 0.8": AdaptiveConfig(smoothing_s=0.0, noise_sigmas=0.0, rollback_s=0.0),
+        "raw r, noise-aware dead zone, η 0.8 (the default before)": AdaptiveConfig(smoothing_s=0.0, rollback_s=0.0),
         "r over 5 ms, no dead zone, η 0.5": AdaptiveConfig(noise_sigmas=0.0, gate_ratio=0.5),
         "r over 5 ms, no dead zone, η 0.8": AdaptiveConfig(noise_sigmas=0.0),
         "r over 5 ms, noise-aware dead zone, η 0.5": AdaptiveConfig(gate_ratio=0.5),
-        "r over 5 ms, noise-aware dead zone, η 0.8 (default)": AdaptiveConfig(),
+        "r over 5 ms, noise-aware dead zone, η 0.8, no rollback": AdaptiveConfig(rollback_s=0.0),
+        "r over 5 ms, noise-aware dead zone, η 0.8, rollback 10 ms (default)": AdaptiveConfig(),
     }
     totals = {name: [0, 0.0, 0] for name in variants}
     share = dict.fromkeys(variants, "-")  # of the samples that adapted, in all-at-once

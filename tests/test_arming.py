@@ -227,7 +227,7 @@ def test_an_announced_payload_is_learned_along_its_mass_alone() -> None:
 
 def test_a_rearmed_adaptation_learns_an_unannounced_payload_as_a_load() -> None:
     """With ``rearm_as_load`` (off by default), an unannounced payload is learned after the 3 s re-arm
-    first along the point mass's direction: the 33 s push is caught in 10 ms, against 13 ms when every
+    first along the point mass's direction: the 33 s push is caught in 10 ms, against 12 ms when every
     direction is adapted from the re-arm on."""
     from detector.detectors import AdaptiveConfig
 
@@ -236,7 +236,8 @@ def test_a_rearmed_adaptation_learns_an_unannounced_payload_as_a_load() -> None:
     specs = [replace(base, config=AdaptiveConfig(rearm_as_load=b), name=f"as-load-{b}") for b in (True, False)]
     run = run_episode(s.episode, specs)
     delays = {b: run.detectors[f"as-load-{b}"].metrics.pushes[1].delay_ms for b in (True, False)}
-    assert delays[True] == pytest.approx(10.0, abs=1.5) and delays[False] == pytest.approx(13.0, abs=1.5)
+    assert delays[True] == pytest.approx(10.0, abs=1.5) and delays[False] == pytest.approx(12.0, abs=1.5)
+    assert delays[True] < delays[False]
     for b in (True, False):
         m = run.detectors[f"as-load-{b}"].metrics
         assert (m.unexpected_loads.count, m.false_alarms.count) == (1, 0)

@@ -54,6 +54,26 @@ def test_smoothing_changes_nothing_without_noise() -> None:
         assert a.detected and b.detected and abs(a.delay_ms - b.delay_ms) <= 1.0 + 1e-9
 
 
+def test_the_rising_edge_of_a_push_is_not_learned() -> None:
+    """When a collision becomes suspected, X_hat goes back to its snapshot from 10-20 ms before: across the
+    paper's first push (exact model) it ends within 1e-5 of where it was before the onset, where without
+    the rollback the steps on the push's rising edge moved it by 0.02 (measured), and the identification
+    of the later push is the better for it (0.14 N against 0.29 measured)."""
+    s = builtin_scenarios()["paper-collision"]
+    base = next(d for d in s.detectors if d.name == "adaptive")
+    none = replace(base, name="none", config=replace(base.config, rollback_s=0.0))
+    result = run_episode(s.episode, [base, none])
+    push = s.episode.pushes[0]
+    moved = {}
+    for name, trace in result.detectors.items():
+        t = trace.parameters_t
+        before, after = np.searchsorted(t, push.onset_s - 0.001), np.searchsorted(t, push.end_s)
+        moved[name] = float(np.max(np.abs(trace.parameters[after] - trace.parameters[before])))
+    assert moved["adaptive"] < 1e-5 and moved["none"] > 100 * moved["adaptive"]
+    errors = {k: tr.metrics.pushes[1].force_estimate_error_N for k, tr in result.detectors.items()}
+    assert errors["adaptive"] < errors["none"]
+
+
 @pytest.mark.skipif(robots_directory() is None, reason="example-robot-data is not installed")
 def test_a_push_does_not_widen_the_dead_zone_after_it() -> None:
     """The residual's noise is measured only while no collision is suspected. On the xArm7 the first push

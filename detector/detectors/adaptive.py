@@ -83,16 +83,24 @@ class AdaptiveConfig:
             the gate about 5 ms later than with raw r. Closing it on an alarm of raw r as well brought the
             false alarms back (5 there): each noise peak over T closed the gate. The ablation table of
             docs/unknown-dynamics.md compares 0 and 5 ms. At most 0.1 s.
+        rollback_s: when a collision becomes suspected, X_hat goes back to a snapshot taken 1 to 2 times
+            this long [s] before (snapshots every ``rollback_s`` while none is suspected; 0: no rollback).
+            The gate closes on r_f only after a contact's rising edge has crossed ``eta T`` (r_f lags r by
+            ``smoothing_s``), and the steps taken on that edge learned part of the contact: the detector
+            then saw the contact smaller (its residual is ``Phi (X_hat - X)`` plus it) and caught it later.
+            Undone, they cost at most 2 ``rollback_s`` of adaptation when the suspicion is noise. Not in an
+            announced load change's window, where the gate stays open anyway.
         rearm_as_load: when a suspicion held ``rearm_after_s`` re-arms the adaptation, learn it first as a
             load at the end-effector (along the direction a point mass there moves X, its mass the one
             unknown, as an announced load is) for another ``rearm_after_s``, then in every direction. A
             payload is then learned with its inertia, not only its gravity: the push after an unannounced
-            2 kg payload is caught in 10 ms instead of 13 on the paper's arm
+            2 kg payload is caught in 10 ms instead of 12 on the paper's arm
             (``tests/test_arming.py``), within 1.2 times the first-order theory on the four built-in
             robots; a change that is not a load at the tool is learned in the second window. Off by
-            default: where the long suspicion is a wrong model still being identified (the one-hour run of
-            ``experiments/long_run.py``, the soaks), learning it first as a load brought more false alarms
-            than it saved. False: every direction from the re-arm on.
+            default: against the paper's fixed thresholds it brings more false alarms than it saves (a
+            payload learned with its inertia raises M_hat, and with it the residual's noise: docs/scoreboard.md,
+            ``adaptive-load``); with thresholds that know their noise it has none there
+            (``adaptive-state-load``). False: every direction from the re-arm on.
     """
 
     k: float | tuple[float, ...] = 50.0
@@ -110,6 +118,7 @@ class AdaptiveConfig:
     coulomb: bool = True
     rearm_as_load: bool = False
     smoothing_s: float = 0.005
+    rollback_s: float = 0.01
 
     def __post_init__(self) -> None:
         owner = "AdaptiveConfig"
@@ -118,7 +127,8 @@ class AdaptiveConfig:
         object.__setattr__(self, "k", gain_vector(owner, "k", self.k))
         for name in ("lambda0", "gate_ratio", "rearm_after_s", "noise_window_s", "divergence_limit"):
             object.__setattr__(self, name, positive(owner, name, getattr(self, name)))
-        for name in ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas", "smoothing_s"):
+        names = ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas", "smoothing_s", "rollback_s")
+        for name in names:
             object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
         if self.smoothing_s > 0.1:  # a time constant of milliseconds: 5 ms is 0.005
             raise fail(owner, "smoothing_s", f"must be at most 0.1 s (5 ms is 0.005), got {show(self.smoothing_s)}")
@@ -160,6 +170,7 @@ class AdaptiveSettings(NamedTuple):
     load_direction: np.ndarray
     rearm_as_load: bool
     smoothing: float  # a = dt / smoothing_s, at most 1
+    rollback_every: int  # samples between the snapshots of X_hat; 0: no rollback
 
 
 class AdaptiveState(NamedTuple):
@@ -169,7 +180,8 @@ class AdaptiveState(NamedTuple):
         x: X_hat (c,); x0: the nominal X, target of the leakage (c,).
         phi: the filtered regressor Phi (n x c); z: the filtered torque (n,) [N m].
         r_last: the previous residual (n,) [N m]; noise_var: the running sigma_j^2 (n,) [(N m)^2];
-        r_f: the smoothed residual (n,) [N m].
+        r_f: the smoothed residual (n,) [N m]; snaps: X_hat as it was one and two snapshot periods ago
+        (2 x c), the older one restored when a collision becomes suspected.
         timers: [time of the last suspect sample, start of the current suspicion (NaN: none)] [s].
         y_p, y_beta: the standard Y_p and Y_beta (2 x n x 12 n) of the current and the previous sample, the
             sample of global index g in slot ``g % 2`` (read at the base columns: no copy per sample).
@@ -184,6 +196,7 @@ class AdaptiveState(NamedTuple):
     r_last: np.ndarray
     noise_var: np.ndarray
     r_f: np.ndarray
+    snaps: np.ndarray
     timers: np.ndarray
     y_p: np.ndarray
     y_beta: np.ndarray
@@ -233,7 +246,9 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
        ``r = Phi X_hat - z``;
     2. ``r_f += a (r - r_f)`` with ``a = dt / smoothing_s``, and, unless a collision is suspected (some
        ``|r_f,j| > eta T_j``), ``sigma^2 += dt / noise_window (0.5 (r - r_last)^2 - sigma^2)``;
-    3. adapt if the gate is open (at ``t = (g + 1) dt``) and some
+    3. when a suspicion begins (outside an announced window), ``X_hat`` = the older of two snapshots taken
+       every ``rollback_s`` while none was (``rollback_every`` samples);
+    4. adapt if the gate is open (at ``t = (g + 1) dt``) and some
        ``|r_f,j| > max(dead_zone T_j, noise_sigmas sigma_j sqrt(a / (2 - a)))``:
        ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r_f + leakage (X_hat - X0))``,
        the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`), then each Coulomb level
@@ -251,6 +266,7 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
     gram, factor, timers, cols = state.gram, state.factor, state.timers, model.columns
     n, c = q.shape[1], cols.shape[0]
     rate = dt / settings.noise_window_s
+    snaps = state.snaps
     sm = settings.smoothing
     shrink = math.sqrt(sm / (2.0 - sm))  # r_f's noise over r's, for white noise
     for i in range(q.shape[0]):
@@ -297,8 +313,20 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                     settings.dead_zone * thr[j], settings.noise_sigmas * shrink * math.sqrt(noise_var[j])
                 ):
                     lively = True
+            fresh = math.isnan(timers[1])
             adapt = _gate(settings, timers, (g + 1) * dt, suspect) and lively
             tg = (g + 1) * dt
+            every = settings.rollback_every
+            if every > 0:
+                if fresh and not math.isnan(timers[1]) and not _announced(settings, tg):
+                    # A collision is suspected from now on: the steps of the last rollback_s were taken on its
+                    # rising edge, below the gate (r_f lags r), and learned part of it: undo them.
+                    for b in range(c):
+                        x[b] = snaps[0, b]
+                elif math.isnan(timers[1]) and g % every == 0:
+                    for b in range(c):
+                        snaps[0, b] = snaps[1, b]
+                        snaps[1, b] = x[b]
             # Re-armed after a long suspicion, which is taken for a load (rearm_after_s): learned first as a
             # load at the tool, along d, for as long again, then in every direction.
             held = tg - timers[1]
@@ -443,6 +471,7 @@ class AdaptiveResidual(CompiledDetector):
             _load_direction(model),
             cfg.rearm_as_load,
             min(1.0, self.dt_s / cfg.smoothing_s) if cfg.smoothing_s > 0 else 1.0,
+            max(1, round(cfg.rollback_s / self.dt_s)) if cfg.rollback_s > 0 else 0,
         )
         z = np.zeros
         self._state = AdaptiveState(
@@ -453,6 +482,7 @@ class AdaptiveResidual(CompiledDetector):
             r_last=z(n),
             noise_var=z(n),
             r_f=z(n),
+            snaps=np.tile(model.parameters(), (2, 1)),
             timers=np.array([-np.inf, np.nan]),
             y_p=z((2, n, model.n_standard)),
             y_beta=z((2, n, model.n_standard)),

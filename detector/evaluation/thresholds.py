@@ -136,7 +136,7 @@ class StateThresholds:
       (``tests/test_false_alarms.py`` holds the momentum observer's to it within 10 %). M is the detector's
       nominal model: an adapting detector's estimate drifts from it, towards the arm's own (and above the
       nominal one once a payload is learned), so for it this is an approximation; the state-threshold
-      table of ``experiments/scoreboard.py`` prints the measured noise over the prediction (0.89 to 1.50
+      table of ``experiments/scoreboard.py`` prints the measured noise over the prediction (0.89 to 1.52
       under every unknown at once). Where kappa times the noise exceeds T_j the threshold follows it.
     - **Velocity.** ``c |q̇_j|`` widens the threshold where the friction model is least sure: a viscous
       error ``delta f_v`` gives ``delta f_v |q̇|``, and a Coulomb level is learned only once the joint moves.
