@@ -92,10 +92,11 @@ def test_a_push_does_not_widen_the_dead_zone_after_it() -> None:
     assert trace.metrics.false_alarms.count == 0
 
 
+@pytest.mark.parametrize("name", ["smoothing_s", "rollback_s"])
 @pytest.mark.parametrize("value", [-0.001, float("nan"), "5 ms", 5.0])
-def test_a_bad_smoothing_time_is_one_line(value: object) -> None:
-    with pytest.raises(InvalidParameterError, match="smoothing_s"):
-        AdaptiveConfig(smoothing_s=value)  # type: ignore[arg-type]
+def test_a_bad_smoothing_or_rollback_time_is_one_line(name: str, value: object) -> None:
+    with pytest.raises(InvalidParameterError, match=name):
+        AdaptiveConfig(**{name: value})  # type: ignore[arg-type]
 
 
 # ---------------------------------------------------------------- thresholds that follow the state

@@ -89,7 +89,8 @@ class AdaptiveConfig:
             ``smoothing_s``), and the steps taken on that edge learned part of the contact: the detector
             then saw the contact smaller (its residual is ``Phi (X_hat - X)`` plus it) and caught it later.
             Undone, they cost at most 2 ``rollback_s`` of adaptation when the suspicion is noise. Not in an
-            announced load change's window, where the gate stays open anyway.
+            announced load change's window, where the gate stays open anyway. At most 0.1 s: a longer one
+            throws away what was learned since (20 s brought a 2.7 s alarm after the paper's payload push).
         rearm_as_load: when a suspicion held ``rearm_after_s`` re-arms the adaptation, learn it first as a
             load at the end-effector (along the direction a point mass there moves X, its mass the one
             unknown, as an announced load is) for another ``rearm_after_s``, then in every direction. A
@@ -130,8 +131,9 @@ class AdaptiveConfig:
         names = ("gamma", "holdoff_s", "warmup_s", "leakage", "dead_zone", "noise_sigmas", "smoothing_s", "rollback_s")
         for name in names:
             object.__setattr__(self, name, non_negative(owner, name, getattr(self, name)))
-        if self.smoothing_s > 0.1:  # a time constant of milliseconds: 5 ms is 0.005
-            raise fail(owner, "smoothing_s", f"must be at most 0.1 s (5 ms is 0.005), got {show(self.smoothing_s)}")
+        for name in ("smoothing_s", "rollback_s"):  # milliseconds: 5 ms is 0.005
+            if getattr(self, name) > 0.1:
+                raise fail(owner, name, f"must be at most 0.1 s (5 ms is 0.005), got {show(getattr(self, name))}")
 
 
 def adaptive_divergence(config: AdaptiveConfig, dt_s: float, t_s: float, index: int, name: str, value: float) -> str:
@@ -247,7 +249,8 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
     2. ``r_f += a (r - r_f)`` with ``a = dt / smoothing_s``, and, unless a collision is suspected (some
        ``|r_f,j| > eta T_j``), ``sigma^2 += dt / noise_window (0.5 (r - r_last)^2 - sigma^2)``;
     3. when a suspicion begins (outside an announced window), ``X_hat`` = the older of two snapshots taken
-       every ``rollback_s`` while none was (``rollback_every`` samples);
+       every ``rollback_s`` while none was (``rollback_every`` samples); when one ends, both snapshots
+       become the current X_hat (what was learned during it, a re-armed or announced load, stays);
     4. adapt if the gate is open (at ``t = (g + 1) dt``) and some
        ``|r_f,j| > max(dead_zone T_j, noise_sigmas sigma_j sqrt(a / (2 - a)))``:
        ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r_f + leakage (X_hat - X0))``,
@@ -323,6 +326,12 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                     # rising edge, below the gate (r_f lags r), and learned part of it: undo them.
                     for b in range(c):
                         x[b] = snaps[0, b]
+                elif not fresh and math.isnan(timers[1]):
+                    # A suspicion just ended: what was learned during it (a re-armed load, an announced one)
+                    # stays, so the snapshots start again from here, not from before it.
+                    for b in range(c):
+                        snaps[0, b] = x[b]
+                        snaps[1, b] = x[b]
                 elif math.isnan(timers[1]) and g % every == 0:
                     for b in range(c):
                         snaps[0, b] = snaps[1, b]
