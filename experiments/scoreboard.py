@@ -32,13 +32,13 @@ from dataclasses import replace
 
 import numpy as np
 
-from detector.episode.run import DetectorSpec, EpisodeResult, model_has_coulomb, run_episode
+from detector.episode.run import DetectorSpec, EpisodeResult, detector_model, run_episode
 from detector.evaluation.metrics import push_windows
 from detector.evaluation.scoreboard import Score, score
-from detector.evaluation.thresholds import NOISE_SIGMAS, StateThresholds, residual_noise
+from detector.evaluation.thresholds import NOISE_SIGMAS, StateThresholds, predicted_noise, residual_noise
 from detector.exceptions import TestbedError
 from detector.io.scenario import builtin_scenarios, default_pushes
-from detector.model.dynamics import AnalyticModel, as_serial_arm
+from detector.model.dynamics import as_serial_arm
 from detector.robot.registry import DESCRIBED_ROBOTS, load_robot, robots_directory
 from detector.sim.changes import ArmChanges
 from detector.sim.sensors import DEFAULT_NOISE
@@ -137,11 +137,9 @@ def state_threshold_table(robots: list[str]) -> str:
         assert series is not None
         top, mid = np.max(series, axis=0), np.median(series, axis=0)
         spec = trace.spec
-        model = AnalyticModel(spec.arm, coulomb=model_has_coulomb(spec))
+        model = detector_model(spec)
         sigma_v = result.config.sensors.velocity_noise_std
-        predicted = StateThresholds(noise_sigmas=1.0).series(
-            np.zeros(model.n), model, spec.threshold_gains, trace.q_sensed, None, sigma_v
-        )
+        predicted = predicted_noise(model, spec.threshold_gains, trace.q_sensed, sigma_v)
         j = int(np.argmax(np.median(predicted, axis=0)))
         quiet = ~push_windows(trace.t, result.config.pushes, result.config.settle_s)
         ratios = []

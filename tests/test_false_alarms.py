@@ -13,7 +13,7 @@ from detector import AnalyticModel, ArmParams, ConfigError, InvalidParameterErro
 from detector.detectors import AdaptiveConfig, MomentumConfig
 from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.evaluation.scoreboard import score
-from detector.evaluation.thresholds import StateThresholds, residual_noise
+from detector.evaluation.thresholds import StateThresholds, predicted_noise, residual_noise
 from detector.io.scenario import builtin_scenarios, default_pushes, parse_scenario, with_model_error
 from detector.robot.registry import robots_directory
 from detector.sim.sensors import SensorConfig
@@ -116,9 +116,7 @@ def test_the_noise_prediction_matches_the_measured_residual_noise() -> None:
         spec = DetectorSpec("momentum", MomentumConfig(), arm=nominal)
         result = run_episode(_noisy(2e-3), [spec])
         trace = result.detectors["momentum"]
-        model = AnalyticModel(nominal)
-        rule = StateThresholds(noise_sigmas=1.0)
-        predicted = rule.series(np.zeros(3), model, spec.threshold_gains, trace.q_sensed, None, 2e-3)
+        predicted = predicted_noise(AnalyticModel(nominal), spec.threshold_gains, trace.q_sensed, 2e-3)
         for w0 in range(1000, len(trace.t) - 500, 500):
             rows = slice(w0, w0 + 500)
             measured = residual_noise(trace.residual[rows])

@@ -209,17 +209,17 @@ class AdaptiveState(NamedTuple):
 
 
 @kernels.inline
-def _gate(settings, timers, t, suspect):
+def _gate(settings, timers, t, suspect, told):
     """Open unless a collision is suspected: always open in the warm-up and in an announced load change's
-    window, closed for ``holdoff_s`` after the last suspect sample, re-opened once a suspicion has lasted
-    ``rearm_after_s`` (a payload, not a contact)."""
+    window (``told``: t lies in one), closed for ``holdoff_s`` after the last suspect sample, re-opened once
+    a suspicion has lasted ``rearm_after_s`` (a payload, not a contact)."""
     if t <= settings.warmup_s:
         return True
     if suspect:
         if math.isnan(timers[1]):
             timers[1] = t
         timers[0] = t
-    if _announced(settings, t):
+    if told:
         return True
     if t - timers[0] >= settings.holdoff_s:
         timers[1] = math.nan
@@ -317,11 +317,12 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
                 ):
                     lively = True
             fresh = math.isnan(timers[1])
-            adapt = _gate(settings, timers, (g + 1) * dt, suspect) and lively
             tg = (g + 1) * dt
+            told = _announced(settings, tg)
+            adapt = _gate(settings, timers, tg, suspect, told) and lively
             every = settings.rollback_every
             if every > 0:
-                if fresh and not math.isnan(timers[1]) and not _announced(settings, tg):
+                if fresh and not math.isnan(timers[1]) and not told:
                     # A collision is suspected from now on: the steps of the last rollback_s were taken on its
                     # rising edge, below the gate (r_f lags r), and learned part of it: undo them.
                     for b in range(c):
@@ -340,7 +341,7 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
             # load at the tool, along d, for as long again, then in every direction.
             held = tg - timers[1]
             as_load = settings.rearm_as_load and settings.rearm_after_s <= held < 2.0 * settings.rearm_after_s
-            if adapt and (as_load or _announced(settings, tg)):
+            if adapt and (as_load or told):
                 # Told of a load change at the tool: the one unknown is its mass, so X_hat moves along the
                 # direction d a point mass there gives X (its gravity, first moments and inertia together):
                 # alpha = -dt gamma (Phi d)^T r_f / (|Phi d|^2 + lambda0), X_hat += alpha d.

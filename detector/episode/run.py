@@ -109,9 +109,11 @@ class DetectorSpec:
         if rule is not None and not isinstance(rule, StateThresholds):
             raise InvalidParameterError(f"DetectorSpec.state_thresholds must be a StateThresholds, got {rule!r}")
         if rule is not None and rule.noise_sigmas > 0.0 and not hasattr(self.config, "k"):
+            problem = f"needs the detector's observer gain k, which a {type(self.config).__name__} does not have"
             raise InvalidParameterError(
-                f"detector {self.name!r}: state_thresholds.noise_sigmas needs the detector's observer gain k, "
-                f"which a {type(self.config).__name__} does not have"
+                f"detector {self.name!r}: state_thresholds.noise_sigmas {problem}",
+                field="state_thresholds.noise_sigmas",
+                problem=problem,
             )
 
     @property
@@ -127,11 +129,17 @@ def model_has_coulomb(spec: DetectorSpec) -> bool:
     return bool(getattr(spec.config, "coulomb", True))
 
 
+def detector_model(spec: DetectorSpec) -> AnalyticModel:
+    """The detector's own nominal model: its arm, with the Coulomb term as its config says."""
+    return AnalyticModel(spec.arm, coulomb=model_has_coulomb(spec))
+
+
 def build_detector(spec: DetectorSpec, dt_s: float, announcements: tuple[tuple[float, float], ...] = ()) -> Detector:
-    """Instantiate the detector a spec describes, on its own nominal model; ``announcements`` are the
-    ``(from, to)`` windows [s] of announced load changes, which the adaptive residual is told of."""
+    """Instantiate the detector a spec describes, on its own nominal model (:func:`detector_model`);
+    ``announcements`` are the ``(from, to)`` windows [s] of announced load changes, which the adaptive
+    residual is told of."""
     cls = DETECTOR_KINDS[spec.kind][0]
-    model = AnalyticModel(spec.arm, coulomb=model_has_coulomb(spec))
+    model = detector_model(spec)
     if isinstance(spec.config, PythonConfig):
         return load_python_detector(spec.config, model, dt_s, spec.name)
     if cls is AdaptiveResidual:

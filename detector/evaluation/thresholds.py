@@ -16,6 +16,7 @@ if TYPE_CHECKING:  # only the annotations need the model
 __all__ = [
     "PAPER_THRESHOLD",
     "StateThresholds",
+    "predicted_noise",
     "PAPER_THRESHOLDS",
     "THRESHOLD_FLOOR",
     "NOISE_SIGMAS",
@@ -120,6 +121,13 @@ def calibrate_thresholds(
     return tuple(max(float(v), floor, noise_sigmas * float(s)) for v, s in zip(paper, noise, strict=True))
 
 
+def predicted_noise(model: AnalyticModel, k: np.ndarray, q: np.ndarray, velocity_noise_std: float) -> np.ndarray:
+    """``K_j sigma_v ||row j of M(q)||`` [N m] (N x n) at the samples q (N x n [rad]): the noise white
+    velocity noise of std ``velocity_noise_std`` [rad/s] puts into a momentum residual of gains ``k`` (n)
+    [1/s] through ``model``'s inertia matrix (:class:`StateThresholds`)."""
+    return model.mass_row_norms(q) * (np.asarray(k, dtype=float) * velocity_noise_std)
+
+
 @dataclass(frozen=True)
 class StateThresholds:
     r"""Thresholds that follow the arm's state, sample by sample (not in the paper; off by default):
@@ -189,8 +197,7 @@ class StateThresholds:
         out = np.broadcast_to(np.asarray(thresholds, dtype=float), q.shape).copy()
         sigma_v = self.velocity_noise_std if self.velocity_noise_std is not None else velocity_noise_std
         if self.noise_sigmas > 0.0 and sigma_v > 0.0 and len(q):
-            noise = model.mass_row_norms(q) * (np.asarray(k, dtype=float) * sigma_v)
-            np.maximum(out, self.noise_sigmas * noise, out=out)
+            np.maximum(out, self.noise_sigmas * predicted_noise(model, k, q, sigma_v), out=out)
         if self.velocity_gain > 0.0:
             if qd is None:
                 raise fail("StateThresholds", "velocity_gain", "needs the sensed velocities, got none")

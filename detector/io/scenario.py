@@ -698,10 +698,6 @@ def parse_scenario(
             rule = None
             if rule_reader is not None:
                 rule = _dataclass_from(rule_reader, StateThresholds)
-                if rule.noise_sigmas > 0.0 and not hasattr(config, "k"):
-                    raise rule_reader.error(
-                        "noise_sigmas", f"needs the detector's observer gain k, which a {kind} detector does not have"
-                    )
                 rule_reader.finish()
             nominal = _guard(r, "model_error", lambda e=error: with_model_error(arm, e))
             specs.append(
