@@ -15,6 +15,7 @@ __all__ = [
     "SensorError",
     "DivergenceError",
     "PhysicsError",
+    "TrackingError",
 ]
 
 
@@ -62,3 +63,9 @@ class DivergenceError(TestbedError, ArithmeticError):
 class PhysicsError(TestbedError, ArithmeticError):
     """The simulation itself broke: MuJoCo raised a warning (BADQACC, BADQPOS, BADQVEL, BADCTRL ...) and
     reset or patched its state, or the state became non-finite. What follows such a step is no result."""
+
+
+class TrackingError(PhysicsError):
+    """The arm did not do what the scenario asked, so what it measured is no result: its contact-free
+    tracking error passed its bound, a joint's command sat on its effort limit for too long, or its own
+    geometry touched (a contact the ground truth does not hold)."""

@@ -106,6 +106,38 @@ def test_coulomb_term_is_the_smooth_sign(arm: ArmParams) -> None:
     np.testing.assert_allclose(dry.friction(qd) - plain.friction(qd), smooth, atol=1e-15)
 
 
+@pytest.mark.parametrize("n", [1, 3, 7])
+def test_armature_is_reflected_rotor_inertia(n: int) -> None:
+    """I_a adds diag(I_a) to M, I_a qdd to tau and I_a qd to p, nothing to C, G or beta; its regressor
+    columns reproduce it; MuJoCo and Pinocchio reading the generated MJCF (``armature``) agree."""
+    plain = random_chain(n, seed=n).description()
+    ia = tuple(float(v) for v in np.linspace(0.05, 0.4, n))
+    arm = plain.with_armature(ia)
+    model, bare = AnalyticModel(arm), AnalyticModel(plain)
+    assert model.armature and not bare.armature
+    assert not AnalyticModel(arm, armature=False).armature
+    mj, pn = MujocoReference(arm), PinocchioReference(arm)
+    x = model.parameters()
+    for q, qd, qdd in random_states(8, seed=5, joints=n):
+        np.testing.assert_allclose(model.mass_matrix(q) - bare.mass_matrix(q), np.diag(ia), atol=1e-12)
+        np.testing.assert_allclose(
+            model.inverse_dynamics(q, qd, qdd) - bare.inverse_dynamics(q, qd, qdd), np.array(ia) * qdd, atol=1e-12
+        )
+        np.testing.assert_allclose(model.momentum(q, qd) - bare.momentum(q, qd), np.array(ia) * qd, atol=1e-12)
+        np.testing.assert_allclose(model.beta(q, qd), bare.beta(q, qd), atol=1e-12)
+        np.testing.assert_allclose(model.coriolis_matrix(q, qd), bare.coriolis_matrix(q, qd), atol=1e-12)
+        tau = model.inverse_dynamics(q, qd, qdd)
+        np.testing.assert_allclose(tau, mj.inverse_dynamics(q, qd, qdd), atol=TORQUE_ATOL, rtol=0)
+        np.testing.assert_allclose(tau, pn.inverse_dynamics(q, qd, qdd), atol=TORQUE_ATOL, rtol=0)
+        np.testing.assert_allclose(model.mass_matrix(q), mj.mass_matrix(q), atol=1e-12, rtol=0)
+        np.testing.assert_allclose(model.mass_matrix(q), pn.mass_matrix(q), atol=1e-12, rtol=0)
+        np.testing.assert_allclose(model.regressor(q, qd, qdd) @ x, tau, atol=1e-10)
+        np.testing.assert_allclose(model.momentum_regressor(q, qd) @ x, model.momentum(q, qd), atol=1e-10)
+        np.testing.assert_allclose(
+            model.standard_regressor(q, qd, qdd), pn.standard_regressor(q, qd, qdd), atol=1e-10, rtol=0
+        )
+
+
 def test_regressor_times_parameters_is_inverse_dynamics(setup, states) -> None:
     model, mj, _ = setup
     x = model.parameters()
@@ -187,7 +219,10 @@ def test_base_regressor_has_full_column_rank(arm: ArmParams) -> None:
     w = np.vstack([model.regressor(q, qd, qdd) for q, qd, qdd in sample])
     assert np.linalg.matrix_rank(w) == model.base.size
     w_std = np.vstack([model.standard_regressor(q, qd, qdd) for q, qd, qdd in sample])
-    assert np.linalg.matrix_rank(w_std) == model.base.size
+    # A model without the armature term has no armature columns in its span (AnalyticModel(armature=False)).
+    assert np.linalg.matrix_rank(w_std[:, : 12 * arm.n]) == model.base.size
+    with_armature = AnalyticModel(arm, armature=True)
+    assert np.linalg.matrix_rank(w_std) == with_armature.base.size >= model.base.size
 
 
 def test_paper_arm_base_parameters() -> None:

@@ -83,14 +83,16 @@ def test_nan_from_a_sensor_is_an_error() -> None:
     readings[4] = np.nan  # joint 2's velocity
     plan.reset()
     n = plan.n
-    inputs = loop.ChunkInputs(np.zeros((10, 3 * n)), np.zeros((10, 3)), np.zeros((0, 10, 3)), np.zeros((10, 3 * n)))
+    inputs = loop.ChunkInputs(
+        np.zeros((10, 3 * n)), np.zeros((10, 3)), np.zeros((0, 10, 3)), np.zeros((10, 3 * n)), np.ones(10, dtype=bool)
+    )
     logs = loop.Logs(np.zeros((len(loop.LOG_JOINT), 10, n)), np.zeros((len(loop.LOG_CARTESIAN), 10, 3)))
     stream = loop.Stream(np.zeros((10, n)), np.zeros((10, n)), np.zeros((10, n)))
     taken = loop.run_chunk(0, 10, mj._replace(sensordata=readings), cfg, inputs, st, logs, stream)
     assert taken == 0 and st.status.tolist() == [loop.SENSOR, 0, 1, 1]
     plan.sim.data.sensordata[4] = np.nan
     with pytest.raises(SensorError, match=r"^joint 2 velocity sensor read nan at t = 0\.000 s$"):
-        _raise_status(plan, st.status)
+        _raise_status(plan, st)
 
 
 def test_the_push_the_loop_writes_is_what_mujoco_applies() -> None:

@@ -20,8 +20,9 @@ from detector.exceptions import ConfigError, InvalidParameterError, ModelFileErr
 from detector.model.dynamics import AnalyticModel
 from detector.robot.description import SerialArm
 from detector.robot.mjcf import to_mjcf
+from detector.robot.mjcf_file import load_mjcf
 from detector.robot.registry import DESCRIBED_ROBOTS, FRICTION, load_robot, robots_directory
-from detector.robot.urdf import load_mjcf, load_urdf
+from detector.robot.urdf import load_urdf
 
 ROBOTS_DIR = robots_directory()
 needs_data = pytest.mark.skipif(

@@ -34,7 +34,7 @@ import mujoco
 import numba
 import numpy as np
 
-from detector.control.controller import computed_torque
+from detector.control.controller import computed_torque, control_law, control_work
 from detector.control.motion import desired_motion
 from detector.episode.run import DetectorSpec, EpisodeResult, build_detector, run_episode
 from detector.model.dynamics import AnalyticModel, as_serial_arm
@@ -103,14 +103,12 @@ def mujoco_only(arm=None, steps: int = 40_000) -> float:
 
 
 @numba.njit(cache=True)
-def _control_replay(kin, pi, q, qd, desired, kp, kd):
+def _control_replay(law, work, q, qd, desired):
     """Eq. 4.1 (the controller's one compiled implementation) at every replayed sample."""
-    n = q.shape[1]
-    ch, rot, org = np.zeros((n, 2 * n + 2, 6)), np.zeros((n, 3, 3)), np.zeros((n, 3))
-    cmd, tau = np.zeros(n), np.zeros(n)
+    tau = np.zeros(q.shape[1])
     total = 0.0
     for k in range(q.shape[0]):
-        computed_torque(kin, pi, ch, rot, org, q[k], qd[k], desired, k, kp, kd, cmd, tau)
+        computed_torque(law, work, q[k], qd[k], desired, k, tau)
         total += tau[0]
     return total
 
@@ -137,10 +135,10 @@ def replay_costs(result: EpisodeResult, specs, repeats: int = 5) -> dict[str, fl
     trajectory()
     out["trajectory"] = median_time(trajectory, repeats)[0] / m * 1e6
     desired = np.column_stack([result.q_des, result.qd_des, result.qdd_des])
-    kin, pi = model.kinematics, model.standard_parameters()
+    law, work = control_law(model, config.gains), control_work(model.n)
 
     def control() -> None:
-        _control_replay(kin, pi, q, qd, desired, config.gains.kp, config.gains.kd)
+        _control_replay(law, work, q, qd, desired)
 
     control()
     out["controller"] = median_time(control, repeats)[0] / m * 1e6

@@ -276,7 +276,7 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
         g = start + i
         cur, prev = g % 2, (g + 1) % 2
         kernels.chain(model.kinematics, q[i], qd[i], model.rot, model.org, model.chain)
-        kernels.momentum_regressor(model.chain, y_p[cur])
+        kernels.momentum_regressor(model.chain, qd[i], y_p[cur])
         kernels.beta_regressor(model.chain, qd[i], y_beta[cur])
         adapt = False
         bad = -1
@@ -391,8 +391,8 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
 
 def _lower_bounds(model: AnalyticModel) -> np.ndarray:
     """Per base parameter, the least value the adaptation may give it: 0 for the Coulomb levels f_c (a
-    friction that pushes the joint along cannot be), -inf for the others (the grouped inertial parameters
-    may be of either sign)."""
+    friction that pushes the joint along cannot be) and the armatures I_a (an inertia), -inf for the others
+    (the grouped inertial parameters may be of either sign)."""
     n = model.n
     return np.array([0.0 if col >= 11 * n else -np.inf for col in model.base.columns])
 
@@ -401,7 +401,7 @@ def _load_direction(model: AnalyticModel) -> np.ndarray:
     """d: the change of the base parameters X that 1 kg at the end-effector makes (exactly linear in the
     mass: ``m``, ``m p`` and ``m [p]x^T [p]x`` of the last link, grouped), the one direction an announced
     load at the tool is learned along."""
-    loaded = AnalyticModel(model.arm.with_payload(1.0), coulomb=model.coulomb)
+    loaded = model.with_arm(model.arm.with_payload(1.0))
     return loaded.parameters() - model.parameters()
 
 

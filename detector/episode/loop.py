@@ -10,11 +10,15 @@ One physics step k, in the order of :class:`detector.sim.simulator.Simulator`:
 
 1. ``mj_step1`` (positions, velocities, their sensors), then a check of MuJoCo's warnings;
 2. :func:`_sense_state`: the sensed (q, qd) of this step (latency, encoder quantization, noise);
-3. :func:`_control`: the computed torque (eq. 4.1) on the controller's model at the precomputed desired
-   motion of this step;
+3. :func:`_track`: on contact-free steps, the tracking error |q - q_d| of the true state against its
+   bound; :func:`_control`: the computed torque (eq. 4.1) on the controller's model at the precomputed
+   desired motion of this step, clipped at each joint's effort limit (:func:`_clip`, which also times how
+   long a joint's command stays there);
 4. :func:`_push`: every push acting now, at its contact point, into ``xfrc_applied``, and the ground truth
    ``tau_ext = sum J_c^T F`` from ``mj_jac`` at that point;
-5. ``mj_step2`` (actuation, acceleration, integration), checks, and :func:`_sense_torque`;
+5. ``mj_step2`` (actuation, acceleration, integration), checks, :func:`_sense_torque`, and the count of
+   contacts MuJoCo found (a user's file keeps its collision geometry; the ground truth has no contact
+   torque, so a contact stops the episode unless the scenario allows it);
 6. every ``decimation``-th step, the sample (q_s, qd_s, tau_s) goes to the detectors' stream.
 
 The detectors are passive (nothing they compute reaches the arm), so they run after each chunk over the
@@ -39,8 +43,7 @@ import numba
 import numpy as np
 from numba import types
 
-from detector.control.controller import computed_torque
-from detector.model import kernels
+from detector.control.controller import ControlLaw, ControlWork, computed_torque
 
 __all__ = [
     "LOG_JOINT",
@@ -70,9 +73,11 @@ L_FORCE, L_EE, L_EEDES = range(len(LOG_CARTESIAN))
 CHUNK_STEPS = 4000
 
 
-OK, SENSOR, PHYSICS = 0, 1, 2
+OK, SENSOR, PHYSICS, TRACKING, SATURATED, CONTACT = 0, 1, 2, 3, 4, 5
 """Codes the loop leaves in ``status[0]`` (``status = [code, step, a, b]``): finished, a non-finite sensor
-reading (a = channel, b = joint), broken physics (a = MuJoCo warning or -1, b = before/after mj_step2)."""
+reading (a = channel, b = joint), broken physics (a = MuJoCo warning or -1, b = before/after mj_step2),
+lost tracking (a = joint), a command on its effort limit for too long (a = joint), an unscripted contact
+(a = the number of contacts)."""
 
 
 def mujoco_library() -> str:
@@ -119,16 +124,18 @@ class StepConfig(NamedTuple):
     latency: int  # sensor latency [steps]
     quantum: float  # encoder resolution [rad], 0: none
     log_every: int  # keep every this many steps in the logs
-    kp: float  # eq. 4.2 [1/s^2]
-    kd: float  # [1/s]
     ee_site: int  # MuJoCo id of the ee site
-    controller: kernels.Kinematics  # the controller's kinematic model
-    controller_pi: np.ndarray  # its standard parameters (12 n)
+    law: ControlLaw  # eq. 4.1 on the controller's model
     push_body: np.ndarray  # (P,) MuJoCo body of each push
     push_point: np.ndarray  # (P, 3) its contact point in that body's frame [m]
     viscous0: np.ndarray  # (n,) the arm's f_v at t = 0
     viscous_rate: np.ndarray  # (n,) its rate of increase [N m s/rad per s]
     drift: bool  # whether the friction drifts
+    effort: np.ndarray  # (n,) each joint's effort limit [N m] (inf: none)
+    track_bound: float  # contact-free |q - q_d| bound [rad] (inf: none)
+    saturation_steps: int  # longest a command may stay on its limit [steps]
+    stop_on_failure: bool  # a lost tracking, saturation or contact stops the episode (else it is counted)
+    contact_sensor: int  # sensordata index of the contact count, -1: the model has none
 
 
 class ChunkInputs(NamedTuple):
@@ -138,6 +145,7 @@ class ChunkInputs(NamedTuple):
     ee_desired: np.ndarray  # (rows, 3) [m]
     force: np.ndarray  # (P, rows, 3) each push's force [N], world
     noise: np.ndarray  # (rows, 3n) sensor noise [q, qd, tau]
+    free: np.ndarray  # (rows,) bool: no push acts and none ended less than settle_s before
 
 
 class Logs(NamedTuple):
@@ -172,6 +180,10 @@ class LoopState(NamedTuple):
     jacp: np.ndarray  # (3, nv)
     jacr: np.ndarray  # (3, nv)
     status: np.ndarray  # int64 [code, step, a, b]
+    track: np.ndarray  # (n,) largest contact-free |q - q_d| so far [rad]
+    saturation: np.ndarray  # int64 (3, n): steps on the limit now in a row, in all, the longest run
+    contacts: np.ndarray  # int64 [steps with a contact, the first such step (-1: none)]
+    failure: np.ndarray  # int64 [code, step, a, b] of the first failure counted (stop_on_failure off)
 
 
 jit = numba.njit(cache=True, error_model="numpy")
@@ -222,21 +234,65 @@ def _sense_state(mj, cfg, st, noise, row, n, k):
 @inline
 def _control(cfg, st, desired, row, n):
     """The computed torque of eq. 4.1 on the controller's model at this step's desired motion."""
-    computed_torque(
-        cfg.controller,
-        cfg.controller_pi,
-        st.chain,
-        st.rot,
-        st.org,
-        st.q_s,
-        st.qd_s,
-        desired,
-        row,
-        cfg.kp,
-        cfg.kd,
-        st.cmd,
-        st.tau,
-    )
+    computed_torque(cfg.law, ControlWork(st.chain, st.rot, st.org, st.cmd), st.q_s, st.qd_s, desired, row, st.tau)
+
+
+@inline
+def _fail(cfg, st, code, k, a, b):
+    """A lost tracking, saturation or contact at step k: stops the loop (True) or is only kept."""
+    if cfg.stop_on_failure:
+        st.status[0], st.status[1], st.status[2], st.status[3] = code, k, a, b
+        return True
+    if st.failure[0] == OK:
+        st.failure[0], st.failure[1], st.failure[2], st.failure[3] = code, k, a, b
+    return False
+
+
+@inline
+def _track(mj, cfg, st, inputs, row, n, k):
+    """On a contact-free step, the true tracking error of every joint against its bound."""
+    if not inputs.free[row]:
+        return False
+    for j in range(n):
+        e = abs(mj.qpos[j] - inputs.desired[row, j])
+        if e > st.track[j]:
+            st.track[j] = e
+        if e > cfg.track_bound:
+            return _fail(cfg, st, TRACKING, k, j, 0)
+    return False
+
+
+@inline
+def _clip(cfg, st, n, k):
+    """The command clipped at each joint's effort limit; a joint's command on its limit for longer than
+    ``saturation_steps`` in a row fails."""
+    for j in range(n):
+        limit = cfg.effort[j]
+        if abs(st.tau[j]) >= limit:
+            st.tau[j] = limit if st.tau[j] > 0.0 else -limit
+            st.saturation[0, j] += 1
+            st.saturation[1, j] += 1
+            if st.saturation[0, j] > st.saturation[2, j]:
+                st.saturation[2, j] = st.saturation[0, j]
+            if st.saturation[0, j] > cfg.saturation_steps and _fail(cfg, st, SATURATED, k, j, 0):
+                return True
+        else:
+            st.saturation[0, j] = 0
+    return False
+
+
+@inline
+def _contact(mj, cfg, st, k):
+    """Whether MuJoCo found a contact this step (the file's collision geometry touching)."""
+    if cfg.contact_sensor < 0:
+        return False
+    found = mj.sensordata[cfg.contact_sensor]
+    if found > 0.0:
+        st.contacts[0] += 1
+        if st.contacts[1] < 0:
+            st.contacts[1] = k
+        return _fail(cfg, st, CONTACT, k, int(found), 0)
+    return False
 
 
 @inline
@@ -308,7 +364,11 @@ def run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream):
             break
         if not _sense_state(mj, cfg, st, inputs.noise, row, n, k):
             break
+        if _track(mj, cfg, st, inputs, row, n, k):
+            break
         _control(cfg, st, inputs.desired, row, n)
+        if _clip(cfg, st, n, k):
+            break
         for j in range(n):
             mj.ctrl[j] = st.tau[j]
         logged = k % cfg.log_every == 0
@@ -331,6 +391,8 @@ def run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream):
             st.status[0], st.status[1], st.status[2], st.status[3] = PHYSICS, k, -1, 2
             break
         if not _sense_torque(mj, cfg, st, inputs.noise, row, n, k):
+            break
+        if _contact(mj, cfg, st, k):
             break
         if logged:
             for j in range(n):

@@ -12,21 +12,21 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
-import mujoco
 import numpy as np
 
 from detector._validate import fail, non_negative, positive, positive_int, show
-from detector.control.controller import ControllerGains
+from detector.control.controller import ControllerGains, control_law
 from detector.control.excitation import FourierExcitation
 from detector.control.motion import desired_motion
+from detector.control.tracking import TrackingBounds
 from detector.control.trajectory import CartesianPath, EllipsePath
 from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector, PythonConfig, load_python_detector
 from detector.episode import loop
 from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT, ChunkInputs, Logs, LoopState, MjViews, StepConfig
 from detector.evaluation.arming import ArmingConfig
-from detector.evaluation.metrics import DetectorMetrics, evaluate
+from detector.evaluation.metrics import DetectorMetrics, evaluate, push_windows
 from detector.evaluation.thresholds import PAPER_THRESHOLDS, StateThresholds, validate_thresholds
-from detector.exceptions import DivergenceError, InvalidParameterError, SensorError
+from detector.exceptions import DivergenceError, InvalidParameterError, SensorError, TrackingError
 from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.robot.arm import ArmParams
 from detector.robot.description import SerialArm
@@ -177,6 +177,8 @@ class EpisodeConfig:
         arming: from when on each detector's alarms count in the metrics
             (:class:`~detector.evaluation.arming.ArmingConfig`; on by default, 0.5 s at half the
             thresholds); ``ArmingConfig(window_s=0.0)`` counts from the start, as the paper does.
+        tracking: the bounds the arm must keep for the episode to be a result
+            (:class:`~detector.control.tracking.TrackingBounds`).
     """
 
     duration_s: float = 40.0
@@ -193,6 +195,7 @@ class EpisodeConfig:
     log_every: int = 1
     event_merge_s: float = 0.1
     arming: ArmingConfig = field(default_factory=ArmingConfig)
+    tracking: TrackingBounds = field(default_factory=TrackingBounds)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "duration_s", positive("EpisodeConfig", "duration_s", self.duration_s))
@@ -206,6 +209,8 @@ class EpisodeConfig:
             raise InvalidParameterError(f"EpisodeConfig.changes must be an ArmChanges, got {self.changes!r}")
         if not isinstance(self.arming, ArmingConfig):
             raise InvalidParameterError(f"EpisodeConfig.arming must be an ArmingConfig, got {self.arming!r}")
+        if not isinstance(self.tracking, TrackingBounds):
+            raise InvalidParameterError(f"EpisodeConfig.tracking must be a TrackingBounds, got {self.tracking!r}")
         object.__setattr__(self, "pushes", tuple(self.pushes))
         for i, push in enumerate(self.pushes):
             if not isinstance(push, Push):
@@ -287,6 +292,27 @@ class DetectorTrace:
     threshold_series: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class ArmState:
+    """What the step loop measured of the simulated arm itself (:class:`~detector.control.tracking.TrackingBounds`).
+
+    Attributes:
+        max_tracking_error_rad: per joint, the largest true ``|q - q_d|`` on contact-free steps [rad].
+        saturated_s: per joint, how long its command was on its effort limit in all [s].
+        longest_saturation_s: per joint, the longest such stretch [s].
+        contact_s: how long the arm's own geometry touched [s] (a user's file keeps its collision geoms).
+        first_contact_s: when it first did [s], None if never.
+        failure: the first failure the episode ran on past (``tracking.allow``), in one line; None if none.
+    """
+
+    max_tracking_error_rad: tuple[float, ...]
+    saturated_s: tuple[float, ...]
+    longest_saturation_s: tuple[float, ...]
+    contact_s: float = 0.0
+    first_contact_s: float | None = None
+    failure: str | None = None
+
+
 @dataclass
 class EpisodeResult:
     """The time series of an episode at the physics rate, and each detector's trace.
@@ -313,6 +339,7 @@ class EpisodeResult:
     wall_time_s: float
     mujoco_warnings: dict[str, int]
     engine: str = "compiled"  # the step loop that produced it (one since issue 12)
+    arm_state: ArmState | None = None  # tracking, saturation and contacts of the simulated arm
 
     def true_parameters(self, name: str, t_s: float | None = None) -> np.ndarray:
         """The simulated arm's base parameters X at ``t_s`` [s] (default: the end), as detector ``name``'s
@@ -323,7 +350,7 @@ class EpisodeResult:
         t_s = self.config.duration_s if t_s is None else t_s
         arm = as_serial_arm(self.config.changes.arm_at(self.config.arm, t_s))
         arm = arm.with_friction(coulomb=self.config.changes.coulomb_of(arm))
-        return AnalyticModel(arm, coulomb=model_has_coulomb(spec)).parameters()
+        return detector_model(spec).with_arm(arm).parameters()
 
     @property
     def qdd(self) -> np.ndarray:
@@ -358,6 +385,7 @@ class _Plan:
         self.dt = self.sim.dt_s
         self.n_steps = round(config.duration_s / self.dt)
         check_schedule(config, self.dt)
+        self.free = ~push_windows(np.arange(self.n_steps) * self.dt, config.pushes, config.settle_s)
         self.decimation = config.detector_decimation
         self.controller_model = AnalyticModel(config.controller_arm)
         self.trajectory = desired_motion(self.controller_model, config.path, np.array(self.arm.q_home))
@@ -372,8 +400,7 @@ class _Plan:
                 point = self.arm.point(push.point)
             except InvalidParameterError as exc:
                 raise InvalidParameterError(str(exc), field=f"pushes[{i}].point") from None
-            body = mujoco.mj_name2id(self.sim.model, mujoco.mjtObj.mjOBJ_BODY, f"link{point.link + 1}")
-            self.push_points.append((body, point))
+            self.push_points.append(self.sim.point_in_body(point.name))
         changes = config.changes
         self.payload_step = round(changes.payload_at_s / self.dt) if changes.has_payload else None
         self.log_every = config.log_every
@@ -441,9 +468,8 @@ class _Plan:
             self.sim.set_coulomb_friction(self.changes.coulomb_of(self.arm))
 
     def attach_payload(self) -> None:
-        """Give the simulated last link the payload (at ``payload_step``)."""
-        arm = as_serial_arm(self.config.changes.arm_at(self.config.arm, self.config.changes.payload_at_s))
-        self.sim.set_link_inertia(self.n, arm.links[-1])
+        """Attach the payload to the simulated arm at its end-effector (at ``payload_step``)."""
+        self.sim.add_point_mass(self.config.changes.payload_mass_kg, self.arm.ee.name)
 
     def force_rows(self, k0: int, k1: int) -> np.ndarray:
         """Each push's force over steps [k0, k1) [N], world: P x rows x 3."""
@@ -582,16 +608,18 @@ def _loop_records(plan: _Plan) -> tuple[MjViews, StepConfig, LoopState]:
         latency=lat,
         quantum=plan.sensors.quantum_rad,
         log_every=plan.log_every,
-        kp=config.gains.kp,
-        kd=config.gains.kd,
-        ee_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "ee"),
-        controller=plan.controller_model.kinematics,
-        controller_pi=plan.controller_model.standard_parameters(),
+        ee_site=sim.site_id("ee"),
+        law=control_law(plan.controller_model, config.gains),
         push_body=np.array([b for b, _ in plan.push_points], dtype=np.int64),
-        push_point=np.array([p.position for _, p in plan.push_points], dtype=float).reshape(-1, 3),
+        push_point=np.array([p for _, p in plan.push_points], dtype=float).reshape(-1, 3),
         viscous0=np.array(plan.arm.viscous_friction, dtype=float),
         viscous_rate=np.array(plan.changes.viscous_friction_rate, dtype=float),
         drift=bool(any(plan.changes.viscous_friction_rate)),
+        effort=np.array(plan.arm.effort_limits, dtype=float),
+        track_bound=config.tracking.max_error_rad,
+        saturation_steps=max(1, round(config.tracking.max_saturation_s / dt)),
+        stop_on_failure=not config.tracking.allow,
+        contact_sensor=plan.sim.contact_sensor,
     )
     st = LoopState(
         state_ring=np.zeros((lat + 1, 2 * n)),
@@ -610,6 +638,10 @@ def _loop_records(plan: _Plan) -> tuple[MjViews, StepConfig, LoopState]:
         jacp=np.zeros((3, model.nv)),
         jacr=np.zeros((3, model.nv)),
         status=np.zeros(4, dtype=np.int64),
+        track=np.zeros(n),
+        saturation=np.zeros((3, n), dtype=np.int64),
+        contacts=np.array([0, -1], dtype=np.int64),
+        failure=np.zeros(4, dtype=np.int64),
     )
     return mj, cfg, st
 
@@ -643,6 +675,7 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
             ee_desired=ee_desired,
             force=plan.force_rows(k0, k1),
             noise=plan.sensors.noise(k1 - k0),
+            free=plan.free[k0:k1],
         )
         m = int(loop.run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream))
         i0 = int(st.counters[1]) - m
@@ -663,7 +696,7 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
                     raise DivergenceError(out.message)
                 diverged[j] = (out.time_s, out.message)
         if st.status[0] != loop.OK:
-            _raise_status(plan, st.status)
+            _raise_status(plan, st)
         if progress is not None:
             progress(k1 / plan.n_steps)
     return {
@@ -675,12 +708,54 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
         "q_sensed": det_q,
         "qd_sensed": det_qd,
         "diverged": diverged,
+        "arm_state": _arm_state(plan, st),
     }
 
 
-def _raise_status(plan: _Plan, status: np.ndarray) -> None:
-    code, k, a, b = (int(v) for v in status)
+def _arm_state(plan: _Plan, st: LoopState) -> ArmState:
+    """What the loop measured of the arm itself: tracking, saturation, contacts, the failure it let pass."""
+    failure = _failure_message(plan, st.failure, st.track) if st.failure[0] != loop.OK else None
+    return ArmState(
+        max_tracking_error_rad=tuple(float(v) for v in st.track),
+        saturated_s=tuple(float(v) * plan.dt for v in st.saturation[1]),
+        longest_saturation_s=tuple(float(v) * plan.dt for v in st.saturation[2]),
+        contact_s=float(st.contacts[0]) * plan.dt,
+        first_contact_s=None if st.contacts[1] < 0 else float(st.contacts[1]) * plan.dt,
+        failure=failure,
+    )
+
+
+def _failure_message(plan: _Plan, status: np.ndarray, track: np.ndarray) -> str:
+    """The line of a lost tracking, a saturation or a contact (``status = [code, step, a, b]``; ``track``
+    the largest contact-free error of each joint so far [rad])."""
+    code, k, a, _ = (int(v) for v in status)
     t = k * plan.dt
+    bounds = plan.config.tracking
+    joint = plan.arm.joints[a].name if code in (loop.TRACKING, loop.SATURATED) else ""
+    if code == loop.TRACKING:
+        return (
+            f"the arm lost its path: joint {a + 1} ({joint}) passed {bounds.max_error_rad:g} rad from it at "
+            f"t = {t:.3f} s with no push acting (tracking.max_error_rad; largest error so far "
+            f"{float(track[a]):.3g} rad)"
+        )
+    if code == loop.SATURATED:
+        return (
+            f"joint {a + 1} ({joint}) has been commanded its effort limit of {plan.arm.joints[a].effort_limit:g} N m "
+            f"for {bounds.max_saturation_s:g} s at t = {t:.3f} s (tracking.max_saturation_s): the controller no "
+            "longer linearizes the arm"
+        )
+    return (
+        f"the arm's geometry touched{plan.sim.contact_names()} ({a} contact(s) at t = {t:.3f} s), a contact the "
+        "ground truth has no torque for; the scenario's path or home pose runs the arm into itself or its base"
+    )
+
+
+def _raise_status(plan: _Plan, st: LoopState) -> None:
+    code, k, a, b = (int(v) for v in st.status)
+    t = k * plan.dt
+    if code in (loop.TRACKING, loop.SATURATED, loop.CONTACT):
+        hint = "; what follows is no result (tracking.allow = true runs on and reports it)"
+        raise TrackingError(_failure_message(plan, st.status, st.track) + hint)
     if code == loop.PHYSICS:
         info = int(plan.sim.data.warning[a].lastinfo) if a >= 0 else 0
         raise physics_error(k, t, a, info, plan.force_rows(k, k + 1).sum(axis=0)[0])
@@ -741,5 +816,6 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
         detectors=traces,
         wall_time_s=wall_time_s,
         mujoco_warnings=plan.sim.warnings(),
+        arm_state=raw["arm_state"],
         **raw["log"],
     )

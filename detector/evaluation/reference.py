@@ -162,11 +162,12 @@ class PinocchioReference:
         return np.array(pin.computeJointTorqueRegressor(self.model, self.data, q, qd, qdd)).reshape(self.n, -1)
 
     def standard_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Pinocchio's regressor with the friction columns ``diag(qd)`` and ``diag(tanh(qd / w))`` appended:
-        n x 12n, our order (the friction columns are the model's definition, written here again from eq. 2.2
-        and the width, not taken from our code)."""
+        """Pinocchio's regressor with the friction columns ``diag(qd)`` and ``diag(tanh(qd / w))`` and the
+        armature columns ``diag(qdd)`` appended: n x 13n, our order (the appended columns are the model's
+        definition, written here again from eq. 2.2, the width and M + diag(I_a), not taken from our code)."""
         width = COULOMB_WIDTH_RAD_S
-        return np.hstack([self.torque_regressor(q, qd, qdd), np.diag(qd), np.diag(np.tanh(np.asarray(qd) / width))])
+        friction = [np.diag(qd), np.diag(np.tanh(np.asarray(qd) / width))]
+        return np.hstack([self.torque_regressor(q, qd, qdd), *friction, np.diag(qdd)])
 
     def standard_parameters(self) -> np.ndarray:
         """The 10 n inertial parameters Pinocchio read from the MJCF (``toDynamicParameters`` per joint)."""

@@ -101,7 +101,6 @@ from detector.robot.arm import ArmParams
 from detector.robot.description import SerialArm
 from detector.robot.mjcf import TIMESTEP_S
 from detector.robot.registry import RobotChoice, coulomb_friction_of, load_robot
-from detector.robot.urdf import LINK_RADIUS_M
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES, Push
 from detector.sim.sensors import SensorConfig
@@ -112,6 +111,7 @@ __all__ = [
     "DEFAULT_SCENARIO",
     "DEFAULT_ROBOT",
     "default_pushes",
+    "robot_thresholds",
     "builtin_scenarios",
     "load_scenario",
     "parse_scenario",
@@ -198,16 +198,33 @@ DEFAULT_ROBOT = "arm3r"
 """The robot of a scenario that names none: the paper's arm."""
 
 
-PUSH_TORQUE_NM = 5.0
-"""The least torque [N m] a default push gives its own link's joint: 2.5 times the default 2 N m threshold,
-so that isolation by thresholds can name the pushed link (a push its link's joint does not feel above the
-threshold is isolated to an earlier link, whatever the detector)."""
+PUSH_TORQUE_FACTOR = 2.5
+"""The least torque a default push gives its own link's joint, in thresholds of that joint (5 N m at the
+default 2 N m): so that isolation by thresholds can name the pushed link (a push its link's joint does not
+feel above the threshold is isolated to an earlier link, whatever the detector)."""
 
-PUSH_FORCE_CAP_N = PUSH_TORQUE_NM / LINK_RADIUS_M
-"""The largest force [N] a default push is raised to, 100 N: what gives :data:`PUSH_TORQUE_NM` at the
-shortest lever a link's contact point has (:data:`~detector.robot.urdf.LINK_RADIUS_M`, 5 cm off its joint's
-axis). A firm push of a hand, four times the paper's 25.5 N; a lever shorter than 5 cm (a point of a DH arm
-near its axis) gets no more than this."""
+PUSH_FORCE_CAP_N = 100.0
+"""The largest force [N] a default push is raised to: what gives 5 N m at the shortest lever a link's
+contact point has (:data:`~detector.robot.tree.LINK_RADIUS_M`, 5 cm off its joint's axis). A firm push of a
+hand, four times the paper's 25.5 N; a lever shorter than 5 cm (a point of a DH arm near its axis) gets no
+more than this."""
+
+PUSH_EFFORT_FRACTION = 0.5
+"""A default push gives no joint more than this fraction of its effort limit (``|J_c^T F|_j <= 0.5 E_j`` at
+its onset's desired pose): the controller has the other half to hold the arm against gravity and motion,
+and resists the push without sitting on a limit."""
+
+THRESHOLD_EFFORT_FRACTION = 0.2
+"""Default thresholds of an arm with effort limits: ``T_j = min(2 N m, 0.2 E_j)`` (the paper's 2 N m,
+section 5, on every arm that can exert 10 N m; a fifth of the effort limit on the small ones, the SO-101's
+2.9 N m servos, whose torques never reach 2 N m)."""
+
+
+def robot_thresholds(arm: ArmParams | SerialArm) -> tuple[float, ...]:
+    """The default thresholds [N m] of an arm: the paper's 2 N m, or a fifth of a joint's effort limit where
+    that is smaller (:data:`THRESHOLD_EFFORT_FRACTION`)."""
+    joints = arm.description().joints if isinstance(arm, ArmParams) else arm.joints
+    return tuple(min(PAPER_THRESHOLDS[0], THRESHOLD_EFFORT_FRACTION * j.effort_limit) for j in joints)
 
 
 def default_pushes(arm: ArmParams | SerialArm, motion: object | None = None) -> tuple[Push, ...]:
@@ -219,10 +236,11 @@ def default_pushes(arm: ArmParams | SerialArm, motion: object | None = None) -> 
     one), it turns the joint of its own link the most (along that joint's column of the contact Jacobian,
     ``z_L x (p - o_L)``), with the paper's magnitude (25.5 N, 15.8 N) or more, up to
     :data:`PUSH_FORCE_CAP_N`, where the lever arm ``|z_L x (p - o_L)|`` is too short for that force to give
-    the joint :data:`PUSH_TORQUE_NM`. Where the
-    end-effector lies on the last joint's axis (a flange or tool centre point), no force there turns that
-    joint, and the first push acts at the last link's contact point instead (off its axis:
-    :meth:`SerialArm.last_link_point`, where identification assumes it too).
+    the joint :data:`PUSH_TORQUE_FACTOR` times its default threshold (:func:`robot_thresholds`); and never
+    more than gives a joint :data:`PUSH_EFFORT_FRACTION` of its effort limit. Where the end-effector lies on
+    the last joint's axis (a flange or tool centre point), no force there turns that joint, and the first
+    push acts at the last link's contact point instead (off its axis: :meth:`SerialArm.last_link_point`,
+    where identification assumes it too).
     """
     from detector.control.motion import desired_motion
     from detector.model.dynamics import AnalyticModel  # a model of the true arm, only for the directions
@@ -230,6 +248,8 @@ def default_pushes(arm: ArmParams | SerialArm, motion: object | None = None) -> 
     model = AnalyticModel(arm)
     description = model.arm
     n = description.n
+    thresholds = robot_thresholds(description)
+    effort = np.array(description.effort_limits)
     onsets = np.array([p.onset_s for p in PAPER_PUSHES])
     if motion is None:
         poses = np.tile(description.q_home, (len(onsets), 1))
@@ -239,17 +259,36 @@ def default_pushes(arm: ArmParams | SerialArm, motion: object | None = None) -> 
     pushes = []
     for paper, point, q0 in zip(PAPER_PUSHES, points, poses, strict=True):
         link = description.point(point).link
-        column = model.point_jacobian(q0, point)[:, link]
+        jacobian = model.point_jacobian(q0, point)
+        column = jacobian[:, link]
         lever = float(np.linalg.norm(column))
         direction = column / lever if lever > 1e-9 else np.array([1.0, 0.0, 0.0])
-        magnitude = (
-            min(max(paper.magnitude_n, PUSH_TORQUE_NM / lever), max(paper.magnitude_n, PUSH_FORCE_CAP_N))
-            if lever > 1e-9
-            else paper.magnitude_n
-        )
+        wanted = PUSH_TORQUE_FACTOR * thresholds[link]
+        magnitude = _push_magnitude(paper.magnitude_n, jacobian, direction, link, wanted, effort)
         force = tuple(float(v) for v in np.round(direction * magnitude, 6))
         pushes.append(replace(paper, force_world=force, point=point))
     return tuple(pushes)
+
+
+def _effort_bound(jacobian: np.ndarray, direction: np.ndarray, effort: np.ndarray) -> float:
+    """The largest force [N] along ``direction`` that gives no joint more than
+    :data:`PUSH_EFFORT_FRACTION` of its effort limit."""
+    per_newton = np.abs(jacobian.T @ direction)  # |J_c^T F|_j of 1 N along the direction [N m]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(per_newton > 1e-12, PUSH_EFFORT_FRACTION * effort / per_newton, np.inf)
+    return float(bound.min())
+
+
+def _push_magnitude(
+    paper_n: float, jacobian: np.ndarray, direction: np.ndarray, link: int, wanted_nm: float, effort: np.ndarray
+) -> float:
+    """The paper's magnitude [N], raised (up to :data:`PUSH_FORCE_CAP_N`) until the own joint feels
+    ``wanted_nm``, and lowered to the effort bound."""
+    lever = abs(float(jacobian[:, link] @ direction))
+    magnitude = paper_n
+    if lever > 1e-9:
+        magnitude = min(max(paper_n, wanted_nm / lever), max(paper_n, PUSH_FORCE_CAP_N))
+    return min(magnitude, _effort_bound(jacobian, direction, effort))
 
 
 def _arm_from(reader: _Reader, base: ArmParams | SerialArm) -> ArmParams | SerialArm:
@@ -524,15 +563,15 @@ def parse_scenario(
     description = top.string("description", "")
     default_error = _model_error(top)
     given = top.thresholds("thresholds")
-    # A thresholds file gives each detector named in it its own; the others keep the paper's.
+    # A thresholds file gives each detector named in it its own; the others keep the robot's default.
     by_name = given if isinstance(given, dict) else {}
-    default_thresholds = PAPER_THRESHOLDS if given is None or isinstance(given, dict) else given
 
     arm_reader = top.table_("arm")
     arm = _arm_from(arm_reader, base_arm) if arm_reader else base_arm
     if arm_reader:
         arm_reader.finish()
-    if default_thresholds is not PAPER_THRESHOLDS:  # the paper's uniform three stand for n equal ones
+    default_thresholds = robot_thresholds(arm) if given is None or isinstance(given, dict) else given
+    if given is not None and not isinstance(given, dict):
         _guard(top, "thresholds", lambda: validate_thresholds("thresholds", default_thresholds, arm.n))
 
     ctrl = top.table_("controller")

@@ -31,16 +31,17 @@ _LINK_NAMES = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
 
 def standard_names(n: int) -> tuple[str, ...]:
-    """Names of the 12 n standard parameters of an n-joint arm, in ``standard_parameters()`` order."""
+    """Names of the 13 n standard parameters of an n-joint arm, in ``standard_parameters()`` order."""
     return (
         tuple(f"{name}{i + 1}" for i in range(n) for name in _LINK_NAMES)
         + tuple(f"fv{i + 1}" for i in range(n))
         + tuple(f"fc{i + 1}" for i in range(n))
+        + tuple(f"Ia{i + 1}" for i in range(n))
     )
 
 
 STANDARD_NAMES: tuple[str, ...] = standard_names(3)
-"""Names of the 36 standard parameters of the paper's 3R arm."""
+"""Names of the 39 standard parameters of the paper's 3R arm."""
 
 # Priority within a link for the QR: earlier columns are kept when a group forms.
 _PRIORITY = ("Izz", "Ixx", "Ixy", "Ixz", "Iyz", "mx", "my", "Iyy", "mz", "m")
@@ -54,9 +55,9 @@ class BaseParameters:
     """The base parameter set of one arm geometry.
 
     Attributes:
-        columns: indices of the kept standard parameters (columns of the n x 12n standard regressor), in
+        columns: indices of the kept standard parameters (columns of the n x 13n standard regressor), in
             the order of X.
-        combination: the c x 12n matrix ``P`` with ``X = P @ pi_std``.
+        combination: the c x 13n matrix ``P`` with ``X = P @ pi_std``.
         names: a name for each base parameter: the kept standard parameter's name with an ``R`` suffix
             when others are grouped into it.
     """
@@ -72,7 +73,7 @@ class BaseParameters:
         return len(self.columns)
 
     def from_standard(self, pi: np.ndarray) -> np.ndarray:
-        """X = P pi for a 12n-vector of standard parameters."""
+        """X = P pi for a 13n-vector of standard parameters."""
         return self.combination @ pi
 
     def definitions(self, precision: int = 6) -> list[str]:
@@ -99,15 +100,18 @@ def find_base_parameters(
     standard_regressor: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
     n: int = 3,
     coulomb: bool = True,
+    armature: bool = False,
 ) -> BaseParameters:
     """Find the base parameters of an arm from its standard regressor (the QR method above).
 
     Args:
-        standard_regressor: ``(q, qd, qdd) -> n x 12n`` standard regressor, the columns in
+        standard_regressor: ``(q, qd, qdd) -> n x 13n`` standard regressor, the columns in
             :func:`standard_names` order.
         n: the number of joints.
         coulomb: keep the Coulomb levels ``f_c`` (each is a base parameter of its own: ``tanh(qd_j / w)``
             is in the span of no other column); False drops them, the paper's viscous-only eq. 2.2.
+        armature: keep the armatures ``I_a`` (column ``qdd_j`` on row j; a joint whose axis is fixed in the
+            world, the first one, has it grouped with its link's inertia about that axis); False drops them.
 
     Returns:
         The kept columns, the combination matrix and the names.
@@ -120,7 +124,9 @@ def find_base_parameters(
     w = np.vstack(rows)
     n_std = w.shape[1]
     if not coulomb:  # a zero column is dropped below, as link 1's mass is
-        w[:, 11 * n :] = 0.0
+        w[:, 11 * n : 12 * n] = 0.0
+    if not armature:
+        w[:, 12 * n :] = 0.0
     order = [10 * link + _LINK_NAMES.index(name) for link in range(n) for name in _PRIORITY] + list(
         range(10 * n, n_std)
     )

@@ -26,10 +26,7 @@ from detector.robot.description import EE, SerialArm, quat_to_matrix
 __all__ = ["AnalyticModel", "standard_size", "as_serial_arm"]
 
 
-def standard_size(n: int) -> int:
-    """Standard parameters of an n-joint arm: 10 inertial per link (Pinocchio's order), then n viscous
-    levels f_v, then n Coulomb levels f_c."""
-    return 12 * n
+standard_size = kernels.standard_size
 
 
 def as_serial_arm(arm: ArmParams | SerialArm | None) -> SerialArm:
@@ -65,13 +62,21 @@ class AnalyticModel:
         coulomb: whether the model has the Coulomb term ``f_c tanh(qd / w)`` (its levels f_c among the
             base parameters X, so that an adaptation can learn them); False: the paper's viscous-only
             friction (eq. 2.2), the arm's f_c taken as 0.
+        armature: whether the model has the armature term ``diag(I_a)`` in M (each I_a among the base
+            parameters, so that an adaptation can learn it); None (default): when the arm has armature on
+            some joint; False: the arm's I_a taken as 0.
     """
 
-    def __init__(self, params: ArmParams | SerialArm | None = None, coulomb: bool = True) -> None:
+    def __init__(
+        self, params: ArmParams | SerialArm | None = None, coulomb: bool = True, armature: bool | None = None
+    ) -> None:
         self.params = params if params is not None else ArmParams()
         self.arm = as_serial_arm(self.params)
         if not coulomb:
             self.arm = self.arm.with_friction(coulomb=0.0)
+        self.armature = any(a > 0.0 for a in self.arm.armature) if armature is None else bool(armature)
+        if not self.armature:
+            self.arm = self.arm.with_armature(0.0)
         self.coulomb = bool(coulomb)
         self.n = self.arm.n
         self.kinematics = kinematics_of(self.arm)
@@ -80,9 +85,11 @@ class AnalyticModel:
         self._rot, self._org = np.zeros((n, 3, 3)), np.zeros((n, 3))
         self._chain = np.zeros((n, kernels.chain_rows(n), 6))
         # The base parameters depend on the geometry only: found once per geometry.
-        key = (self.arm.kinematic_key(), self.coulomb)
+        key = (self.arm.kinematic_key(), self.coulomb, self.armature)
         if key not in _BASE_CACHE:
-            _BASE_CACHE[key] = find_base_parameters(self.standard_regressor, n, coulomb=self.coulomb)
+            _BASE_CACHE[key] = find_base_parameters(
+                self.standard_regressor, n, coulomb=self.coulomb, armature=self.armature
+            )
         self.base: BaseParameters = _BASE_CACHE[key]
         self._x = self.base.from_standard(self._pi)
 
@@ -231,26 +238,30 @@ class AnalyticModel:
     def n_standard(self) -> int:
         return standard_size(self.n)
 
+    def with_arm(self, arm: ArmParams | SerialArm) -> AnalyticModel:
+        """The model of another arm of the same kind: the same Coulomb and armature terms as this one."""
+        return AnalyticModel(arm, coulomb=self.coulomb, armature=self.armature)
+
     def standard_parameters(self) -> np.ndarray:
-        """The 12 n standard parameters: per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then f_v,
-        then f_c."""
+        """The 13 n standard parameters: per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then f_v,
+        then f_c, then the armature I_a."""
         return self._pi.copy()
 
     def standard_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        """Y_std with ``Y_std @ standard_parameters() == inverse_dynamics(q, qd, qdd)``, n x 12n."""
+        """Y_std with ``Y_std @ standard_parameters() == inverse_dynamics(q, qd, qdd)``, n x 13n."""
         y = np.zeros((self.n, self.n_standard))
         qd = np.ascontiguousarray(qd, dtype=float)
         kernels.id_regressor(self._state(q, qd), qd, np.ascontiguousarray(qdd, dtype=float), y)
         return y
 
     def standard_momentum_regressor(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Y_p,std with ``Y_p,std @ standard_parameters() == momentum(q, qd)``, n x 12n."""
+        """Y_p,std with ``Y_p,std @ standard_parameters() == momentum(q, qd)``, n x 13n."""
         y = np.zeros((self.n, self.n_standard))
-        kernels.momentum_regressor(self._state(q, qd), y)
+        kernels.momentum_regressor(self._state(q, qd), np.ascontiguousarray(qd, dtype=float), y)
         return y
 
     def standard_beta_regressor(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Y_beta,std with ``Y_beta,std @ standard_parameters() == beta(q, qd)``, n x 12n."""
+        """Y_beta,std with ``Y_beta,std @ standard_parameters() == beta(q, qd)``, n x 13n."""
         y = np.zeros((self.n, self.n_standard))
         qd = np.ascontiguousarray(qd, dtype=float)
         kernels.beta_regressor(self._state(q, qd), qd, y)

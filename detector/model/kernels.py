@@ -7,19 +7,20 @@ body Jacobian), ``v_i = sum_{j<=i} S_j qd_j`` and ``a_i = sum_{j<=i} (S_j qdd_j 
 
 .. math::
 
-    M_{jk} &= \sum_{i \ge \max(j,k)} s_{ij}^T I_i s_{ik}                                   \\
-    \tau_j &= \sum_{i \ge j} s_{ij}^T \big(I_i (a_i - a_g) + v_i \times^* I_i v_i\big) + \tau_{f,j}
-             \quad\text{(eq. 2.1, } \tau_{ext}=0)                                          \\
+    M_{jk} &= \sum_{i \ge \max(j,k)} s_{ij}^T I_i s_{ik} + \delta_{jk} I_{a,j}              \\
+    \tau_j &= \sum_{i \ge j} s_{ij}^T \big(I_i (a_i - a_g) + v_i \times^* I_i v_i\big) + I_{a,j}\ddot q_j
+             + \tau_{f,j} \quad\text{(eq. 2.1, } \tau_{ext}=0)                             \\
     \tau_{f,j} &= f_{v,j}\dot q_j + f_{c,j} \tanh(\dot q_j / w)
              \quad\text{(eq. 2.2, and a smooth Coulomb term)}                              \\
     G_j    &= -\sum_{i \ge j} s_{ij}^T I_i a_g                                             \\
     C_{jk} &= \sum_{i \ge \max(j,k)} s_{ij}^T \big(I_i (v_k \times s_{ik}) + B(I_i, v_i) s_{ik}\big)
              \quad\text{(Echeandia \& Wensing 2021, eq. 19)}                               \\
-    p_j    &= \sum_{i \ge j} s_{ij}^T I_i v_i   \quad\text{(eq. 3.2, } p = M\dot q)          \\
+    p_j    &= \sum_{i \ge j} s_{ij}^T I_i v_i + I_{a,j}\dot q_j \quad\text{(eq. 3.2, } p = M\dot q) \\
     \beta_j &= \sum_{i \ge j} s_{ij}^T \big(v_j \times^* I_i v_i - I_i a_g\big) + \tau_{f,j}
              = G + \tau_f - C^T \dot q \quad\text{(eq. 3.3)}
 
-where ``a_g = [0; g]``, every quantity of the i-th term is in body i's coordinates, and
+where ``a_g = [0; g]``, ``I_a,j`` is joint j's armature (the reflected rotor inertia, constant, so it adds
+to M's diagonal and nothing to C or beta), every quantity of the i-th term is in body i's coordinates, and
 ``B(I, v) u = (v x* I u - I (v x u) + u x* I v) / 2`` makes ``M_dot - 2C`` skew-symmetric (eq. 3.1).
 The last line follows from ``p_dot_j = S_dot_j . H_j + S_j . H_dot_j`` with ``H_j`` the momentum of the
 subtree from body j and ``S_dot_j = v_j x S_j``.
@@ -31,9 +32,10 @@ Each sum is linear in ``pi_i`` through ``I u = K(u) pi``; the 10-vector ``s^T K(
 - ``Y[j, i]      = s_ij^T K(a_i - a_g) - (v_i x s_ij)^T K(v_i)`` (eq. 2.3, since ``s^T v x* = -(v x s)^T``)
 - ``Y_beta[j, i] = -(v_j x s_ij)^T K(v_i) - s_ij^T K(a_g)`` (eq. 3.3)
 
-The standard parameter vector is ``pi = [pi_1 .. pi_n, f_v1 .. f_vn, f_c1 .. f_cn]`` (12 n numbers; per
-link ``[m, m c (3), I_O (6)]`` in Pinocchio's order); the friction columns of Y and Y_beta are
-``diag(qd)`` and ``diag(tanh(qd / w))``, those of Y_p zero.
+The standard parameter vector is ``pi = [pi_1 .. pi_n, f_v1 .. f_vn, f_c1 .. f_cn, I_a1 .. I_an]`` (13 n
+numbers; per link ``[m, m c (3), I_O (6)]`` in Pinocchio's order); the friction columns of Y and Y_beta are
+``diag(qd)`` and ``diag(tanh(qd / w))``, those of Y_p zero; the armature columns are ``diag(qdd)`` in Y,
+``diag(qd)`` in Y_p and zero in Y_beta.
 
 The Coulomb term is not in the paper (its eq. 2.2 is viscous): ``f_c sign(qd)`` smoothed as
 ``f_c tanh(qd / w)`` with the width :data:`COULOMB_WIDTH_RAD_S`, so that the regressor stays continuous in
@@ -63,6 +65,7 @@ __all__ = [
     "COULOMB_WIDTH_RAD_S",
     "Kinematics",
     "chain_rows",
+    "standard_size",
     "poses",
     "chain",
     "rnea",
@@ -117,6 +120,12 @@ class Kinematics(NamedTuple):
 def chain_rows(n: int) -> int:
     """Rows per body of a chain array: n Jacobian columns, n velocities, bias acceleration, gravity."""
     return 2 * n + 2
+
+
+def standard_size(n: int) -> int:
+    """Standard parameters of an n-joint arm: 10 inertial per link (Pinocchio's order), then n viscous
+    levels f_v, n Coulomb levels f_c and n armatures I_a."""
+    return 13 * n
 
 
 # ---------------------------------------------------------------- small value helpers
@@ -353,10 +362,10 @@ def friction(pi, qd, out):
 @jit
 def rnea(ch, pi, qd, qdd, tau):
     """Inverse dynamics ``tau = M qdd + C qd + G + tau_f`` (eq. 2.1, tau_ext = 0) [N m], with
-    ``tau_f = f_v qd + f_c tanh(qd / w)``."""
+    ``tau_f = f_v qd + f_c tanh(qd / w)`` and the armature in M."""
     n = ch.shape[0]
     for j in range(n):
-        tau[j] = _joint_friction(pi, n, j, qd[j])
+        tau[j] = _joint_friction(pi, n, j, qd[j]) + pi[12 * n + j] * qdd[j]
     for i in range(n):
         vi = _v6(ch, i, n + i)
         ia = _inertia_times(pi, i, _acceleration(ch, i, qdd))
@@ -368,10 +377,10 @@ def rnea(ch, pi, qd, qdd, tau):
 
 @jit
 def momentum_beta(ch, pi, qd, p, beta):
-    """``p = M qd`` (eq. 3.2) and ``beta = G + tau_f - C^T qd`` (eq. 3.3)."""
+    """``p = M qd`` (eq. 3.2) and ``beta = G + tau_f - C^T qd`` (eq. 3.3); the armature adds ``I_a qd`` to p."""
     n = ch.shape[0]
     for j in range(n):
-        p[j] = 0.0
+        p[j] = pi[12 * n + j] * qd[j]
         beta[j] = _joint_friction(pi, n, j, qd[j])
     for i in range(n):
         h = _inertia_times(pi, i, _v6(ch, i, n + i))  # h_i = I_i v_i
@@ -384,9 +393,11 @@ def momentum_beta(ch, pi, qd, p, beta):
 
 @jit
 def mass_matrix(ch, pi, m):
-    """Joint-space inertia matrix ``M_jk = sum_{i >= max(j,k)} s_ij^T I_i s_ik`` (eq. 2.1)."""
+    """Joint-space inertia matrix ``M_jk = sum_{i >= max(j,k)} s_ij^T I_i s_ik + delta_jk I_a,j`` (eq. 2.1)."""
     n = ch.shape[0]
     m[:, :] = 0.0
+    for j in range(n):
+        m[j, j] = pi[12 * n + j]
     for i in range(n):
         for k in range(i + 1):
             isk = _inertia_times(pi, i, _v6(ch, i, k))
@@ -434,19 +445,21 @@ def gravity_torque(ch, pi, g):
 
 # ---------------------------------------------------------------- regressors (standard parameters)
 @jit
-def momentum_regressor(ch, y):
-    """Standard Y_p (n x 12n): ``p = Y_p pi`` (eq. 3.2); friction columns are zero."""
+def momentum_regressor(ch, qd, y):
+    """Standard Y_p (n x 13n): ``p = Y_p pi`` (eq. 3.2); friction columns are zero, armature ones diag(qd)."""
     n = ch.shape[0]
     y[:, :] = 0.0
     for i in range(n):
         vi = _v6(ch, i, n + i)
         for j in range(i + 1):
             _sk(y, j, 10 * i, 1.0, _v6(ch, i, j), vi)
+    for j in range(n):
+        y[j, 12 * n + j] = qd[j]
 
 
 @jit
 def beta_regressor(ch, qd, y):
-    """Standard Y_beta (n x 12n): ``beta = G + tau_f - C^T qd = Y_beta pi`` (eq. 3.3)."""
+    """Standard Y_beta (n x 13n): ``beta = G + tau_f - C^T qd = Y_beta pi`` (eq. 3.3); armature columns zero."""
     n = ch.shape[0]
     y[:, :] = 0.0
     for i in range(n):
@@ -463,7 +476,7 @@ def beta_regressor(ch, qd, y):
 
 @jit
 def id_regressor(ch, qd, qdd, y):
-    """Standard Y (n x 12n) of eq. 2.3 at acceleration qdd: ``tau = Y pi``."""
+    """Standard Y (n x 13n) of eq. 2.3 at acceleration qdd: ``tau = Y pi``."""
     n = ch.shape[0]
     y[:, :] = 0.0
     for i in range(n):
@@ -476,6 +489,7 @@ def id_regressor(ch, qd, qdd, y):
     for j in range(n):
         y[j, 10 * n + j] = qd[j]
         y[j, 11 * n + j] = _smooth_sign(qd[j])
+        y[j, 12 * n + j] = qdd[j]
 
 
 # ---------------------------------------------------------------- points of links

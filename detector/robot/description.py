@@ -7,7 +7,8 @@ its frame is placed in the parent's by :attr:`Joint.position` and :attr:`Joint.q
 .. math:: R_i = R_{i-1}\\,R(\\text{quat}_i)\\,\\mathrm{Rot}(a_i, q_i), \\qquad o_i = o_{i-1} + R_{i-1}\\,p_i .
 
 Each link carries its 10 inertial parameters (:class:`LinkInertia`, about its body frame), each joint its
-viscous friction ``f_v`` (eq. 2.2) and its limits, and the arm its end-effector and named contact points
+viscous friction ``f_v`` (eq. 2.2), its Coulomb level, its armature (the reflected rotor inertia, added to
+the diagonal of M) and its limits, and the arm its end-effector and named contact points
 (:class:`ContactPoint`), where pushes act.
 """
 
@@ -21,7 +22,17 @@ import numpy as np
 from detector._validate import fail, finite, non_negative, show, vector
 from detector.exceptions import InvalidParameterError
 
-__all__ = ["LinkInertia", "Joint", "ContactPoint", "Cylinder", "Mesh", "SerialArm", "quat_to_matrix", "EE"]
+__all__ = [
+    "LinkInertia",
+    "Joint",
+    "ContactPoint",
+    "Cylinder",
+    "Mesh",
+    "ModelFile",
+    "SerialArm",
+    "quat_to_matrix",
+    "EE",
+]
 
 Vec3 = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -115,7 +126,10 @@ class Joint:
             0 by default: the paper's eq. 2.2 is viscous only.
         limits: joint position range [rad]; ``(-inf, inf)`` for none.
         velocity_limit: |qd| bound [rad/s] (inf for none); trajectories stay inside it.
-        effort_limit: |tau| bound [N m] (inf for none), as the arm's description states it.
+        effort_limit: |tau| bound [N m] (inf for none), as the arm's description states it; the commanded
+            torque is clipped to it.
+        armature: the reflected rotor inertia I_a [kg m^2] of the joint's drive (MuJoCo's ``armature``):
+            ``M(q) + diag(I_a)`` is the arm's inertia matrix, ``I_a qdd`` its torque. 0 by default.
     """
 
     name: str
@@ -127,6 +141,7 @@ class Joint:
     limits: tuple[float, float] = (-math.inf, math.inf)
     velocity_limit: float = math.inf
     effort_limit: float = math.inf
+    armature: float = 0.0
 
     def __post_init__(self) -> None:
         owner = f"Joint({self.name})"
@@ -140,6 +155,7 @@ class Joint:
         object.__setattr__(self, "axis", tuple(float(v) for v in axis / np.linalg.norm(axis)))
         object.__setattr__(self, "viscous_friction", non_negative(owner, "viscous_friction", self.viscous_friction))
         object.__setattr__(self, "coulomb_friction", non_negative(owner, "coulomb_friction", self.coulomb_friction))
+        object.__setattr__(self, "armature", non_negative(owner, "armature", self.armature))
         lo, hi = (float(v) for v in self.limits)
         if math.isnan(lo) or math.isnan(hi) or lo >= hi:
             raise fail(owner, "limits", f"must be (low, high) with low < high, got {show(self.limits)}")
@@ -217,6 +233,31 @@ class Mesh:
 
 
 @dataclass(frozen=True)
+class ModelFile:
+    """An MJCF file that is simulated as it is, and what the testbed changes in it to do so.
+
+    The file's bodies, inertias, joints (armature, damping, friction loss, limits), collision geometry,
+    meshes and options stay; :func:`detector.robot.mjcf_file.simulation_spec` holds the ``locked`` joints
+    fixed, replaces the actuators by torque motors clipped at the file's effort limits, and adds the
+    testbed's sensors and contact-point sites.
+
+    Attributes:
+        path: the file, absolute.
+        locked: joints held fixed, ``(name, position [rad or m])``: a gripper's by default, and the user's.
+        tool_site: the site whose position is the ``ee`` point (None: the last moving body's joint).
+        timestep_s: the physics step [s] the scenario asks for; None: the file's.
+        integrator: MuJoCo's integrator (``Euler``, ``implicitfast``, ``implicit``, ``RK4``) the scenario
+            asks for; None: the file's.
+    """
+
+    path: str
+    locked: tuple[tuple[str, float], ...] = ()
+    tool_site: str | None = None
+    timestep_s: float | None = None
+    integrator: str | None = None
+
+
+@dataclass(frozen=True)
 class SerialArm:
     """A serial arm of n revolute joints: kinematic tree, inertias, friction, limits and contact points.
 
@@ -230,6 +271,10 @@ class SerialArm:
         visuals: cylinders to draw (none: the recording draws the links as lines).
         source: where the description comes from, for the user (a table of a paper, a file).
         meshes: the description's mesh files (:class:`Mesh`), for the recording; not in the physics.
+        model_file: the MJCF file that is simulated itself (None: the testbed's MJCF generated from this
+            description, :func:`detector.to_mjcf`).
+        notes: what the testbed did to the robot's file to simulate it (joints locked, actuators replaced,
+            effort limits found), one line each, for the user.
     """
 
     name: str
@@ -241,6 +286,8 @@ class SerialArm:
     visuals: tuple[Cylinder, ...] = field(default=())
     source: str = ""
     meshes: tuple[Mesh, ...] = field(default=())
+    model_file: ModelFile | None = None
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.joints)
@@ -313,16 +360,35 @@ class SerialArm:
     def coulomb_friction(self) -> tuple[float, ...]:
         return tuple(j.coulomb_friction for j in self.joints)
 
+    @property
+    def armature(self) -> tuple[float, ...]:
+        """Each joint's armature I_a [kg m^2]."""
+        return tuple(j.armature for j in self.joints)
+
+    @property
+    def effort_limits(self) -> tuple[float, ...]:
+        """Each joint's effort limit [N m] (inf: none)."""
+        return tuple(j.effort_limit for j in self.joints)
+
     def standard_parameters(self) -> np.ndarray:
         """Per link ``[m, mc (3), I_O (6)]`` in Pinocchio's order, then each joint's f_v, then each joint's
-        f_c: 12 n numbers."""
+        f_c, then each joint's armature I_a: 13 n numbers."""
         return np.concatenate(
-            [*(li.standard_parameters() for li in self.links), self.viscous_friction, self.coulomb_friction]
+            [
+                *(li.standard_parameters() for li in self.links),
+                self.viscous_friction,
+                self.coulomb_friction,
+                self.armature,
+            ]
         )
 
     def kinematic_key(self) -> tuple:
         """What the kinematics and the base parameters depend on: placements, axes and gravity."""
         return (tuple((j.position, j.quat, j.axis) for j in self.joints), self.gravity)
+
+    def with_gravity(self, gravity: float) -> SerialArm:
+        """This arm under gravity of another magnitude [m/s^2] (along world -z)."""
+        return replace(self, gravity=gravity)
 
     def with_links(self, links: tuple[LinkInertia, ...]) -> SerialArm:
         return replace(self, links=tuple(links))
@@ -342,6 +408,11 @@ class SerialArm:
                 replace(j, viscous_friction=v, coulomb_friction=c) for j, v, c in zip(self.joints, fv, fc, strict=True)
             ),
         )
+
+    def with_armature(self, values: tuple[float, ...] | float) -> SerialArm:
+        """This arm with each joint's armature I_a [kg m^2] replaced (n values, or one for all)."""
+        armature = vector("SerialArm", "armature", values, n=self.n, broadcast=True)
+        return replace(self, joints=tuple(replace(j, armature=a) for j, a in zip(self.joints, armature, strict=True)))
 
     def with_payload(self, mass_kg: float, point: str = EE) -> SerialArm:
         """This arm with a point mass [kg] rigidly attached at a contact point (the end-effector)."""

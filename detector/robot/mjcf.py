@@ -96,7 +96,8 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
     mass and the full inertia about the centre of mass, from :class:`LinkInertia`), so that nothing is left
     to MuJoCo's geometry-based guesses; the visual cylinders never collide (contacts are disabled).
 
-    Joint damping is f_v (MuJoCo applies ``-f_v qd``, eq. 2.2); ``eulerdamp`` is disabled so that the
+    Joint damping is f_v (MuJoCo applies ``-f_v qd``, eq. 2.2), ``armature`` the joint's I_a, and a motor's
+    ``ctrlrange`` its joint's effort limit (``autolimits`` makes it act); ``eulerdamp`` is disabled so that the
     integrated damping force is exactly ``f_v qd`` at the current velocity, as the analytic model says,
     rather than MuJoCo's default implicit treatment.
 
@@ -154,10 +155,11 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
             limits = f' limited="true" range="{_vec(joint.limits)}"'
         # MuJoCo's dry friction (a soft constraint) where the model has the smooth f_c tanh(qd / w).
         dry = f' frictionloss="{_f(joint.coulomb_friction)}"' if joint.coulomb_friction > 0.0 else ""
+        rotor = f' armature="{_f(joint.armature)}"' if joint.armature > 0.0 else ""
         lines += [
             f'{indent}<body name="{name}" pos="{_vec(joint.position)}" quat="{_vec(joint.quat)}">',
             f'{indent}  <joint name="joint{i + 1}" type="hinge" axis="{_vec(joint.axis)}"'
-            f' damping="{_f(joint.viscous_friction)}"{dry}{limits}/>',
+            f' damping="{_f(joint.viscous_friction)}"{dry}{rotor}{limits}/>',
             *_inertial(indent, link.com, link.mass, inertia),
         ]
         visuals = [v for v in desc.visuals if v.link == i]
@@ -178,7 +180,10 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
     lines += [
         "  </worldbody>",
         "  <actuator>",
-        *[f'    <motor name="motor{i + 1}" joint="joint{i + 1}" gear="1"/>' for i in range(n)],
+        *[
+            f'    <motor name="motor{i + 1}" joint="joint{i + 1}" gear="1"{_effort(j)}/>'
+            for i, j in enumerate(desc.joints)
+        ],
         "  </actuator>",
         "  <sensor>",
         *[f'    <jointpos name="joint{i + 1}_pos" joint="joint{i + 1}"/>' for i in range(n)],
@@ -193,6 +198,12 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
         "",
     ]
     return "\n".join(lines)
+
+
+def _effort(joint: object) -> str:
+    """A motor's ``ctrlrange`` from its joint's effort limit [N m] (none where it is unlimited)."""
+    limit = joint.effort_limit  # type: ignore[attr-defined]
+    return f' ctrlrange="{_f(-limit)} {_f(limit)}"' if math.isfinite(limit) else ""
 
 
 def _inertial(indent: str, com: object, mass: float, inertia: np.ndarray) -> list[str]:

@@ -203,18 +203,53 @@ def _parse_described(directory: Path, entry: DescribedRobot) -> SerialArm:
     )
 
 
+def file_kind(path: Path) -> str:
+    """``"mjcf"`` or ``"urdf"``, from the file's root element (``<mujoco>`` or ``<robot>``), whatever its name
+    ends with (``arm.urdf.xml`` is a URDF).
+
+    Raises:
+        ModelFileError: a file that cannot be read, is not XML, or has another root element.
+    """
+    import xml.etree.ElementTree as ET
+
+    from detector.exceptions import ModelFileError
+
+    try:
+        for _, element in ET.iterparse(path, events=("start",)):
+            root = element.tag
+            break
+        else:  # pragma: no cover - an XML document has a root
+            root = ""
+    except (OSError, ET.ParseError) as exc:
+        raise ModelFileError(f"cannot read the robot file {path!s}: {exc}") from exc
+    if root == "mujoco":
+        return "mjcf"
+    if root == "robot":
+        return "urdf"
+    raise ModelFileError(f"{path} is neither an MJCF (<mujoco>) nor a URDF (<robot>) file: its root is <{root}>")
+
+
 def _from_file(path: Path, choice: RobotChoice) -> SerialArm:
-    from detector.robot.urdf import load_mjcf, load_urdf
+    from detector.robot.mjcf_file import load_mjcf
+    from detector.robot.urdf import load_urdf
 
     if not path.is_file():
         raise InvalidParameterError(f"robot file {str(path)!r} does not exist", field="robot")
-    if path.suffix == ".xml":
-        if choice.locked is not None:
-            raise InvalidParameterError(
-                f"robot file {str(path)!r}: locked joints are for URDF files; in an MJCF, fix them in the file",
-                field="robot",
-            )
-        return load_mjcf(path, tool_site=choice.tool_frame, q_home=choice.q_home)
+    if file_kind(path) == "mjcf":
+        return load_mjcf(
+            path,
+            locked=dict(choice.locked or ()),
+            tool_site=choice.tool_frame,
+            q_home=choice.q_home,
+            timestep_s=choice.timestep_s,
+            integrator=choice.integrator,
+        )
+    if choice.timestep_s is not None or choice.integrator is not None:
+        raise InvalidParameterError(
+            f"robot file {str(path)!r}: timestep_s and integrator are an MJCF file's; a URDF arm runs on the "
+            "testbed's generated MJCF (1 ms, Euler)",
+            field="robot",
+        )
     locked = None if choice.locked is None else dict(choice.locked)
     arm = load_urdf(path, locked=locked, tool_frame=choice.tool_frame, q_home=choice.q_home)
     # A URDF's <dynamics> is no identified friction: the assumption of assumed_friction, stated in source.
@@ -247,12 +282,16 @@ class RobotChoice:
             Panda's fingers; for a file, every prismatic joint at 0).
         tool_frame: the URDF link (MJCF site) whose origin is the ``ee`` point (None: the robot's own).
         q_home: the initial configuration [rad] (None: the robot's own).
+        timestep_s: the physics step [s] of an MJCF file's simulation (None: the file's).
+        integrator: its integrator, ``Euler``, ``implicitfast``, ``implicit`` or ``RK4`` (None: the file's).
     """
 
     name: str
     locked: tuple[tuple[str, float], ...] | None = None
     tool_frame: str | None = None
     q_home: tuple[float, ...] | None = None
+    timestep_s: float | None = None
+    integrator: str | None = None
 
     @property
     def customised(self) -> bool:

@@ -40,27 +40,15 @@ import functools
 import math
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from detector.exceptions import ModelFileError
-from detector.robot.description import EE, ContactPoint, Joint, LinkInertia, Mesh, SerialArm
+from detector.robot.description import Joint, Mesh, SerialArm
+from detector.robot.tree import Body, Part, axis_angle, matrix_quat, serial_arm
 
-__all__ = [
-    "LINK_RADIUS_M",
-    "load_urdf",
-    "load_mjcf",
-    "link_contact_point",
-    "resolve_mesh_path",
-    "package_directories",
-]
-
-LINK_RADIUS_M = 0.05
-"""How far off its own joint's axis a link's contact point is put at least [m]: the order of the radius of
-the link tubes of 5 to 10 kg arms (the UR5's and the Panda's are 0.045 to 0.065 m). An assumption, not a
-measured surface: the meshes are not read for it."""
+__all__ = ["load_urdf", "resolve_mesh_path", "package_directories"]
 
 _REVOLUTE = ("revolute", "continuous")
 
@@ -75,68 +63,6 @@ def _rpy_matrix(rpy: np.ndarray) -> np.ndarray:
             [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
             [-sp, cp * sr, cp * cr],
         ]
-    )
-
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues: the rotation by ``angle`` about the unit ``axis``."""
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
-
-
-def _matrix_quat(r: np.ndarray) -> tuple[float, float, float, float]:
-    """The unit quaternion ``(w, x, y, z)`` of a rotation matrix (Shepperd's method, w >= 0)."""
-    t = np.trace(r)
-    if t > 0.0:
-        s = 2.0 * math.sqrt(1.0 + t)
-        q = (0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s)
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        v = [0.0, 0.0, 0.0]
-        v[i] = 0.25 * s
-        v[j] = (r[j, i] + r[i, j]) / s
-        v[k] = (r[k, i] + r[i, k]) / s
-        q = ((r[k, j] - r[j, k]) / s, *v)
-    out = np.array(q) / np.linalg.norm(q)
-    if out[0] < 0.0:
-        out = -out
-    return tuple(float(v) for v in out)  # type: ignore[return-value]
-
-
-@dataclass
-class _Part:
-    """A rigid piece (a URDF link's inertial, or an MJCF body's) in the frame of the body that carries it."""
-
-    mass: float
-    com: np.ndarray
-    inertia_com: np.ndarray  # about com, body axes
-
-
-@dataclass
-class _Body:
-    """A moving body of the chain being built: its joint, and everything merged into it."""
-
-    joint: Joint
-    parts: list[_Part] = field(default_factory=list)
-    urdf_links: list[str] = field(default_factory=list)
-    bone_end: np.ndarray | None = None  # origin of the next joint (or the tool frame), body frame
-
-
-def _merge(parts: list[_Part], where: str) -> LinkInertia:
-    """The parts as one rigid body: summed mass, first moment and inertia about the origin (parallel axes)."""
-    mass = sum(p.mass for p in parts)
-    if not mass > 0.0:
-        raise ModelFileError(f"{where} has no mass (no <inertial> with mass > 0 in it or in links fixed to it)")
-    com = sum(p.mass * p.com for p in parts) / mass
-    i_origin = sum(p.inertia_com + p.mass * (p.com @ p.com * np.eye(3) - np.outer(p.com, p.com)) for p in parts)
-    i_com = i_origin - mass * (com @ com * np.eye(3) - np.outer(com, com))
-    i_com = 0.5 * (i_com + i_com.T)  # symmetric to the last bit, as MuJoCo's fullinertia expects
-    return LinkInertia(
-        mass=float(mass),
-        com=tuple(float(v) for v in com),  # type: ignore[arg-type]
-        inertia_com=tuple(tuple(float(v) for v in row) for row in i_com),  # type: ignore[arg-type]
     )
 
 
@@ -180,31 +106,6 @@ def resolve_mesh_path(uri: str, urdf_dir: Path) -> str:
         if c.is_file():
             return str(c.resolve())
     return uri
-
-
-def link_contact_point(com: np.ndarray, bone_end: np.ndarray | None, axis: np.ndarray) -> np.ndarray:
-    """The contact point ``linkK`` of a link, in its body frame [m].
-
-    A push on a link's own joint axis cannot turn that joint (its moment about the axis is zero), so no
-    residual could name the link: the point must be off the axis. It is the middle of the link's "bone",
-    the segment from its joint to the next joint's origin (or the tool frame), which lies inside the link
-    of a real arm; where the bone is shorter than 2 cm (two joints at one point, as on the Panda's
-    shoulder) the centre of mass stands in for it. If that point is closer than :data:`LINK_RADIUS_M` to
-    the axis it is moved radially out to that distance, towards the centre of mass (or the bone, or any
-    direction normal to the axis): roughly onto the link's surface.
-    """
-    a = axis / np.linalg.norm(axis)
-    base = 0.5 * bone_end if bone_end is not None and np.linalg.norm(bone_end) >= 0.02 else com
-    radial = base - (base @ a) * a
-    if np.linalg.norm(radial) >= LINK_RADIUS_M:
-        return base
-    for d in (com - (com @ a) * a, (bone_end if bone_end is not None else com) - (base @ a) * a):
-        d = d - (d @ a) * a
-        if np.linalg.norm(d) > 1e-6:
-            return (base @ a) * a + LINK_RADIUS_M * d / np.linalg.norm(d)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    d = np.cross(a, helper)
-    return (base @ a) * a + LINK_RADIUS_M * d / np.linalg.norm(d)
 
 
 def _floats(element: ET.Element | None, key: str, default: str, where: str, n: int = 3) -> np.ndarray:
@@ -285,7 +186,7 @@ def load_urdf(
     if unknown:
         raise ModelFileError(f"{where}: locked joints {sorted(unknown)} are not joints of the URDF")
 
-    bodies: list[_Body] = []
+    bodies: list[Body] = []
     meshes: list[Mesh] = []
     frames: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}  # link -> (body, R, p) in that body
     base_dir = path.parent
@@ -308,7 +209,7 @@ def load_urdf(
                     [[k["ixx"], k["ixy"], k["ixz"]], [k["ixy"], k["iyy"], k["iyz"]], [k["ixz"], k["iyz"], k["izz"]]]
                 )
                 r_body = rot @ r_in  # inertial frame -> body frame
-                bodies[body].parts.append(_Part(m, rot @ c + pos, r_body @ tensor @ r_body.T))
+                bodies[body].parts.append(Part(m, rot @ c + pos, r_body @ tensor @ r_body.T))
         for kind in ("visual", "collision"):
             for element in link.findall(kind):
                 mesh = element.find("geometry/mesh")
@@ -320,7 +221,7 @@ def load_urdf(
                         link=body,
                         path=resolve_mesh_path(mesh.get("filename"), base_dir),  # type: ignore[arg-type]
                         position=tuple(rot @ p_v + pos),  # type: ignore[arg-type]
-                        quat=_matrix_quat(rot @ r_v),
+                        quat=matrix_quat(rot @ r_v),
                         scale=tuple(_floats(mesh, "scale", "1 1 1", where)),  # type: ignore[arg-type]
                         kind=kind,
                     )
@@ -340,7 +241,7 @@ def load_urdf(
             if jname in locked:
                 value = float(locked[jname])
                 if jtype in _REVOLUTE:
-                    r_o = r_o @ _axis_angle(axis / np.linalg.norm(axis), value)
+                    r_o = r_o @ axis_angle(axis / np.linalg.norm(axis), value)
                 elif jtype == "prismatic":
                     p_o = p_o + r_o @ (value * axis / np.linalg.norm(axis))
                 else:
@@ -366,13 +267,13 @@ def load_urdf(
             joint = Joint(
                 name=jname,  # type: ignore[arg-type]
                 position=tuple(rot @ p_o + pos),  # type: ignore[arg-type]
-                quat=_matrix_quat(rot @ r_o),
+                quat=matrix_quat(rot @ r_o),
                 axis=tuple(axis),  # type: ignore[arg-type]
                 limits=(lower, upper),
                 velocity_limit=velocity if velocity > 0.0 else math.inf,
                 effort_limit=effort if effort > 0.0 else math.inf,
             )
-            bodies.append(_Body(joint))
+            bodies.append(Body(joint))
             add_link(child, len(bodies) - 1, np.eye(3), np.zeros(3))  # type: ignore[arg-type]
 
     add_link(roots[0], -1, np.eye(3), np.zeros(3))
@@ -389,157 +290,7 @@ def load_urdf(
         bodies[last].bone_end = ee
     else:
         ee = np.zeros(3)
-    return _serial_arm(
-        name or root.get("name") or path.stem,
-        bodies,
-        meshes,
-        ee,
-        viscous_friction,
-        q_home,
-        source or where,
+    arm = serial_arm(
+        name or root.get("name") or path.stem, bodies, ee, source=source or where, q_home=q_home, meshes=tuple(meshes)
     )
-
-
-def _serial_arm(
-    name: str,
-    bodies: list[_Body],
-    meshes: list[Mesh],
-    ee: np.ndarray,
-    viscous_friction: tuple[float, ...] | float,
-    q_home: tuple[float, ...] | None,
-    source: str,
-) -> SerialArm:
-    n = len(bodies)
-    links = tuple(_merge(b.parts, f"moving link {b.joint.name} ({', '.join(b.urdf_links)})") for b in bodies)
-    points = [ContactPoint(EE, n - 1, tuple(float(v) for v in ee))]  # type: ignore[arg-type]
-    for k, (b, li) in enumerate(zip(bodies, links, strict=True)):
-        p = link_contact_point(np.asarray(li.com), b.bone_end, np.asarray(b.joint.axis))
-        points.append(ContactPoint(f"link{k + 1}", k, tuple(float(v) for v in p)))  # type: ignore[arg-type]
-    if q_home is None:
-        q_home = tuple(float(np.clip(0.0, *b.joint.limits)) for b in bodies)
-    arm = SerialArm(
-        name=name,
-        joints=tuple(b.joint for b in bodies),
-        links=links,
-        points=tuple(points),
-        q_home=q_home,
-        source=source,
-        meshes=tuple(meshes),
-    )
-    return arm.with_friction(viscous_friction)  # type: ignore[arg-type]
-
-
-def load_mjcf(
-    path: str | Path,
-    *,
-    name: str | None = None,
-    tool_site: str | None = None,
-    viscous_friction: tuple[float, ...] | float | None = None,
-    q_home: tuple[float, ...] | None = None,
-    source: str | None = None,
-) -> SerialArm:
-    """A :class:`SerialArm` from an MJCF file of a serial arm of hinge joints, through MuJoCo's compiler.
-
-    MuJoCo compiles the file (its defaults, ``<include>``, angle units and inertia frames are then its own
-    business) and the arm is read from the compiled model: each body's placement (``body_pos``,
-    ``body_quat``), its hinge (``jnt_axis`` through ``jnt_pos``: the body frame is moved to the joint's
-    position so that the axis passes through its origin), its inertia (``body_ipos``, ``body_iquat``,
-    ``body_inertia``) and the joint ranges; bodies without a joint are merged into their parent.
-    Friction: the file's ``damping`` unless ``viscous_friction`` is given, and its ``frictionloss`` as the
-    Coulomb level f_c.
-
-    Args:
-        path: the ``.xml`` file.
-        name: the arm's name (default: the model's).
-        tool_site: a site on the last moving body whose position is the ``ee`` point; None: that body's origin.
-        viscous_friction: f_v per joint [N m s/rad]; None: the file's joint damping.
-        q_home: the initial configuration [rad]; default: the ``home`` keyframe, else 0 clipped into the limits.
-        source: what the description is (default: the file's path).
-
-    Raises:
-        ModelFileError: a file MuJoCo cannot compile, a joint that is not a hinge, a body with two joints,
-            a branching tree.
-    """
-    import mujoco
-
-    path = Path(path)
-    where = str(path)
-    try:
-        model = mujoco.MjModel.from_xml_path(str(path))
-    except (ValueError, OSError) as exc:
-        raise ModelFileError(f"MuJoCo cannot compile {where}: {exc}") from exc
-    if any(t != mujoco.mjtJoint.mjJNT_HINGE for t in model.jnt_type):
-        raise ModelFileError(f"{where}: only hinge joints move here; the file has other joint types")
-
-    def quat_rot(q: np.ndarray) -> np.ndarray:
-        out = np.zeros(9)
-        mujoco.mju_quat2Mat(out, np.asarray(q, dtype=float))
-        return out.reshape(3, 3)
-
-    bodies: list[_Body] = []
-    owner = {0: (-1, np.eye(3), np.zeros(3))}  # mj body -> (our body, R, p of the mj body frame in it)
-    shift: dict[int, np.ndarray] = {}  # our body -> joint position in the mj body's frame
-    home = None
-    if model.nkey:
-        key = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, "home")
-        home = model.key_qpos[key if key >= 0 else 0].copy()
-    damping, dry = [], []
-    for b in range(1, model.nbody):
-        parent = int(model.body_parentid[b])
-        pb, pr, pp = owner[parent]
-        r_local, p_local = quat_rot(model.body_quat[b]), model.body_pos[b].copy()
-        nj = int(model.body_jntnum[b])
-        if nj > 1:
-            raise ModelFileError(f"{where}: body {model.body(b).name!r} has {nj} joints; one hinge per body here")
-        if nj == 0:
-            owner[b] = (pb, pr @ r_local, pr @ p_local + pp)
-        else:
-            if pb != len(bodies) - 1:
-                raise ModelFileError(f"{where} is not a serial arm: body {model.body(b).name!r} branches off")
-            j = int(model.body_jntadr[b])
-            jpos = model.jnt_pos[j].copy()
-            r_body = pr @ r_local
-            lo, hi = (float(v) for v in model.jnt_range[j]) if model.jnt_limited[j] else (-math.inf, math.inf)
-            joint = Joint(
-                name=model.joint(j).name or f"joint{len(bodies) + 1}",
-                position=tuple(pr @ p_local + pp + r_body @ jpos),  # type: ignore[arg-type]
-                quat=_matrix_quat(r_body),
-                axis=tuple(model.jnt_axis[j]),  # type: ignore[arg-type]
-                limits=(lo, hi),
-            )
-            if pb >= 0:
-                bodies[pb].bone_end = np.asarray(joint.position)
-            bodies.append(_Body(joint))
-            damping.append(float(model.dof_damping[model.jnt_dofadr[j]]))
-            dry.append(float(model.dof_frictionloss[model.jnt_dofadr[j]]))
-            owner[b] = (len(bodies) - 1, np.eye(3), -jpos)
-            shift[len(bodies) - 1] = jpos
-        ob, r, p = owner[b]
-        if ob >= 0 and model.body_mass[b] > 0.0:
-            r_in = r @ quat_rot(model.body_iquat[b])
-            bodies[ob].parts.append(
-                _Part(
-                    float(model.body_mass[b]),
-                    r @ model.body_ipos[b] + p,
-                    r_in @ np.diag(model.body_inertia[b]) @ r_in.T,
-                )
-            )
-    if not bodies:
-        raise ModelFileError(f"{where} has no hinge joint")
-    last = len(bodies) - 1
-    ee = np.zeros(3)
-    if tool_site is not None:
-        s = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, tool_site)
-        if s < 0:
-            raise ModelFileError(f"{where}: no site named {tool_site!r}")
-        ob, r, p = owner[int(model.site_bodyid[s])]
-        if ob != last:
-            raise ModelFileError(f"{where}: the site {tool_site!r} is not on the last moving body")
-        ee = r @ model.site_pos[s] + p
-        bodies[last].bone_end = ee
-    if q_home is None and home is not None:
-        q_home = tuple(float(v) for v in home)
-    fv = tuple(damping) if viscous_friction is None else viscous_friction
-    # frictionloss is MuJoCo's dry friction: the Coulomb level f_c (to_mjcf writes it from f_c).
-    arm = _serial_arm(name or path.stem, bodies, [], ee, fv, q_home, source or where)
-    return arm.with_friction(coulomb=tuple(dry))
+    return arm.with_friction(viscous_friction)

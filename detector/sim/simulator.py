@@ -15,12 +15,16 @@ from detector.exceptions import InvalidParameterError, ModelFileError, PhysicsEr
 from detector.robot.arm import ArmParams
 from detector.robot.description import EE, LinkInertia, SerialArm
 from detector.robot.mjcf import to_mjcf
+from detector.robot.mjcf_file import SITE_PREFIX, simulation_model, site_name
 
 __all__ = ["load_model", "Simulator", "physics_error", "expected_sensors"]
 
 
-def expected_sensors(n: int) -> list[str]:
-    """The sensor names, in ``sensordata`` order, of an n-joint arm: ``[q (n), qd (n), tau (n)]``."""
+def expected_sensors(n: int, file: bool = False) -> list[str]:
+    """The sensor names, in ``sensordata`` order, of an n-joint arm: ``[q (n), qd (n), tau (n)]`` (of the
+    generated MJCF, or of a user's file as :mod:`detector.robot.mjcf_file` edits it)."""
+    if file:
+        return [f"{SITE_PREFIX}{channel}{i + 1}" for channel in ("q", "qd", "tau") for i in range(n)]
     return (
         [f"joint{i + 1}_pos" for i in range(n)]
         + [f"joint{i + 1}_vel" for i in range(n)]
@@ -42,8 +46,9 @@ def load_model(source: ArmParams | SerialArm | str | Path | None = None) -> mujo
     """Compile the arm's MJCF; the number of joints n is the model's.
 
     Args:
-        source: an :class:`ArmParams` or a :class:`SerialArm` (compiled through :func:`detector.to_mjcf`),
-            the path of an MJCF file, or None for the paper's arm.
+        source: an :class:`ArmParams` or a :class:`SerialArm` (compiled through :func:`detector.to_mjcf`, or,
+            for an arm read from an MJCF file, that file as :func:`detector.robot.mjcf_file.simulation_model`
+            edits it), the path of an MJCF file in the generated layout, or None for the paper's arm.
 
     Raises:
         ModelFileError: the file cannot be read or compiled, or is not an arm of n hinges with one motor
@@ -51,6 +56,8 @@ def load_model(source: ArmParams | SerialArm | str | Path | None = None) -> mujo
             (``joint1..n``, ``link1..n``, ``motor1..n``, the ``ee`` site and the joint position, velocity and
             torque sensors), or its sensors are not in the layout ``[q (n), qd (n), tau (n)]``.
     """
+    if isinstance(source, SerialArm) and source.model_file is not None:
+        return simulation_model(source)  # its layout is the editor's own (mjcf_file)
     if source is None or isinstance(source, ArmParams | SerialArm):
         label = f"to_mjcf({type(source).__name__ if source is not None else 'ArmParams'}(...))"
         try:
@@ -159,6 +166,7 @@ class Simulator:
         self.data = mujoco.MjData(self.model)
         self.dt_s = float(self.model.opt.timestep)
         self.n = n = int(self.model.nu)
+        self.from_file = isinstance(source, SerialArm) and source.model_file is not None
         self.site_id(EE)  # the end-effector must be there
         # Views, not copies: they follow the data as MuJoCo writes it.
         self.q_sensor = self.data.sensordata[0:n]
@@ -166,22 +174,33 @@ class Simulator:
         self.tau_sensor = self.data.sensordata[2 * n : 3 * n]
         # A view of MuJoCo's warning counters (mjData.warning[i].number), zeroed by every reset.
         self.warning_counts = self.data.warning.number
+        sensor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SENSOR, f"{SITE_PREFIX}contacts")
+        self.contact_sensor = int(self.model.sensor_adr[sensor]) if sensor >= 0 else -1
+        """Where in ``sensordata`` the number of contacts is (-1: contacts are off, the generated MJCF)."""
 
     def body_id(self, link: int) -> int:
-        """MuJoCo's id of body ``link{link}`` (``link`` 1-based, 1..n)."""
+        """MuJoCo's id of the body that joint ``link`` turns (``link`` 1-based, 1..n; ``link{link}`` of the
+        generated MJCF)."""
         if isinstance(link, bool) or not isinstance(link, int | np.integer) or not 1 <= link <= self.n:
             raise InvalidParameterError(f"link {link!r} is not one of the arm's links 1..{self.n}")
-        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"link{int(link)}")
+        return int(self.model.jnt_bodyid[int(link) - 1])
 
     def site_id(self, point: str) -> int:
         """MuJoCo's id of the site of the contact point called ``point`` (``ee``, ``link1`` ...)."""
-        site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, point) if isinstance(point, str) else -1
+        name = site_name(point) if self.from_file and isinstance(point, str) else point
+        site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, name) if isinstance(point, str) else -1
         if site < 0:
             names = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_SITE, i) for i in range(self.model.nsite)]
-            raise InvalidParameterError(
-                f"the simulated arm has no contact point {point!r}; it has {', '.join(str(s) for s in names)}"
-            )
+            points = [
+                str(s).removeprefix(SITE_PREFIX) for s in names if not self.from_file or str(s).startswith(SITE_PREFIX)
+            ]
+            raise InvalidParameterError(f"the simulated arm has no contact point {point!r}; it has {', '.join(points)}")
         return site
+
+    def point_in_body(self, point: str) -> tuple[int, np.ndarray]:
+        """The MuJoCo body a contact point is on and the point in that body's frame [m] (its site's)."""
+        site = self.site_id(point)
+        return int(self.model.site_bodyid[site]), np.asarray(self.model.site_pos[site], dtype=float).copy()
 
     def reset(self, q0: np.ndarray) -> None:
         """At rest at ``q0`` [rad], time 0, no force (``mj_resetData`` then ``mj_forward``)."""
@@ -193,15 +212,45 @@ class Simulator:
     def time_s(self) -> float:
         return float(self.data.time)
 
+    def contact_names(self) -> str:
+        """`` (body A on body B)`` of the first contact MuJoCo holds now, or nothing."""
+        if not self.data.ncon:
+            return ""
+        c = self.data.contact[0]
+        a, b = (self.model.body(int(self.model.geom_bodyid[g])).name for g in (c.geom1, c.geom2))
+        return f" (body {a!r} on body {b!r})"
+
+    def body_inertia(self, body: int) -> LinkInertia:
+        """The inertial parameters of one MuJoCo body alone, in its frame (``body_mass``, ``body_ipos``,
+        ``body_inertia`` in the axes ``body_iquat``)."""
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, np.asarray(self.model.body_iquat[body], dtype=float))
+        rot = rot.reshape(3, 3)
+        inertia = rot @ np.diag(self.model.body_inertia[body]) @ rot.T
+        return LinkInertia(
+            mass=float(self.model.body_mass[body]),
+            com=tuple(float(v) for v in self.model.body_ipos[body]),  # type: ignore[arg-type]
+            inertia_com=tuple(tuple(float(v) for v in row) for row in 0.5 * (inertia + inertia.T)),  # type: ignore[arg-type]
+        )
+
+    def add_point_mass(self, mass_kg: float, point: str) -> None:
+        """Attach a point mass [kg] at a contact point (a payload at the end-effector), keeping the state:
+        the point's MuJoCo body gets its own inertia with the mass merged in (:meth:`set_body_inertia`)."""
+        body, position = self.point_in_body(point)
+        self.set_body_inertia(body, self.body_inertia(body).with_point_mass(mass_kg, position))
+
     def set_link_inertia(self, link: int, inertia: LinkInertia) -> None:
-        """Give body ``link{link}`` (1-based) new inertial parameters (a payload), keeping the state.
+        """Give the body joint ``link`` (1-based) turns new inertial parameters (:meth:`set_body_inertia`)."""
+        self.set_body_inertia(self.body_id(link), inertia)
+
+    def set_body_inertia(self, body: int, inertia: LinkInertia) -> None:
+        """Give a MuJoCo body new inertial parameters (in its frame), keeping the state.
 
         Writes ``body_mass``, ``body_ipos`` and the principal moments and axes (``body_inertia``,
         ``body_iquat``) of the inertia about the centre of mass, then calls ``mj_setConst`` so that MuJoCo's
         derived constants follow; ``mj_setConst`` also resets ``qpos`` to ``qpos0``, so the state is saved
         and restored around it.
         """
-        body = self.body_id(link)
         moments, axes = np.linalg.eigh(np.asarray(inertia.inertia_com))
         if np.linalg.det(axes) < 0.0:
             axes[:, 0] = -axes[:, 0]  # a rotation, not a reflection
