@@ -22,16 +22,18 @@ class TrackingBounds:
 
     Attributes:
         max_error_rad: the largest true tracking error ``|q_j - q_d,j|`` [rad] of any joint on a contact-free
-            step (no push acting, none ended less than ``settle_s`` before). The default, 0.1 rad (5.7 deg),
-            is about ten times the largest contact-free error of the built-in scenarios with a model 30 %
-            off (docs/robots.md): a controller that loses its path by more is not tracking it.
+            step (no push acting, none ended less than ``settle_s`` before). The default, 0.5 rad (29 deg),
+            is more than twice the largest contact-free error of a controller whose model is wrong but
+            whose arm still follows its path (docs/robots.md: the built-in model-error scenarios); a joint
+            that runs away or sticks beyond it is no longer tracking. Scenarios whose changes the
+            controller is never told of (a payload, friction drift) raise it in their files.
         max_saturation_s: the longest a joint's command may stay on its effort limit [s] in one stretch
             (0.5 s: half the longest push the scenarios make; a push that holds a joint on its limit longer
             pushes the arm away rather than being resisted).
         allow: run on past a failure (the summary's ``failures`` say which and when) instead of stopping.
     """
 
-    max_error_rad: float = 0.1
+    max_error_rad: float = 0.5
     max_saturation_s: float = 0.5
     allow: bool = False
 

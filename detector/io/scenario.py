@@ -12,6 +12,8 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     # locked = { panda_finger_joint1 = 0.02, panda_finger_joint2 = 0.02 }  # URDF joints held [rad or m]
     # tool_frame = "panda_hand_tcp" # the URDF link (MJCF site) at the ee point
     # q_home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]               # the initial pose [rad]
+    # timestep_s = 0.001            # an MJCF file's physics step [s] (default: the file's)
+    # integrator = "implicitfast"   # an MJCF file's integrator (default: the file's)
     description = "one line"
     duration_s = 40.0               # simulated time [s]
     seed = 0                        # sensor noise seed
@@ -35,7 +37,14 @@ built-in scenarios are the ``*.toml`` files of ``experiments/scenarios/``. The s
     [controller]
     kp = 80.0                       # [1/s^2]
     kd = 15.0                       # [1/s]
+    viscous_from = "sensed"         # the velocity the friction compensation is taken at: "sensed"
+    coulomb_from = "desired"        # (eq. 4.1) or "desired" (a feedforward)
     model_error = 0.0               # error of the controller's model, as above
+
+    [tracking]                      # what the arm must keep for the run to be a result (TrackingBounds)
+    max_error_rad = 0.5             # largest contact-free |q - q_d| of any joint [rad]
+    max_saturation_s = 0.5          # longest a joint's command may sit on its effort limit [s]
+    allow = false                   # true: run on past a failure and report it
 
     [path]
     type = "ellipse"                # or "hold" (point_m = [x, y, z]), both for the paper's arm, or
@@ -90,6 +99,7 @@ import numpy as np
 
 from detector.control.controller import ControllerGains
 from detector.control.excitation import FourierExcitation
+from detector.control.tracking import TrackingBounds
 from detector.control.trajectory import EllipsePath, HoldPath
 from detector.detectors import DETECTOR_KINDS
 from detector.episode.run import DetectorSpec, EpisodeConfig, check_schedule
@@ -100,6 +110,7 @@ from detector.resources import scenario_dir
 from detector.robot.arm import ArmParams
 from detector.robot.description import SerialArm
 from detector.robot.mjcf import TIMESTEP_S
+from detector.robot.mjcf_file import INTEGRATORS
 from detector.robot.registry import RobotChoice, coulomb_friction_of, load_robot
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES, Push
@@ -684,10 +695,15 @@ def parse_scenario(
         ),
         rename={"window_s": "arm_window_s", "fraction": "arm_fraction", "smoothing_s": "arm_smoothing_s"},
     )
+    tracking_reader = top.table_("tracking")
+    tracking = _dataclass_from(tracking_reader, TrackingBounds) if tracking_reader else TrackingBounds()
+    if tracking_reader:
+        tracking_reader.finish()
     episode = _guard(
         top,
         "duration_s",
         lambda: EpisodeConfig(
+            tracking=tracking,
             arming=arming,
             arm=arm,
             controller_arm=controller_arm,
@@ -776,8 +792,14 @@ def _robot_choice(top: _Reader) -> RobotChoice:
         locked = tuple((str(k), float(v)) for k, v in table.items())
     tool_frame = r.string("tool_frame")
     q_home = r.numbers("q_home", None)
+    timestep = r.number("timestep_s")
+    integrator = r.string("integrator")
+    if timestep is not None and not (math.isfinite(timestep) and timestep > 0.0):
+        raise r.error("timestep_s", f"must be a time > 0 [s], got {timestep!r}")
+    if integrator is not None and integrator not in INTEGRATORS:
+        raise r.error("integrator", f"must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
     r.finish()
-    return RobotChoice(_robot_path(r, name), locked, tool_frame, q_home)
+    return RobotChoice(_robot_path(r, name), locked, tool_frame, q_home, timestep, integrator)
 
 
 def _robot_path(reader: _Reader, name: str) -> str:

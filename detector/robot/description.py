@@ -234,12 +234,13 @@ class Mesh:
 
 @dataclass(frozen=True)
 class ModelFile:
-    """An MJCF file that is simulated as it is, and what the testbed changes in it to do so.
+    """The robot file an arm was read from, and the testbed's choices for it.
 
-    The file's bodies, inertias, joints (armature, damping, friction loss, limits), collision geometry,
-    meshes and options stay; :func:`detector.robot.mjcf_file.simulation_spec` holds the ``locked`` joints
-    fixed, replaces the actuators by torque motors clipped at the file's effort limits, and adds the
-    testbed's sensors and contact-point sites.
+    An MJCF file is simulated as it is: its bodies, inertias, joints (armature, damping, friction loss,
+    limits), collision geometry, meshes and options stay; :func:`detector.robot.mjcf_file.simulation_spec`
+    holds the ``locked`` joints fixed, replaces the actuators by torque motors clipped at the file's effort
+    limits, and adds the testbed's sensors and contact-point sites. A URDF is simulated through the MJCF
+    generated from its description (:func:`detector.to_mjcf`); the check reads the URDF itself.
 
     Attributes:
         path: the file, absolute.
@@ -248,6 +249,7 @@ class ModelFile:
         timestep_s: the physics step [s] the scenario asks for; None: the file's.
         integrator: MuJoCo's integrator (``Euler``, ``implicitfast``, ``implicit``, ``RK4``) the scenario
             asks for; None: the file's.
+        kind: ``"mjcf"`` or ``"urdf"``.
     """
 
     path: str
@@ -255,6 +257,12 @@ class ModelFile:
     tool_site: str | None = None
     timestep_s: float | None = None
     integrator: str | None = None
+    kind: str = "mjcf"
+
+    @property
+    def simulated(self) -> bool:
+        """Whether the file itself is simulated (an MJCF), not an MJCF generated from its description."""
+        return self.kind == "mjcf"
 
 
 @dataclass(frozen=True)
@@ -271,8 +279,9 @@ class SerialArm:
         visuals: cylinders to draw (none: the recording draws the links as lines).
         source: where the description comes from, for the user (a table of a paper, a file).
         meshes: the description's mesh files (:class:`Mesh`), for the recording; not in the physics.
-        model_file: the MJCF file that is simulated itself (None: the testbed's MJCF generated from this
-            description, :func:`detector.to_mjcf`).
+        model_file: the robot file the description was read from (:class:`ModelFile`); an MJCF is simulated
+            itself, anything else (None, a URDF) through the MJCF generated from this description
+            (:func:`detector.to_mjcf`).
         notes: what the testbed did to the robot's file to simulate it (joints locked, actuators replaced,
             effort limits found), one line each, for the user.
     """
@@ -321,6 +330,11 @@ class SerialArm:
     def n(self) -> int:
         """The number of joints."""
         return len(self.joints)
+
+    @property
+    def simulates_file(self) -> bool:
+        """Whether the simulated arm is the robot's own MJCF file (:attr:`ModelFile.simulated`)."""
+        return self.model_file is not None and self.model_file.simulated
 
     def point(self, name: str) -> ContactPoint:
         """The contact point called ``name``."""

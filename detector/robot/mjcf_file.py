@@ -776,6 +776,6 @@ def simulation_model(arm: SerialArm) -> mujoco.MjModel:
     """The compiled :func:`simulation_spec` of the arm's file, a copy of its own: compiled once a process for
     each file, choice and set of contact points (a model error or a payload in the description changes
     none of them)."""
-    if arm.model_file is None:
-        raise ModelFileError(f"the arm {arm.name!r} is not read from an MJCF file")
+    if not arm.simulates_file:
+        raise ModelFileError(f"the arm {arm.name!r} is not simulated from an MJCF file")
     return copy.copy(_simulation_model(arm.model_file, arm.points))

@@ -16,8 +16,13 @@ chain of revolute joints into a :class:`~detector.robot.description.SerialArm`:
 - **Inertial parameters.** ``<inertial><origin>`` gives the centre of mass and the orientation ``R_in`` of
   the inertial frame in the link's; the tensor is given in that frame, so in the link's it is
   ``R_in I R_in^T``.
-- **Limits.** ``<limit lower upper velocity effort>`` become the joint's limits (a ``continuous`` joint
-  and a zero velocity or effort, which URDF uses for "unspecified", become no limit).
+- **Limits.** ``<limit lower upper velocity effort>`` become the joint's limits (a ``continuous`` joint,
+  ``lower = upper = 0`` and a zero velocity or effort, which URDF uses for "unspecified", become no limit;
+  ``lower > upper`` is refused). The effort limit clips the commanded torque.
+- **Locked joints.** A prismatic joint that carries no moving joint (a finger), every joint below a branch
+  of the chain (a gripper linkage) and every ``mimic`` joint whose leader is locked are locked at 0 (inside
+  their range) or at ``mimic``'s ``multiplier * leader + offset``; the caller's ``locked`` add to these.
+  A prismatic joint that carries the arm, or a ``mimic`` joint that would move, is refused.
 - **Friction is not read.** A URDF's ``<dynamics damping friction>`` are simulator tuning values (Gazebo's),
   not an identified friction model; the simulated arm's friction comes from the caller (the registry's
   per-robot table, :data:`detector.robot.registry.FRICTION`). The loaded arm has ``f_v = 0`` unless
@@ -30,8 +35,7 @@ Contact points: ``ee`` at the tool frame the caller names (a link of the URDF, f
 link) or, without one, the last link's origin; ``link1`` .. ``linkN`` one per link (see
 :func:`link_contact_point`).
 
-An MJCF file (``.xml``) is compiled by MuJoCo and read from the compiled model (:func:`load_mjcf`), with
-bodies that have no joint merged the same way.
+An MJCF file is read by :mod:`detector.robot.mjcf_file`.
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from detector.exceptions import ModelFileError
-from detector.robot.description import Joint, Mesh, SerialArm
+from detector.robot.description import Joint, Mesh, ModelFile, SerialArm
 from detector.robot.tree import Body, Part, axis_angle, matrix_quat, serial_arm
 
 __all__ = ["load_urdf", "resolve_mesh_path", "package_directories"]
@@ -125,10 +129,139 @@ def _origin(element: ET.Element | None, where: str) -> tuple[np.ndarray, np.ndar
     return _rpy_matrix(_floats(o, "rpy", "0 0 0", where)), _floats(o, "xyz", "0 0 0", where)
 
 
-def _limit(element: ET.Element | None, key: str, default: float) -> float:
+def _limit(element: ET.Element | None, key: str, default: float, where: str = "") -> float:
     if element is None or element.get(key) is None:
         return default
-    return float(element.get(key))  # type: ignore[arg-type]
+    text = element.get(key)
+    try:
+        value = float(text)  # type: ignore[arg-type]
+    except ValueError:
+        raise ModelFileError(f"{where}: <{element.tag} {key}={text!r}> is not a number") from None
+    if math.isnan(value):
+        raise ModelFileError(f"{where}: <{element.tag} {key}={text!r}> is not a number")
+    return value
+
+
+class _Tree:
+    """A URDF's links and joints, and which joints lie below which link."""
+
+    def __init__(self, root: ET.Element, where: str) -> None:
+        self.where = where
+        self.links = {link.get("name"): link for link in root.findall("link")}
+        self.joints = {j.get("name"): j for j in root.findall("joint")}
+        self.children: dict[str, list[ET.Element]] = {}
+        child_links = set()
+        for j in self.joints.values():
+            parent, child = j.find("parent"), j.find("child")
+            if parent is None or child is None:
+                raise ModelFileError(f"{where}: joint {j.get('name')!r} lacks a <parent> or <child>")
+            self.children.setdefault(parent.get("link"), []).append(j)  # type: ignore[arg-type]
+            child_links.add(child.get("link"))
+        roots = [n for n in self.links if n not in child_links]
+        if len(roots) != 1:
+            raise ModelFileError(f"{where}: a URDF tree has one root link, this one has {roots}")
+        self.root = roots[0]
+
+    @staticmethod
+    def child(joint: ET.Element) -> str:
+        return joint.find("child").get("link")  # type: ignore[union-attr]
+
+    def moving_below(self, link: str) -> list[ET.Element]:
+        """Every joint that is not fixed in the subtree of ``link``."""
+        out, stack = [], [link]
+        while stack:
+            for j in self.children.get(stack.pop(), []):
+                if j.get("type") != "fixed":
+                    out.append(j)
+                stack.append(self.child(j))
+        return out
+
+    def range_of(self, joint: ET.Element) -> tuple[float, float]:
+        """The joint's (lower, upper) [rad or m]; (-inf, inf) where none is given."""
+        where = f"{self.where} joint {joint.get('name')}"
+        lim = joint.find("limit")
+        lower, upper = _limit(lim, "lower", -math.inf, where), _limit(lim, "upper", math.inf, where)
+        if joint.get("type") == "continuous" or (lower == 0.0 and upper == 0.0):
+            return -math.inf, math.inf  # URDF: no range given
+        if lower > upper:
+            raise ModelFileError(f"{where}: <limit lower={lower:g} upper={upper:g}> has its lower above its upper")
+        if lower == upper:
+            raise ModelFileError(
+                f"{where}: <limit lower=upper={lower:g}> cannot move; lock it ([robot] locked) or give it a range"
+            )
+        return lower, upper
+
+
+def _locks(tree: _Tree, user: Mapping[str, float]) -> tuple[dict[str, float], list[str]]:
+    """The joints held fixed and at what: the user's, a finger's slide, a gripper below a branch, a mimic
+    of a locked joint (module docstring), and notes on what was locked by default."""
+    unknown = set(user) - set(tree.joints)
+    if unknown:
+        raise ModelFileError(f"{tree.where}: locked joints {sorted(unknown)} are not joints of the URDF")
+    locked: dict[str, float] = {}
+    link, chain, gripper = tree.root, 0, []
+    while True:
+        kids = [j for j in tree.children.get(link, []) if j.get("type") != "fixed" or tree.moving_below(tree.child(j))]
+        if len(kids) > 1:
+            if not chain:
+                names = [j.get("name") for j in kids]
+                raise ModelFileError(f"{tree.where} is not a serial arm: link {link!r} carries the joints {names}")
+            gripper = [k for j in kids for k in [j, *tree.moving_below(tree.child(j))] if k.get("type") != "fixed"]
+            break
+        if not kids:
+            break
+        j = kids[0]
+        name, kind, link = j.get("name"), j.get("type"), tree.child(j)
+        if kind == "fixed" or name in user or j.find("mimic") is not None:
+            continue
+        if kind in _REVOLUTE:
+            chain += 1
+        elif kind == "prismatic" and not tree.moving_below(link):
+            locked[name] = float(np.clip(0.0, *tree.range_of(j)))  # type: ignore[index]
+        elif kind == "prismatic":
+            below = [k.get("name") for k in tree.moving_below(link)]
+            raise ModelFileError(
+                f"{tree.where}: joint {name!r} is prismatic and carries the joints {below}; only revolute joints move "
+                "the arm here: lock it ([robot] locked)"
+            )
+        else:
+            raise ModelFileError(f"{tree.where}: joint {name!r} is {kind}; only revolute joints move the arm here")
+    for j in gripper:
+        if j.get("name") not in user and j.find("mimic") is None:
+            locked[j.get("name")] = float(np.clip(0.0, *tree.range_of(j)))  # type: ignore[index]
+    locked.update(user)
+    _lock_mimics(tree, locked)
+    _check_locked(tree, locked)
+    notes = []
+    if locked:
+        held = ", ".join(f"{k} = {v:g}" for k, v in locked.items())
+        notes.append(f"locked {len(locked)} joint(s) (fingers, a gripper, mimics and the chosen ones): {held}")
+    return locked, notes
+
+
+def _lock_mimics(tree: _Tree, locked: dict[str, float]) -> None:
+    """A ``mimic`` joint follows its leader: locked where the leader is, refused where it would move."""
+    for name, j in tree.joints.items():
+        mimic = j.find("mimic")
+        if mimic is None or name in locked:
+            continue
+        leader = mimic.get("joint")
+        where = f"{tree.where} joint {name}"
+        if leader not in locked:
+            raise ModelFileError(
+                f"{where}: <mimic joint={leader!r}> couples it to a joint that moves; the analytic model has no "
+                "coupled joints: lock both ([robot] locked)"
+            )
+        locked[name] = _limit(mimic, "multiplier", 1.0, where) * locked[leader] + _limit(mimic, "offset", 0.0, where)
+
+
+def _check_locked(tree: _Tree, locked: Mapping[str, float]) -> None:
+    for name, value in locked.items():
+        lower, upper = tree.range_of(tree.joints[name])
+        if not (math.isfinite(value) and lower - 1e-9 <= value <= upper + 1e-9):
+            raise ModelFileError(
+                f"{tree.where}: joint {name!r} is locked at {value!r}, outside its range [{lower:g}, {upper:g}]"
+            )
 
 
 def load_urdf(
@@ -138,6 +271,7 @@ def load_urdf(
     locked: Mapping[str, float] | None = None,
     tool_frame: str | None = None,
     viscous_friction: tuple[float, ...] | float = 0.0,
+    armature: tuple[float, ...] | float = 0.0,
     q_home: tuple[float, ...] | None = None,
     source: str | None = None,
 ) -> SerialArm:
@@ -146,17 +280,19 @@ def load_urdf(
     Args:
         path: the ``.urdf`` file.
         name: the arm's name (default: the URDF's ``<robot name>``).
-        locked: joints held fixed at a position [rad or m] (the Panda's fingers: ``{"panda_finger_joint1":
-            0.0, ...}``). None locks every prismatic joint at 0 (a gripper's slides) and nothing else.
+        locked: joints held fixed at a position [rad or m], added to those locked by default (a finger's
+            slide, a gripper: module docstring).
         tool_frame: a URDF link fixed to the last moving link whose origin is the ``ee`` point (``tool0``);
             None: the last moving link's origin.
         viscous_friction: f_v per joint [N m s/rad] (eq. 2.2), or one for all; the URDF's damping is not used.
+        armature: I_a per joint [kg m^2], or one for all (a URDF has none).
         q_home: the initial configuration [rad]; default: 0 clipped into each joint's limits.
         source: what the description is, for the user (default: the file's path).
 
     Raises:
         ModelFileError: a file that is not a URDF, or not a serial chain of revolute joints, a moving link
-            with no mass, an unknown ``locked`` or ``tool_frame`` name.
+            with no mass, an unknown ``locked`` or ``tool_frame`` name, a malformed number; each in one line
+            naming the file and the element.
     """
     path = Path(path)
     where = str(path)
@@ -166,131 +302,142 @@ def load_urdf(
         raise ModelFileError(f"cannot read the URDF {where}: {exc}") from exc
     if root.tag != "robot":
         raise ModelFileError(f"{where} is not a URDF: its root element is <{root.tag}>, not <robot>")
-    links = {link.get("name"): link for link in root.findall("link")}
-    joints = root.findall("joint")
-    children: dict[str, list[ET.Element]] = {}
-    child_links = set()
-    for j in joints:
-        parent, child = j.find("parent"), j.find("child")
-        if parent is None or child is None:
-            raise ModelFileError(f"{where}: joint {j.get('name')!r} lacks a <parent> or <child>")
-        children.setdefault(parent.get("link"), []).append(j)  # type: ignore[arg-type]
-        child_links.add(child.get("link"))
-    roots = [n for n in links if n not in child_links]
-    if len(roots) != 1:
-        raise ModelFileError(f"{where}: a URDF tree has one root link, this one has {roots}")
-    joint_names = {j.get("name") for j in joints}
-    if locked is None:
-        locked = {j.get("name"): 0.0 for j in joints if j.get("type") == "prismatic"}  # type: ignore[misc]
-    unknown = set(locked) - joint_names
-    if unknown:
-        raise ModelFileError(f"{where}: locked joints {sorted(unknown)} are not joints of the URDF")
+    tree = _Tree(root, where)
+    held, notes = _locks(tree, dict(locked or {}))
+    build = _Builder(tree, held, path.parent)
+    build.add_link(tree.root, -1, np.eye(3), np.zeros(3))
+    if not build.bodies:
+        raise ModelFileError(f"{where} has no revolute joint")
+    ee = build.tool_point(tool_frame)
+    missing = [m.path for m in build.meshes if not Path(m.path).is_file()]
+    if missing:
+        notes.append(f"{len(missing)} mesh file(s) not found (the recording draws lines there), e.g. {missing[0]}")
+    mf = ModelFile(str(path.resolve()), locked=tuple(sorted(held.items())), tool_site=tool_frame, kind="urdf")
+    arm = serial_arm(
+        name or root.get("name") or path.stem,
+        build.bodies,
+        ee,
+        source=source or where,
+        q_home=q_home,
+        meshes=tuple(build.meshes),
+        model_file=mf,
+        notes=tuple(notes),
+    )
+    return arm.with_friction(viscous_friction).with_armature(armature)
 
-    bodies: list[Body] = []
-    meshes: list[Mesh] = []
-    frames: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}  # link -> (body, R, p) in that body
-    base_dir = path.parent
 
-    def add_link(link_name: str, body: int, rot: np.ndarray, pos: np.ndarray) -> None:
-        frames[link_name] = (body, rot, pos)
-        link = links.get(link_name)
+class _Builder:
+    """Walks a URDF's tree from the root and collects the moving bodies, their parts and the meshes."""
+
+    def __init__(self, tree: _Tree, locked: Mapping[str, float], base_dir: Path) -> None:
+        self.tree, self.locked, self.base_dir = tree, locked, base_dir
+        self.where = tree.where
+        self.bodies: list[Body] = []
+        self.meshes: list[Mesh] = []
+        self.frames: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}  # link -> (body, R, p) in that body
+
+    def add_link(self, link_name: str, body: int, rot: np.ndarray, pos: np.ndarray) -> None:
+        """A link in the frame (R, p) of moving body ``body`` (-1: the base): its parts and meshes, then its
+        fixed and locked children (into the same body), then its moving child (a body of its own)."""
+        self.frames[link_name] = (body, rot, pos)
+        link = self.tree.links.get(link_name)
         if link is None:
-            raise ModelFileError(f"{where}: a joint names the link {link_name!r}, which is not defined")
-        inertial = link.find("inertial")
+            raise ModelFileError(f"{self.where}: a joint names the link {link_name!r}, which is not defined")
         if body >= 0:
-            bodies[body].urdf_links.append(link_name)
-        if inertial is not None and body >= 0:
-            m = _limit(inertial.find("mass"), "value", 0.0)
-            if m > 0.0:
-                r_in, c = _origin(inertial, f"{where} link {link_name} <inertial>")
-                t = inertial.find("inertia")
-                k = {key: _limit(t, key, 0.0) for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
-                tensor = np.array(
-                    [[k["ixx"], k["ixy"], k["ixz"]], [k["ixy"], k["iyy"], k["iyz"]], [k["ixz"], k["iyz"], k["izz"]]]
-                )
-                r_body = rot @ r_in  # inertial frame -> body frame
-                bodies[body].parts.append(Part(m, rot @ c + pos, r_body @ tensor @ r_body.T))
+            self.bodies[body].urdf_links.append(link_name)
+            part = self._part(link, link_name, rot, pos)
+            if part is not None:
+                self.bodies[body].parts.append(part)
+        self._meshes(link, link_name, body, rot, pos)
+        moving = None
+        for j in self.tree.children.get(link_name, []):
+            jname, jtype = j.get("name"), j.get("type")
+            r_o, p_o = _origin(j, f"{self.where} joint {jname}")
+            if jtype in _REVOLUTE and jname not in self.locked:
+                moving = j
+                continue
+            if jname in self.locked:
+                r_o, p_o = self._locked_offset(j, r_o, p_o)
+            self.add_link(self.tree.child(j), body, rot @ r_o, rot @ p_o + pos)
+        if moving is not None:
+            self._moving(moving, body, rot, pos)
+
+    def _part(self, link: ET.Element, link_name: str, rot: np.ndarray, pos: np.ndarray) -> Part | None:
+        inertial = link.find("inertial")
+        if inertial is None:
+            return None
+        where = f"{self.where} link {link_name} <inertial>"
+        m = _limit(inertial.find("mass"), "value", 0.0, where)
+        if not m > 0.0:
+            return None
+        r_in, c = _origin(inertial, where)
+        t = inertial.find("inertia")
+        k = {key: _limit(t, key, 0.0, where) for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+        tensor = np.array(
+            [[k["ixx"], k["ixy"], k["ixz"]], [k["ixy"], k["iyy"], k["iyz"]], [k["ixz"], k["iyz"], k["izz"]]]
+        )
+        r_body = rot @ r_in  # inertial frame -> body frame
+        return Part(m, rot @ c + pos, r_body @ tensor @ r_body.T)
+
+    def _meshes(self, link: ET.Element, link_name: str, body: int, rot: np.ndarray, pos: np.ndarray) -> None:
         for kind in ("visual", "collision"):
             for element in link.findall(kind):
                 mesh = element.find("geometry/mesh")
                 if mesh is None or mesh.get("filename") is None:
                     continue
-                r_v, p_v = _origin(element, f"{where} link {link_name} <{kind}>")
-                meshes.append(
+                r_v, p_v = _origin(element, f"{self.where} link {link_name} <{kind}>")
+                self.meshes.append(
                     Mesh(
                         link=body,
-                        path=resolve_mesh_path(mesh.get("filename"), base_dir),  # type: ignore[arg-type]
+                        path=resolve_mesh_path(mesh.get("filename"), self.base_dir),  # type: ignore[arg-type]
                         position=tuple(rot @ p_v + pos),  # type: ignore[arg-type]
                         quat=matrix_quat(rot @ r_v),
-                        scale=tuple(_floats(mesh, "scale", "1 1 1", where)),  # type: ignore[arg-type]
+                        scale=tuple(_floats(mesh, "scale", "1 1 1", self.where)),  # type: ignore[arg-type]
                         kind=kind,
                     )
                 )
-        # Fixed and locked children first: a revolute child is checked against the body's other moving ones.
-        moving = [j for j in children.get(link_name, []) if j.get("type") in _REVOLUTE and j.get("name") not in locked]
-        if len(moving) > 1:
-            names = [j.get("name") for j in moving]
-            raise ModelFileError(f"{where} is not a serial arm: link {link_name!r} carries the joints {names}")
-        for j in children.get(link_name, []):
-            jname, jtype = j.get("name"), j.get("type")
-            child = j.find("child").get("link")  # type: ignore[union-attr]
-            r_o, p_o = _origin(j, f"{where} joint {jname}")
-            axis = _floats(j.find("axis"), "xyz", "1 0 0", f"{where} joint {jname} <axis>")
-            if jtype in _REVOLUTE and jname not in locked:
-                continue
-            if jname in locked:
-                value = float(locked[jname])
-                if jtype in _REVOLUTE:
-                    r_o = r_o @ axis_angle(axis / np.linalg.norm(axis), value)
-                elif jtype == "prismatic":
-                    p_o = p_o + r_o @ (value * axis / np.linalg.norm(axis))
-                else:
-                    raise ModelFileError(f"{where}: joint {jname!r} of type {jtype!r} cannot be locked")
-            elif jtype != "fixed":
-                raise ModelFileError(
-                    f"{where}: joint {jname!r} is {jtype}; only revolute joints move here (lock it: locked={{...}})"
-                )
-            add_link(child, body, rot @ r_o, rot @ p_o + pos)  # type: ignore[arg-type]
-        for j in moving:
-            jname = j.get("name")
-            child = j.find("child").get("link")  # type: ignore[union-attr]
-            r_o, p_o = _origin(j, f"{where} joint {jname}")
-            axis = _floats(j.find("axis"), "xyz", "1 0 0", f"{where} joint {jname} <axis>")
-            if body >= 0:
-                bodies[body].bone_end = rot @ p_o + pos
-            lim = j.find("limit")
-            continuous = j.get("type") == "continuous"
-            lower, upper = _limit(lim, "lower", -math.inf), _limit(lim, "upper", math.inf)
-            if continuous or lower >= upper:  # URDF: a revolute joint with lower = upper = 0 has no range given
-                lower, upper = -math.inf, math.inf
-            velocity, effort = _limit(lim, "velocity", math.inf), _limit(lim, "effort", math.inf)
-            joint = Joint(
-                name=jname,  # type: ignore[arg-type]
-                position=tuple(rot @ p_o + pos),  # type: ignore[arg-type]
-                quat=matrix_quat(rot @ r_o),
-                axis=tuple(axis),  # type: ignore[arg-type]
-                limits=(lower, upper),
-                velocity_limit=velocity if velocity > 0.0 else math.inf,
-                effort_limit=effort if effort > 0.0 else math.inf,
-            )
-            bodies.append(Body(joint))
-            add_link(child, len(bodies) - 1, np.eye(3), np.zeros(3))  # type: ignore[arg-type]
 
-    add_link(roots[0], -1, np.eye(3), np.zeros(3))
-    if not bodies:
-        raise ModelFileError(f"{where} has no revolute joint")
-    n = len(bodies)
-    last = n - 1
-    if tool_frame is not None:
-        if tool_frame not in frames:
-            raise ModelFileError(f"{where}: the tool frame {tool_frame!r} is not a link of the URDF")
-        body, _, ee = frames[tool_frame]
-        if body != last:
-            raise ModelFileError(f"{where}: the tool frame {tool_frame!r} is not fixed to the last moving link")
-        bodies[last].bone_end = ee
-    else:
-        ee = np.zeros(3)
-    arm = serial_arm(
-        name or root.get("name") or path.stem, bodies, ee, source=source or where, q_home=q_home, meshes=tuple(meshes)
-    )
-    return arm.with_friction(viscous_friction)
+    def _locked_offset(self, j: ET.Element, r_o: np.ndarray, p_o: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A locked joint's placement with its motion at the locked value folded in."""
+        jname, jtype = j.get("name"), j.get("type")
+        axis = _floats(j.find("axis"), "xyz", "1 0 0", f"{self.where} joint {jname} <axis>")
+        axis = axis / np.linalg.norm(axis)
+        value = float(self.locked[jname])  # type: ignore[index]
+        if jtype in _REVOLUTE:
+            return r_o @ axis_angle(axis, value), p_o
+        if jtype == "prismatic":
+            return r_o, p_o + r_o @ (value * axis)
+        raise ModelFileError(f"{self.where}: joint {jname!r} of type {jtype!r} cannot be locked")
+
+    def _moving(self, j: ET.Element, body: int, rot: np.ndarray, pos: np.ndarray) -> None:
+        jname = j.get("name")
+        where = f"{self.where} joint {jname}"
+        r_o, p_o = _origin(j, where)
+        axis = _floats(j.find("axis"), "xyz", "1 0 0", f"{where} <axis>")
+        if body >= 0:
+            self.bodies[body].bone_end = rot @ p_o + pos
+        lim = j.find("limit")
+        velocity, effort = _limit(lim, "velocity", math.inf, where), _limit(lim, "effort", math.inf, where)
+        joint = Joint(
+            name=jname,  # type: ignore[arg-type]
+            position=tuple(rot @ p_o + pos),  # type: ignore[arg-type]
+            quat=matrix_quat(rot @ r_o),
+            axis=tuple(axis),  # type: ignore[arg-type]
+            limits=self.tree.range_of(j),
+            velocity_limit=velocity if velocity > 0.0 else math.inf,
+            effort_limit=effort if effort > 0.0 else math.inf,
+        )
+        self.bodies.append(Body(joint))
+        self.add_link(self.tree.child(j), len(self.bodies) - 1, np.eye(3), np.zeros(3))
+
+    def tool_point(self, tool_frame: str | None) -> np.ndarray:
+        """The ``ee`` point in the last body's frame: the tool frame's origin, else the last joint's."""
+        if tool_frame is None:
+            return np.zeros(3)
+        if tool_frame not in self.frames:
+            raise ModelFileError(f"{self.where}: the tool frame {tool_frame!r} is not a link of the URDF")
+        body, _, ee = self.frames[tool_frame]
+        if body != len(self.bodies) - 1:
+            raise ModelFileError(f"{self.where}: the tool frame {tool_frame!r} is not fixed to the last moving link")
+        self.bodies[-1].bone_end = ee
+        return ee

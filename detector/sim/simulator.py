@@ -56,7 +56,7 @@ def load_model(source: ArmParams | SerialArm | str | Path | None = None) -> mujo
             (``joint1..n``, ``link1..n``, ``motor1..n``, the ``ee`` site and the joint position, velocity and
             torque sensors), or its sensors are not in the layout ``[q (n), qd (n), tau (n)]``.
     """
-    if isinstance(source, SerialArm) and source.model_file is not None:
+    if isinstance(source, SerialArm) and source.simulates_file:
         return simulation_model(source)  # its layout is the editor's own (mjcf_file)
     if source is None or isinstance(source, ArmParams | SerialArm):
         label = f"to_mjcf({type(source).__name__ if source is not None else 'ArmParams'}(...))"
@@ -166,7 +166,7 @@ class Simulator:
         self.data = mujoco.MjData(self.model)
         self.dt_s = float(self.model.opt.timestep)
         self.n = n = int(self.model.nu)
-        self.from_file = isinstance(source, SerialArm) and source.model_file is not None
+        self.from_file = isinstance(source, SerialArm) and source.simulates_file
         self.site_id(EE)  # the end-effector must be there
         # Views, not copies: they follow the data as MuJoCo writes it.
         self.q_sensor = self.data.sensordata[0:n]
