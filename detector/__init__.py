@@ -2,7 +2,8 @@
 
 The subpackages, in the direction data flows:
 
-- :mod:`detector.robot`: the arm descriptions and the MJCF generated from them;
+- :mod:`detector.robot`: the arm descriptions, the robot files they are read from (:func:`load_robot`: a
+  name or the path of an MJCF or URDF file) and the MJCF generated from them;
 - :mod:`detector.sim`: MuJoCo, the sensors, the pushes and the changes nobody announces;
 - :mod:`detector.model`: the analytic model (kinematics, M, C, G, regressors, base parameters), compiled;
 - :mod:`detector.control`: the desired motion and the computed-torque controller;
@@ -26,6 +27,7 @@ from detector.model.dynamics import AnalyticModel, standard_size
 from detector.robot.arm import N_JOINTS, ArmParams, link_inertias, random_chain
 from detector.robot.description import ContactPoint, Joint, LinkInertia, SerialArm
 from detector.robot.mjcf import MODEL_PATH, to_mjcf
+from detector.robot.registry import load_robot
 from detector.sim._mujoco_log import no_log_file
 from detector.sim.simulator import load_model
 
@@ -52,6 +54,7 @@ __all__ = [
     "find_base_parameters",
     "link_inertias",
     "load_model",
+    "load_robot",
     "random_chain",
     "standard_size",
     "to_mjcf",

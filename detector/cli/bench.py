@@ -4,10 +4,11 @@ Every figure is measured in the same process and run, and each is the median of 
 the first, compiling run is reported apart. For the robot given (``--robot``, the paper's arm by
 default), what is timed:
 
-(a) ``mujoco_only_s``: 40 000 ``mj_step`` calls from Python on the same robot's model, holding the
-    gravity torque of its home pose as a constant control;
-(b) ``episode_s``: the robot's ``paper-collision`` episode (40 s at 1 kHz, all three detectors, in-memory
-    logging, metrics), through :func:`detector.run_episode`;
+(a) ``mujoco_only_s``: as many ``mj_step`` calls from Python as the episode has steps (40 000 at 1 kHz),
+    on the same robot's simulated model (a file's with its collision geometry), holding the gravity torque
+    of its home pose as a constant control;
+(b) ``episode_s``: the robot's ``paper-collision`` episode (40 s, all three detectors, in-memory logging,
+    metrics), through :func:`detector.run_episode`;
 (c) ``ratio``: the median over the repetitions of (b) / (a), each pair timed back to back (a, b, a, b,
     ...), so that a slow spell of a shared machine lands on both sides of a pair; ``ratio_spread`` is the
     smallest and largest pair ratio, and ``ratio_trusted`` false when they lie more than
@@ -88,13 +89,16 @@ def median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[flo
     return statistics.median(times), times
 
 
-def mujoco_only(arm=None, steps: int = 40_000) -> float:
-    """Wall time [s] of ``steps`` plain ``mj_step`` calls from Python on ``arm``'s model (default the
-    paper's), with the gravity torque of its home pose as a constant control."""
+def mujoco_only(arm=None, steps: int | None = None) -> float:
+    """Wall time [s] of ``steps`` plain ``mj_step`` calls from Python on ``arm``'s simulated model (default
+    the paper's arm; default steps: 40 s of its physics step), at rest at its home pose with the gravity
+    torque there as a constant control."""
     model = load_model(arm)
     data = mujoco.MjData(model)
-    mujoco.mj_resetDataKeyframe(model, data, 0)
-    data.ctrl[:] = AnalyticModel(arm).gravity(np.array(as_serial_arm(arm).q_home))
+    q_home = np.array(as_serial_arm(arm).q_home)
+    data.qpos[:] = q_home
+    data.ctrl[:] = AnalyticModel(arm).gravity(q_home)
+    steps = round(40.0 / model.opt.timestep) if steps is None else steps
     step = mujoco.mj_step
     start = time.perf_counter()
     for _ in range(steps):
@@ -231,7 +235,8 @@ def run_bench(
     mujoco_only(arm, 4000)  # warm up what the first timing would otherwise carry (model, caches)
     paired = paired_ratio(lambda: mujoco_only(arm), lambda: run_episode(config, specs), repeats)
     mujoco_s, episode_s = paired["a_s"], paired["b_s"]
-    say(f"(a) MuJoCo only, 40000 mj_step from Python: {mujoco_s:.3f} s")
+    steps = result.t.size * config.log_every
+    say(f"(a) MuJoCo only, {steps} mj_step from Python: {mujoco_s:.3f} s")
     say(f"(b) full paper episode, three detectors: {episode_s:.3f} s")
     low, high = paired["spread"]
     say(

@@ -33,7 +33,7 @@ from detector.io.scenario import (
     read_thresholds_file,
     with_model_error,
 )
-from detector.model.dynamics import AnalyticModel
+from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.sim.pushes import Push
 
 __all__ = ["main", "Progress"]
@@ -133,12 +133,12 @@ def _per_detector(text: str, names: list[str], flag: str) -> tuple[dict[str, flo
     return out, explicit
 
 
-def _read_thresholds(text: str, names: list[str]) -> dict[str, tuple[float, ...]]:
-    """``--thresholds``: a file from ``calibrate``, or one number or one per joint for every detector (each
-    detector checks the count against its arm's joints)."""
+def _read_thresholds(text: str, names: list[str], arm: object) -> dict[str, tuple[float, ...]]:
+    """``--thresholds``: a file from ``calibrate`` (of this arm), or one number or one per joint for every
+    detector (each detector checks the count against its arm's joints)."""
     path = Path(text)
     if path.suffix == ".toml" or path.is_file():
-        out = read_thresholds_file(path)
+        out = read_thresholds_file(path, arm)  # type: ignore[arg-type]
         unknown = sorted(set(out) - set(names))
         if unknown:
             raise ConfigError(f"{text}: key 'thresholds.{unknown[0]}': no such detector in this run")
@@ -224,7 +224,7 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         given = getattr(args, "thresholds", None)
         if given:
             with _Flag("--thresholds"):
-                thresholds = _read_thresholds(given, names)
+                thresholds = _read_thresholds(given, names, episode.arm)
         updated = []
         for d in detectors:
             config = d.config
@@ -258,7 +258,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from detector.io.summary import push_table
 
     scenario = _apply_overrides(_scenario(args), args)
-    out_dir = Path(_out_flag(args.out)) if args.out is not None else Path("runs") / scenario.name
+    out_dir = Path(_out_flag(args.out)) if args.out is not None else Path("runs") / scenario.output_name
     _compile_notice()
     progress = Progress(f"{scenario.name}")
     output = run_scenario(
@@ -270,7 +270,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress=progress,
     )
     s = output.summary
+    robot = s["robot"]
     print(f"{scenario.name}: {scenario.episode.duration_s:g} s simulated in {s['wall_time_s']:.2f} s")
+    print(
+        f"robot {robot['name']} ({robot['joints']} joints, {robot['simulated']}, step {robot['timestep_s']:g} s, "
+        f"{robot['integrator']})"
+    )
+    for note in robot["notes"]:
+        print(f"  {note}")
     print(push_table(s))
     print(
         f"wrote {out_dir}/ (summary.json, timeseries.npz"
@@ -321,7 +328,8 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         sigmas = non_negative("calibrate", "noise_sigmas", args.noise_sigmas)
     # Not inside runs/<scenario>/: the run that uses the file replaces that directory.
     out = check_output_file(
-        args.out if args.out is not None else Path("runs") / f"{scenario.name}-thresholds.toml", CALIBRATION_HEADER
+        args.out if args.out is not None else Path("runs") / f"{scenario.output_name}-thresholds.toml",
+        CALIBRATION_HEADER,
     )
     _compile_notice()
     result = run_episode(episode, scenario.detectors, progress=Progress(f"calibrate {scenario.name}"))
@@ -329,6 +337,11 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
         f"{CALIBRATION_HEADER} scenario {scenario.name!r} without pushes, {episode.duration_s:g} s;",
         f"# T = max(2 m_r + {margin:g} * 2 m_r, {floor:g}, {sigmas:g} sigma) (paper section 5, a floor and a",
         "# noise floor), m_r the largest |r| of each joint, sigma its noise (sqrt(mean(diff(r)^2) / 2)).",
+        "# Calibrated on this robot; a run on another (other joints) refuses the file.",
+        "[robot]",
+        f"name = {json.dumps(scenario.robot)}",
+        f"joints = [{', '.join(json.dumps(j.name) for j in as_serial_arm(episode.arm).joints)}]",
+        "",
         "[thresholds]",
     ]
     floored = []
@@ -392,6 +405,13 @@ class SweepProgress:
         sys.stderr.flush()
 
 
+def sweep_output_name(config: object) -> str:
+    """The default directory of a sweep: ``sweep-<scenario>-<robot>``."""
+    from detector.robot.registry import robot_label
+
+    return f"sweep-{config.scenario}-{robot_label(config.robot)}"  # type: ignore[attr-defined]
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from detector.sweep import run as sw
     from detector.sweep.report import summarize_sweep, sweep_table, write_sweep_figures
@@ -414,7 +434,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         "seed": args.seed,
     }
     config = sw.load_sweep_config(args.config, overrides)
-    out = Path(_out_flag(args.out)) if args.out is not None else Path("runs") / f"sweep-{config.scenario}"
+    out = Path(_out_flag(args.out)) if args.out is not None else Path("runs") / sweep_output_name(config)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     n_points = len(sw.sweep_points(config))
     sw.check_first_point(config)
@@ -489,20 +509,44 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from detector.evaluation.reference import agreement
+    from detector.evaluation.file_check import file_agreement
+    from detector.evaluation.reference import agreement, random_states
     from detector.robot.registry import load_robot
 
     name = getattr(args, "robot", "arm3r")
-    arm = load_robot(name)
+    with _Flag("--robot"):
+        arm = as_serial_arm(load_robot(name))
     result = agreement(arm, n_states=args.states, seed=args.seed)
-    what = "Analytic model" if name == "arm3r" else f"Analytic model of {name} ({result.n_joints} joints)"
-    print(f"{what} vs MuJoCo and Pinocchio on the same MJCF, {args.states} random states (seed {args.seed}),")
+    what = "Analytic model" if name == "arm3r" else f"Analytic model of {arm.name} ({result.n_joints} joints)"
+    print(f"{what}, rigid body with armature and viscous friction, {args.states} random states (seed {args.seed}),")
     print("|q| <= pi, |qd| <= 3 rad/s, |qdd| <= 10 rad/s^2; largest absolute difference:")
-    rows = result.torque_rows()
+    rows = list(result.torque_rows())
+    simulated = "the file as the testbed simulates it" if arm.simulates_file else "the generated MJCF"
+    print(f"  against MuJoCo on {simulated} and Pinocchio on the generated MJCF:")
     for label, value, unit in rows:
-        print(f"  {label:<45} {value:9.2e} {unit}")
-    print(f"  (largest |tau| in the sample: {result.max_torque:.1f} N m)")
+        print(f"    {label:<50} {value:9.2e} {unit}")
     worst = result.worst
+    if arm.model_file is not None:
+        mf = arm.model_file
+        own = file_agreement(arm, random_states(args.states, args.seed, joints=arm.n))
+        held = f", {len(mf.locked)} locked joint(s) held" if mf.locked else ""
+        print(f"  against MuJoCo and Pinocchio reading the file itself ({mf.path}{held}):")
+        for label, value, unit in own.rows():
+            if np.isnan(value):
+                print(f"    {label:<50} not a reference: {own.pinocchio_unable}")
+            else:
+                print(f"    {label:<50} {value:9.2e} {unit}")
+        worst = max(worst, own.worst)
+        if any(own.friction_gap):
+            gap = np.asarray(own.friction_gap)
+            j = int(np.argmax(gap))
+            print(
+                "  friction, by construction not checked: the model's f_c tanh(qd / w) against MuJoCo's frictionloss "
+                f"force at the same states and torques differs by up to {gap[j]:.3g} N m (joint {j + 1}, "
+                f"f_c = {arm.coulomb_friction[j]:g} N m); the bound is 2 f_c: a constraint holds a joint up to f_c, "
+                "the model's law says f_c tanh(qd / w)"
+            )
+    print(f"  (largest |tau| in the sample: {result.max_torque:.1f} N m)")
     if worst > 1e-9:
         print(f"FAIL: disagreement {worst:.2e} above 1e-9", file=sys.stderr)
         return 1
@@ -529,7 +573,6 @@ def _cmd_params(args: argparse.Namespace) -> int:
 
 def _cmd_robots(args: argparse.Namespace) -> int:
     """The built-in robots: name, joint count and source (the described ones when their data is installed)."""
-    from detector.model.dynamics import as_serial_arm
     from detector.robot.registry import DESCRIBED_ROBOTS, INSTALL_HINT, MAX_CHAIN, ROBOTS, load_robot, robots_directory
 
     rows = [("arm3r", "3", ROBOTS["arm3r"])]
@@ -739,12 +782,13 @@ def _parser() -> argparse.ArgumentParser:
         "check",
         help="compare the analytic model's torques with MuJoCo and Pinocchio",
         description="Compare the analytic model (inverse dynamics, regressor, mass matrix, bias forces) with "
-        "MuJoCo's mj_inverse and Pinocchio's rnea on the same MJCF at random states; exits 1 if any "
-        "difference is above 1e-9.",
+        "MuJoCo's mj_inverse and Pinocchio's rnea at random states: on the MJCF the testbed simulates and, for "
+        "a robot read from a file, on that file itself (MJCF or URDF); exits 1 if any difference is above 1e-9. "
+        "The friction loss of an MJCF file is compared apart and reported.",
     )
     check.add_argument("--states", type=int, default=100, help="number of random states (default 100)")
     check.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    check.add_argument("--robot", default="arm3r", metavar="NAME", help="arm3r (default) or chainN, N = 1 to 12")
+    check.add_argument("--robot", default="arm3r", metavar="NAME", help=ROBOT_HELP)
     check.set_defaults(func=_cmd_check)
     params = sub.add_parser(
         "params",
@@ -752,7 +796,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Print the base parameters X of eq. 2.3 (found by QR of the regressor) for the paper's "
         "arm: name, definition in terms of the links' inertial parameters and friction, and value.",
     )
-    params.add_argument("--robot", default="arm3r", metavar="NAME", help="arm3r (default) or chainN, N = 1 to 12")
+    params.add_argument("--robot", default="arm3r", metavar="NAME", help=ROBOT_HELP)
     params.set_defaults(func=_cmd_params)
     robots = sub.add_parser(
         "robots",

@@ -30,10 +30,13 @@ from detector.exceptions import DivergenceError, InvalidParameterError, SensorEr
 from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.robot.arm import ArmParams
 from detector.robot.description import SerialArm
+from detector.robot.mjcf_file import INTEGRATORS
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES, Push, force_rows
 from detector.sim.sensors import SensorConfig, Sensors
 from detector.sim.simulator import Simulator, physics_error
+
+INTEGRATOR_NAMES = {int(v): k for k, v in INTEGRATORS.items()}
 
 __all__ = [
     "DetectorSpec",
@@ -303,6 +306,8 @@ class ArmState:
         contact_s: how long the arm's own geometry touched [s] (a user's file keeps its collision geoms).
         first_contact_s: when it first did [s], None if never.
         failure: the first failure the episode ran on past (``tracking.allow``), in one line; None if none.
+        timestep_s: the physics step it was simulated at [s].
+        integrator: MuJoCo's integrator it was simulated with (``Euler``, ``implicitfast`` ...).
     """
 
     max_tracking_error_rad: tuple[float, ...]
@@ -311,6 +316,8 @@ class ArmState:
     contact_s: float = 0.0
     first_contact_s: float | None = None
     failure: str | None = None
+    timestep_s: float = 0.001
+    integrator: str = "Euler"
 
 
 @dataclass
@@ -385,7 +392,6 @@ class _Plan:
         self.dt = self.sim.dt_s
         self.n_steps = round(config.duration_s / self.dt)
         check_schedule(config, self.dt)
-        self.free = ~push_windows(np.arange(self.n_steps) * self.dt, config.pushes, config.settle_s)
         self.decimation = config.detector_decimation
         self.controller_model = AnalyticModel(config.controller_arm)
         self.trajectory = desired_motion(self.controller_model, config.path, np.array(self.arm.q_home))
@@ -470,6 +476,10 @@ class _Plan:
     def attach_payload(self) -> None:
         """Attach the payload to the simulated arm at its end-effector (at ``payload_step``)."""
         self.sim.add_point_mass(self.config.changes.payload_mass_kg, self.arm.ee.name)
+
+    def contact_free(self, k0: int, k1: int) -> np.ndarray:
+        """Per step of [k0, k1), whether no push acts and none ended less than ``settle_s`` before."""
+        return ~push_windows(np.arange(k0, k1) * self.dt, self.config.pushes, self.config.settle_s)
 
     def force_rows(self, k0: int, k1: int) -> np.ndarray:
         """Each push's force over steps [k0, k1) [N], world: P x rows x 3."""
@@ -675,7 +685,7 @@ def _simulate(plan: _Plan, progress: Callable[[float], None] | None) -> dict:
             ee_desired=ee_desired,
             force=plan.force_rows(k0, k1),
             noise=plan.sensors.noise(k1 - k0),
-            free=plan.free[k0:k1],
+            free=plan.contact_free(k0, k1),
         )
         m = int(loop.run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream))
         i0 = int(st.counters[1]) - m
@@ -722,6 +732,8 @@ def _arm_state(plan: _Plan, st: LoopState) -> ArmState:
         contact_s=float(st.contacts[0]) * plan.dt,
         first_contact_s=None if st.contacts[1] < 0 else float(st.contacts[1]) * plan.dt,
         failure=failure,
+        timestep_s=plan.dt,
+        integrator=INTEGRATOR_NAMES.get(int(plan.sim.model.opt.integrator), "unknown"),
     )
 
 

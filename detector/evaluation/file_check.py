@@ -11,6 +11,10 @@ of a locked gripper, limits and contacts exert nothing at rest; friction loss is
 
 A URDF gives no armature and no identified friction (its ``<dynamics>`` is simulator tuning): the model's,
 from the per-robot table, are added to Pinocchio's torque and to MuJoCo's with its damping switched off.
+An MJCF body that moves with the arm and has no ``<inertial>`` takes its inertia from its geoms, which
+MuJoCo computes (mesh volumes included) and Pinocchio's MJCF parser does not: Pinocchio is then no
+reference for that file, and the check says which body (the generated MJCF, with the inertias written out,
+still holds the model to Pinocchio).
 
 The friction laws differ by construction: the model's Coulomb term is ``f_c tanh(qd / w)``, MuJoCo's
 ``frictionloss`` a soft constraint, at most ``f_c`` in magnitude (all of it while a joint slides, less while
@@ -93,6 +97,9 @@ class FileReference:
         for name, value in locked.items():
             self._set_pin(self.pin_q0, self._pin_joint(name), value)
         self.pin_v = np.array([self.pin.joints[j].idx_v for j in self.pin_joints])
+        self.pinocchio_unable = None if self.urdf else _geom_inertia_body(self.path, self.mj, names)
+        """Why Pinocchio cannot read this file's inertias (a body that moves with the arm and takes them
+        from its geoms), or None."""
         extra = np.array(arm.viscous_friction) if self.urdf else np.zeros(self.n)
         self._viscous = extra  # the table's f_v added to MuJoCo's torque (its damping is off)
         self._armature = np.array(arm.armature) if self.urdf else np.zeros(self.n)
@@ -156,6 +163,25 @@ class FileReference:
         return m[np.ix_(self.pin_v, self.pin_v)] + np.diag(self._armature)
 
 
+def _geom_inertia_body(path: Path, model: mujoco.MjModel, chain: list[str]) -> str | None:
+    """The first body with mass that moves with the arm and has no ``<inertial>`` (MuJoCo gives it its
+    geoms' inertia), or None."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    moving = set()
+    for b in range(1, model.nbody):
+        parent = int(model.body_parentid[b])
+        own = model.body_jntnum[b] > 0 and mujoco.mj_id2name(
+            model, mujoco.mjtObj.mjOBJ_JOINT, int(model.body_jntadr[b])
+        )
+        if own in chain or parent in moving:
+            moving.add(b)
+    for b in sorted(moving):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, b)
+        if name and not spec.body(name).explicitinertial and model.body_mass[b] > 0.0:
+            return f"body {name!r} takes its inertia from its geoms, which Pinocchio's MJCF parser does not compute"
+    return None
+
+
 def friction_gap(arm: SerialArm, states: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> np.ndarray:
     """Per joint, the largest ``|F_mj - f_c tanh(qd / w)|`` [N m] over ``states``: ``F_mj`` is the friction
     loss force MuJoCo's simulated model (the file as the testbed edits it, limits and contacts off) applies at
@@ -190,6 +216,7 @@ class FileAgreement:
     mass_matrix_pinocchio: float  # [kg m^2]
     friction_gap: tuple[float, ...]  # per joint [N m], reported, not checked
     kind: str = "mjcf"
+    pinocchio_unable: str | None = None  # why Pinocchio is no reference for this file (its rows then nan)
 
     def rows(self) -> list[tuple[str, float, str]]:
         reader = "buildModelFromUrdf" if self.kind == "urdf" else "buildModelFromMJCF"
@@ -202,7 +229,8 @@ class FileAgreement:
 
     @property
     def worst(self) -> float:
-        return max(value for _, value, _ in self.rows())
+        """The largest difference, of the references that can read the file."""
+        return max(value for _, value, _ in self.rows() if not math.isnan(value))
 
 
 def file_agreement(arm: SerialArm, states: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> FileAgreement:
@@ -216,7 +244,15 @@ def file_agreement(arm: SerialArm, states: list[tuple[np.ndarray, np.ndarray, np
         err["id_pin"] = max(err["id_pin"], float(np.abs(tau - ref.inverse_dynamics_pinocchio(q, qd, qdd)).max()))
         err["m_mj"] = max(err["m_mj"], float(np.abs(m - ref.mass_matrix_mujoco(q)).max()))
         err["m_pin"] = max(err["m_pin"], float(np.abs(m - ref.mass_matrix_pinocchio(q)).max()))
+    if ref.pinocchio_unable is not None:
+        err["id_pin"] = err["m_pin"] = math.nan
     gap = friction_gap(arm, states)
     return FileAgreement(
-        err["id_mj"], err["id_pin"], err["m_mj"], err["m_pin"], tuple(float(v) for v in gap), arm.model_file.kind
+        err["id_mj"],
+        err["id_pin"],
+        err["m_mj"],
+        err["m_pin"],
+        tuple(float(v) for v in gap),
+        arm.model_file.kind,
+        ref.pinocchio_unable,
     )

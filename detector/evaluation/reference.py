@@ -1,9 +1,14 @@
 """The two independent references the analytic model is held to, for any serial arm: MuJoCo and Pinocchio.
 
-Both load the same MJCF (``to_mjcf(arm)``) and compute, with their own algorithms, the quantities that
-:class:`detector.AnalyticModel` computes from the arm's description. The tests and the
-``collision-testbed check`` command use these thin wrappers, so that what the command prints is what the
-tests assert.
+MuJoCo loads the MJCF the testbed simulates (generated, ``to_mjcf(arm)``, or the arm's own file as the
+testbed edits it), Pinocchio the MJCF generated from the arm's description; each computes, with its own
+algorithms, the quantities that :class:`detector.AnalyticModel` computes from the description. MuJoCo's
+constraints are off (joint limits and contacts exert nothing at rest; friction loss, a soft constraint, is
+compared apart: :func:`detector.evaluation.file_check.friction_gap`), so the model they are held to is the
+rigid body with armature and viscous friction (``AnalyticModel(arm, coulomb=False)``). An arm read from a
+file is also held to both references reading that file itself (:mod:`detector.evaluation.file_check`). The
+tests and the ``collision-testbed check`` command use these thin wrappers, so that what the command prints
+is what the tests assert.
 """
 
 from __future__ import annotations
@@ -16,11 +21,13 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
+from detector.exceptions import InvalidParameterError
 from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.model.kernels import COULOMB_WIDTH_RAD_S
 from detector.robot.arm import ArmParams
 from detector.robot.description import EE, SerialArm
 from detector.robot.mjcf import to_mjcf
+from detector.robot.mjcf_file import site_name
 from detector.sim.simulator import load_model
 
 __all__ = ["MujocoReference", "PinocchioReference", "Agreement", "agreement", "random_states"]
@@ -33,12 +40,17 @@ class MujocoReference:
 
     def __init__(self, arm: Arm = None) -> None:
         self.model = load_model(arm if arm is not None else ArmParams())
+        self.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
         self.data = mujoco.MjData(self.model)
         self.n = int(self.model.nv)
+        self._file = isinstance(arm, SerialArm) and arm.simulates_file
 
     def site(self, point: str = EE) -> int:
-        """The id of the site of a contact point."""
-        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, point)
+        """The id of the site of a contact point (``testbed/<point>`` in an arm's own file)."""
+        site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, site_name(point) if self._file else point)
+        if site < 0:
+            raise InvalidParameterError(f"the simulated arm has no site for the contact point {point!r}")
+        return site
 
     def _set(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         self.data.qpos[:] = q
@@ -125,12 +137,12 @@ class PinocchioReference:
     """Pinocchio on the model ``pinocchio.buildModelFromMJCF`` builds from the same MJCF (written to a
     temporary file: pinocchio 4.1's ``buildModelFromXML`` reads URDF only).
 
-    Pinocchio's ``rnea`` ignores joint damping, so the viscous friction f_v qd is added here; its MJCF
-    parser also leaves ``<option gravity>`` aside (the model keeps Pinocchio's default 9.81), so gravity
-    is set from the same description. Its joint frames are the MJCF bodies' frames, so its inertial
-    parameters (``toDynamicParameters``: ``[m, m c, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` about the joint
-    frame) are the first 10 n of :meth:`AnalyticModel.standard_parameters`; the last 2 n (f_v, f_c) it has
-    not.
+    Pinocchio's ``rnea`` ignores joint damping, so the viscous friction f_v qd is added here (its armature,
+    read from the MJCF, it keeps); its MJCF parser also leaves ``<option gravity>`` aside (the model keeps
+    Pinocchio's default 9.81), so gravity is set from the same description. Its joint frames are the MJCF
+    bodies' frames, so its inertial parameters (``toDynamicParameters``: ``[m, m c, I_xx, I_xy, I_yy, I_xz,
+    I_yz, I_zz]`` about the joint frame) are the first 10 n of :meth:`AnalyticModel.standard_parameters`;
+    the last 3 n (f_v, f_c, I_a) it has not.
     """
 
     def __init__(self, arm: Arm = None) -> None:
@@ -143,11 +155,10 @@ class PinocchioReference:
         self.data = self.model.createData()
         self.n = self.model.nv
         self._fv = np.array(self.arm.viscous_friction)
-        self._fc = np.array(self.arm.coulomb_friction)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-        friction = self._fv * qd + self._fc * np.tanh(np.asarray(qd) / COULOMB_WIDTH_RAD_S)
-        return pin.rnea(self.model, self.data, q, qd, qdd) + friction
+        """``pinocchio.rnea`` + f_v qd: the rigid body with armature and viscous friction [N m]."""
+        return pin.rnea(self.model, self.data, q, qd, qdd) + self._fv * qd
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         m = np.array(pin.crba(self.model, self.data, q)).reshape(self.n, self.n)
@@ -233,7 +244,7 @@ def agreement(arm: Arm = None, n_states: int = 100, seed: int = 0) -> Agreement:
         seed: their seed.
     """
     arm = arm if arm is not None else ArmParams()
-    model = AnalyticModel(arm)
+    model = AnalyticModel(arm, coulomb=False)  # the Coulomb term is a friction law of its own (module docstring)
     mj, pn = MujocoReference(arm), PinocchioReference(arm)
     points = [p.name for p in model.arm.points]
     x = model.parameters()

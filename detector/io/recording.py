@@ -3,8 +3,10 @@
 What is in it (entity paths; ``time`` is the one timeline, in seconds):
 
 - ``world/arm/link1`` ... ``link{n}``: each of the n links' pose (the analytic model's body frames at the
-  true q), with its cylinders (the description's visuals; a line to the next joint where it has none)
-  under ``.../geom``; ``world/ee`` the end-effector; ``world/path/desired`` and ``world/path/actual`` the
+  true q), with its solids under ``.../geom``: for an arm simulated from its MJCF file, every geom of the
+  file as MuJoCo compiled it (meshes, boxes, capsules ...; ``.../geom/visual/<k>`` and the collision geoms,
+  translucent, under ``.../geom/collision/<k>``); else the description's meshes (a URDF's), its cylinders,
+  or a line to the next joint where it has none; ``world/ee`` the end-effector; ``world/path/desired`` and ``world/path/actual`` the
   two paths as lines; ``world/contact`` the point each push acts at (its named contact point: the
   end-effector or a point on another link) and ``world/push`` the force there as an arrow (1 cm per N),
   while the push acts. The 3D scene is decimated to ``scene_hz``.
@@ -147,10 +149,80 @@ def _log_meshes(rec: rr.RecordingStream, entity: str, meshes: list) -> None:
         rec.log(f"{entity}/mesh{k}", rr.Asset3D(path=mesh.path), static=True)
 
 
+_COLLISION_ALPHA = 90
+
+
+def _geom_shape(model: object, g: int, color: list[int]) -> object | None:
+    """A MuJoCo geom as a Rerun archetype in the geom's own frame (None: a plane, or a kind not drawn)."""
+    import mujoco
+
+    kind, size = int(model.geom_type[g]), np.asarray(model.geom_size[g], dtype=float)  # type: ignore[attr-defined]
+    kinds = mujoco.mjtGeom
+    if kind == kinds.mjGEOM_BOX:
+        return rr.Boxes3D(half_sizes=[size], colors=[color], fill_mode="solid")
+    if kind in (kinds.mjGEOM_SPHERE, kinds.mjGEOM_ELLIPSOID):
+        half = [size[0]] * 3 if kind == kinds.mjGEOM_SPHERE else size
+        return rr.Ellipsoids3D(half_sizes=[half], colors=[color], fill_mode="solid")
+    if kind == kinds.mjGEOM_CAPSULE:
+        return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]], colors=[color])
+    if kind == kinds.mjGEOM_CYLINDER:
+        return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=[color], fill_mode="solid")
+    if kind == kinds.mjGEOM_MESH:
+        mesh = int(model.geom_dataid[g])  # type: ignore[attr-defined]
+        v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])  # type: ignore[attr-defined]
+        f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])  # type: ignore[attr-defined]
+        return rr.Mesh3D(
+            vertex_positions=model.mesh_vert[v0 : v0 + nv],  # type: ignore[attr-defined]
+            triangle_indices=model.mesh_face[f0 : f0 + nf],  # type: ignore[attr-defined]
+            albedo_factor=color,
+        )
+    return None
+
+
+def _file_geometry(rec: rr.RecordingStream, arm: SerialArm) -> None:
+    """Every geom of an arm simulated from its MJCF file, static, in the frame of the link it moves with
+    (the base's under ``world/arm/base``): its pose at q = 0 in the link's frame (the MuJoCo body's moved to
+    the joint, :mod:`detector.robot.mjcf_file`)."""
+    import mujoco
+
+    from detector.robot.mjcf_file import simulation_model
+
+    model = simulation_model(arm)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    link_of_body = np.full(model.nbody, -1)
+    for b in range(1, model.nbody):
+        own = model.body_jntnum[b] > 0
+        link_of_body[b] = int(model.body_jntadr[b]) if own else link_of_body[model.body_parentid[b]]
+    for g in range(model.ngeom):
+        link = int(link_of_body[model.geom_bodyid[g]])
+        if link >= 0:
+            body = int(model.jnt_bodyid[link])
+            r_link = data.xmat[body].reshape(3, 3)
+            o_link = data.xpos[body] + r_link @ model.jnt_pos[link]
+        else:
+            r_link, o_link = np.eye(3), np.zeros(3)
+        r_geom = r_link.T @ data.geom_xmat[g].reshape(3, 3)
+        p_geom = r_link.T @ (data.geom_xpos[g] - o_link)
+        collision = model.geom_contype[g] != 0 or model.geom_conaffinity[g] != 0
+        rgba = model.mat_rgba[model.geom_matid[g]] if model.geom_matid[g] >= 0 else model.geom_rgba[g]
+        color = [int(round(255 * c)) for c in rgba[:3]] + [_COLLISION_ALPHA if collision else 255]
+        shape = _geom_shape(model, g, color)
+        if shape is None:
+            continue
+        parent = f"/world/arm/link{link + 1}/geom" if link >= 0 else "/world/arm/base"
+        entity = f"{parent}/{'collision' if collision else 'visual'}/{g}"
+        rec.log(entity, rr.Transform3D(translation=p_geom, mat3x3=r_geom), static=True)
+        rec.log(entity, shape, static=True)
+
+
 def _link_geometry(rec: rr.RecordingStream, arm: SerialArm) -> None:
-    """Each link's solids in its body frame, static: the description's meshes where Rerun can read them
-    (:func:`_readable_meshes`), else its cylinders, else a line to the next joint (to the end-effector for
-    the last link)."""
+    """Each link's solids in its body frame, static: an MJCF file's own geoms (:func:`_file_geometry`), else
+    the description's meshes where Rerun can read them (:func:`_readable_meshes`), else its cylinders,
+    else a line to the next joint (to the end-effector for the last link)."""
+    if arm.simulates_file:
+        _file_geometry(rec, arm)
+        return
     base = _readable_meshes(arm, -1)
     if base:
         _log_meshes(rec, "/world/arm/base", base)

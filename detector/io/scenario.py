@@ -107,11 +107,11 @@ from detector.evaluation.arming import ArmingConfig
 from detector.evaluation.thresholds import PAPER_THRESHOLDS, StateThresholds, validate_thresholds
 from detector.exceptions import ConfigError, InvalidParameterError, TestbedError
 from detector.resources import scenario_dir
-from detector.robot.arm import ArmParams
+from detector.robot.arm import ArmParams, as_serial_arm
 from detector.robot.description import SerialArm
 from detector.robot.mjcf import TIMESTEP_S
 from detector.robot.mjcf_file import INTEGRATORS
-from detector.robot.registry import RobotChoice, coulomb_friction_of, load_robot
+from detector.robot.registry import RobotChoice, canonical_name, coulomb_friction_of, load_robot, robot_label
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES, Push
 from detector.sim.sensors import SensorConfig
@@ -361,6 +361,8 @@ class Scenario:
         episode: the simulated episode.
         detectors: the detectors that watch it.
         source: the file it came from, or ``<built-in>``.
+        robot: the simulated robot's short name, which default output names carry
+            (:func:`detector.robot.registry.robot_label`).
     """
 
     name: str = DEFAULT_SCENARIO
@@ -368,6 +370,12 @@ class Scenario:
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     detectors: tuple[DetectorSpec, ...] = field(default_factory=default_detectors)
     source: str = "<built-in>"
+    robot: str = "arm3r"
+
+    @property
+    def output_name(self) -> str:
+        """The default name of this scenario's outputs: ``<scenario>-<robot>``."""
+        return f"{self.name}-{self.robot}"
 
     def to_dict(self) -> dict[str, Any]:
         """Every parameter actually used, as plain JSON-able data (for summary.json)."""
@@ -453,10 +461,12 @@ class _Reader:
                 raise self.error(key, f"must be {what}, got {value!r}")
         return tuple(float(v) for v in value)
 
-    def thresholds(self, key: str) -> float | tuple[float, ...] | dict[str, tuple[float, ...]] | None:
+    def thresholds(
+        self, key: str, arm: ArmParams | SerialArm | None = None
+    ) -> float | tuple[float, ...] | dict[str, tuple[float, ...]] | None:
         """One number, one per joint, or the path of a thresholds file (as ``calibrate`` writes; relative to
-        the scenario file's directory): its thresholds by detector name. The count is checked against the
-        arm's joints where the detectors are made."""
+        the scenario file's directory): its thresholds by detector name, refused if calibrated for another
+        arm than ``arm``. The count is checked against the arm's joints where the detectors are made."""
         value = self.table.get(key)
         if isinstance(value, int | float) and not isinstance(value, bool):
             self.raw(key)
@@ -468,7 +478,7 @@ class _Reader:
         if not path.is_absolute() and self.base_dir is not None:
             path = self.base_dir / path
         try:
-            return read_thresholds_file(path)
+            return read_thresholds_file(path, arm)
         except ConfigError as exc:
             raise self.error(key, str(exc)) from exc
 
@@ -568,19 +578,24 @@ def parse_scenario(
     choice = RobotChoice(robot) if robot is not None else _robot_choice(top)
     if robot is not None and top.has("robot"):
         top.raw("robot")  # replaced whole: locked joints or a tool frame of another robot mean nothing here
-    robot_name = choice.name
-    base_arm = _guard(top, "robot", lambda: load_robot(choice))
+    robot_name = canonical_name(choice.name)
+    if robot is None:
+        base_arm = _guard(top, "robot", lambda: load_robot(choice))
+    else:  # the command line's --robot: its errors name the flag, not the scenario
+        try:
+            base_arm = load_robot(choice)
+        except TestbedError as exc:
+            raise ConfigError(f"--robot: {exc}") from exc
     name = top.string("name", name or DEFAULT_SCENARIO)
     description = top.string("description", "")
     default_error = _model_error(top)
-    given = top.thresholds("thresholds")
-    # A thresholds file gives each detector named in it its own; the others keep the robot's default.
-    by_name = given if isinstance(given, dict) else {}
-
     arm_reader = top.table_("arm")
     arm = _arm_from(arm_reader, base_arm) if arm_reader else base_arm
     if arm_reader:
         arm_reader.finish()
+    given = top.thresholds("thresholds", arm)
+    # A thresholds file gives each detector named in it its own; the others keep the robot's default.
+    by_name = given if isinstance(given, dict) else {}
     default_thresholds = robot_thresholds(arm) if given is None or isinstance(given, dict) else given
     if given is not None and not isinstance(given, dict):
         _guard(top, "thresholds", lambda: validate_thresholds("thresholds", default_thresholds, arm.n))
@@ -742,7 +757,7 @@ def parse_scenario(
                 raise r.error("kind", f"unknown detector {kind!r}; choose from {', '.join(DETECTOR_KINDS)}")
             config = _dataclass_from(r, DETECTOR_KINDS[kind][1], skip=("kind",))
             error = _model_error(r, default_error)
-            own = r.thresholds("thresholds")
+            own = r.thresholds("thresholds", arm)
             if isinstance(own, dict):
                 if det_name not in own:
                     raise r.error("thresholds", f"the thresholds file has no line for detector {det_name!r}")
@@ -767,7 +782,14 @@ def parse_scenario(
             r.finish()
         detectors_reader.finish()
     top.finish()
-    return Scenario(name=name, description=description, episode=episode, detectors=tuple(specs), source=source)
+    return Scenario(
+        name=name,
+        description=description,
+        episode=episode,
+        detectors=tuple(specs),
+        source=source,
+        robot=robot_label(choice.name),
+    )
 
 
 def _robot_choice(top: _Reader) -> RobotChoice:
@@ -879,13 +901,24 @@ def load_scenario(path: str | Path, robot: str | None = None) -> Scenario:
     )
 
 
-def read_thresholds_file(path: str | Path) -> dict[str, tuple[float, ...]]:
+def read_thresholds_file(path: str | Path, arm: ArmParams | SerialArm | None = None) -> dict[str, tuple[float, ...]]:
     """The ``[thresholds]`` table of a file that ``calibrate`` writes: per detector name, one number per
-    joint [N m] (the detectors check the count against their arm)."""
+    joint [N m] (the detectors check the count against their arm). Its ``[robot]`` table (``name``,
+    ``joints``) says which arm it was calibrated on; given ``arm``, a file of another arm (other joint
+    names) is refused."""
     data = read_toml(path, "thresholds")
     table = data.get("thresholds")
-    if not isinstance(table, dict) or set(data) - {"thresholds"}:
-        raise ConfigError(f"{path}: expected a single [thresholds] table (as `calibrate` writes)")
+    if not isinstance(table, dict) or set(data) - {"thresholds", "robot"}:
+        raise ConfigError(f"{path}: expected a [thresholds] table and a [robot] table (as `calibrate` writes)")
+    robot = data.get("robot", {})
+    joints = robot.get("joints") if isinstance(robot, dict) else None
+    if arm is not None and joints is not None:
+        own = [j.name for j in as_serial_arm(arm).joints]
+        if list(joints) != own:
+            raise ConfigError(
+                f"{path} was calibrated on the robot {robot.get('name')!r} (joints {', '.join(map(str, joints))}), "
+                f"not on this one ({as_serial_arm(arm).name}: {', '.join(own)}): calibrate it again"
+            )
     out = {}
     for name, value in table.items():
         if (

@@ -4,11 +4,16 @@ The document (fields may be added; these stay). ``[n]`` is a list with one entry
 (``robot.joints`` of them: 3 for the paper's), ``[3]`` one per world axis::
 
     {"scenario": {"name", "description", "source"},
-     "robot": {"name", "joints": n, "points": ["link1", ..., "ee"]},   # the simulated arm
+     "robot": {"name", "joints": n, "joint_names": [n], "points": ["link1", ..., "ee"], "source",
+               "file": path | null, "simulated": "file" | "generated MJCF",
+               "timestep_s", "integrator", "effort_limit_nm": [n] (null: none), "armature": [n],
+               "notes": ["what the testbed did to the robot's file", ...]},   # the simulated arm
      "parameters": {"episode": {...}, "detectors": {...}},      # every parameter actually used
      "software": {"python", "numpy", "mujoco", ...},
      "engine": "compiled" | "reference", "wall_time_s": ...,
-     "tracking": {"max_abs_joint_error_rad": [n], "max_ee_error_m": ...},   # outside the push windows
+     "tracking": {"max_abs_joint_error_rad": [n], "max_ee_error_m": ...,    # outside the push windows
+                  "bound_rad", "saturated_s": [n], "longest_saturation_s": [n], "saturation_bound_s",
+                  "contact_s", "first_contact_s", "failure": null | "the failure the run went on past"},
      "detectors": {"<name>": {
          "kind", "thresholds": [n],         # the fixed ones; with state_thresholds, each push's at its onset
          "state_thresholds": null | "what they add",
@@ -107,7 +112,7 @@ def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[st
     return _json(
         {
             "scenario": {"name": scenario.name, "description": scenario.description, "source": scenario.source},
-            "robot": {"name": arm.name, "joints": n, "points": [p.name for p in arm.points]},
+            "robot": robot_section(arm, result),
             "parameters": scenario.to_dict(),
             "software": software_versions(),
             "engine": engine,
@@ -116,10 +121,46 @@ def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[st
             "tracking": {
                 "max_abs_joint_error_rad": joint_err.max(axis=0) if joint_err.size else [0.0] * n,
                 "max_ee_error_m": float(ee_err.max()) if ee_err.size else 0.0,
+                **_arm_state(result),
             },
             "detectors": detectors,
         }
     )
+
+
+def robot_section(arm: Any, result: EpisodeResult) -> dict[str, Any]:
+    """The simulated robot as the summary records it: what it is, where it comes from, how it is simulated
+    and what the testbed changed in its file."""
+    state = result.arm_state
+    return {
+        "name": arm.name,
+        "joints": arm.n,
+        "joint_names": [j.name for j in arm.joints],
+        "points": [p.name for p in arm.points],
+        "source": arm.source,
+        "file": arm.model_file.path if arm.model_file is not None else None,
+        "simulated": "file" if arm.simulates_file else "generated MJCF",
+        "timestep_s": None if state is None else state.timestep_s,
+        "integrator": None if state is None else state.integrator,
+        "effort_limit_nm": list(arm.effort_limits),
+        "armature": list(arm.armature),
+        "notes": list(arm.notes),
+    }
+
+
+def _arm_state(result: EpisodeResult) -> dict[str, Any]:
+    state, bounds = result.arm_state, result.config.tracking
+    if state is None:
+        return {}
+    return {
+        "bound_rad": bounds.max_error_rad,
+        "saturated_s": list(state.saturated_s),
+        "longest_saturation_s": list(state.longest_saturation_s),
+        "saturation_bound_s": bounds.max_saturation_s,
+        "contact_s": state.contact_s,
+        "first_contact_s": state.first_contact_s,
+        "failure": state.failure,
+    }
 
 
 def validate_summary(summary: dict[str, Any]) -> list[str]:
@@ -161,6 +202,23 @@ def _armed_at(det: dict[str, Any]) -> str:
     return "never" if t is None else f"{t:.2f} s"
 
 
+def _tracking_lines(summary: dict[str, Any]) -> list[str]:
+    """What the arm itself did: its largest contact-free error, its saturated joints, a failure passed."""
+    t = summary.get("tracking", {})
+    if "bound_rad" not in t:
+        return []
+    err = max(t["max_abs_joint_error_rad"], default=0.0)
+    line = f"tracking: largest contact-free error {err * 1e3:.3g} mrad (bound {t['bound_rad']:g} rad)"
+    saturated = [f"joint {j + 1} {s:.3g} s" for j, s in enumerate(t["saturated_s"]) if s > 0.0]
+    line += "; on an effort limit: " + (", ".join(saturated) if saturated else "never")
+    lines = [line]
+    if t.get("contact_s"):
+        lines.append(f"contacts of the arm's geometry: {t['contact_s']:.3g} s from t = {t['first_contact_s']:.3f} s")
+    if t.get("failure"):
+        lines.append(f"NOT A RESULT (tracking.allow): {t['failure']}")
+    return lines
+
+
 def push_table(summary: dict[str, Any]) -> str:
     """Per push and detector: detected, delay, joints, peaks (the table ``run`` prints).
 
@@ -194,6 +252,7 @@ def push_table(summary: dict[str, Any]) -> str:
             lines.append(row + peaks)
     if n_pushes == 0:
         lines.append("(no pushes)")
+    lines.extend(_tracking_lines(summary))
     fa = ", ".join(f"{name} {det['false_alarms']['count']}" for name, det in dets.items())
     lines.append(f"false alarms: {fa}")
     lines.append("armed at: " + ", ".join(f"{name} {_armed_at(det)}" for name, det in dets.items()))

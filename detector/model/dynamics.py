@@ -20,24 +20,13 @@ import numpy as np
 
 from detector.model import kernels
 from detector.model.base_parameters import BaseParameters, find_base_parameters
-from detector.robot.arm import ArmParams
+from detector.robot.arm import ArmParams, as_serial_arm
 from detector.robot.description import EE, SerialArm, quat_to_matrix
 
 __all__ = ["AnalyticModel", "standard_size", "as_serial_arm"]
 
 
 standard_size = kernels.standard_size
-
-
-def as_serial_arm(arm: ArmParams | SerialArm | None) -> SerialArm:
-    """The :class:`SerialArm` of an arm given either way (None: the paper's)."""
-    if arm is None:
-        arm = ArmParams()
-    if isinstance(arm, ArmParams):
-        return arm.description()
-    if isinstance(arm, SerialArm):
-        return arm
-    raise TypeError(f"an arm must be an ArmParams or a SerialArm, got {type(arm).__name__}")
 
 
 def kinematics_of(arm: SerialArm) -> kernels.Kinematics:

@@ -24,7 +24,7 @@ from detector._validate import fail, non_negative, show, vector
 from detector.exceptions import InvalidParameterError
 from detector.robot.description import EE, ContactPoint, Cylinder, Joint, LinkInertia, SerialArm
 
-__all__ = ["N_JOINTS", "ArmParams", "LinkInertia", "link_inertias", "random_chain"]
+__all__ = ["N_JOINTS", "ArmParams", "LinkInertia", "as_serial_arm", "link_inertias", "random_chain"]
 
 N_JOINTS = 3
 """The paper's arm has three revolute joints (a spatial 3R elbow manipulator, paper section 4.1); other arms
@@ -247,3 +247,14 @@ def random_chain(n: int, seed: int = 0) -> ArmParams:
         inertia_scale=(1.0,) * n,
         name=f"chain{n}",
     )
+
+
+def as_serial_arm(arm: ArmParams | SerialArm | None) -> SerialArm:
+    """The :class:`SerialArm` of an arm given either way (None: the paper's)."""
+    if arm is None:
+        arm = ArmParams()
+    if isinstance(arm, ArmParams):
+        return arm.description()
+    if isinstance(arm, SerialArm):
+        return arm
+    raise TypeError(f"an arm must be an ArmParams or a SerialArm, got {type(arm).__name__}")

@@ -17,9 +17,8 @@ import math
 
 import numpy as np
 
-from detector.model.dynamics import as_serial_arm
 from detector.resources import model_path
-from detector.robot.arm import ArmParams
+from detector.robot.arm import ArmParams, as_serial_arm
 from detector.robot.description import SerialArm
 
 __all__ = ["MODEL_PATH", "TIMESTEP_S", "to_mjcf"]

@@ -40,7 +40,7 @@ from __future__ import annotations
 import copy
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import mujoco
@@ -436,6 +436,7 @@ class _Plan:
     """The analysis of a file: its chain (names, base out), each joint's drive, the home pose, the notes."""
 
     joints: tuple[str, ...]
+    locked: tuple[tuple[str, float], ...]  # every joint locked, the file's gripper's and the user's
     shifts: tuple[tuple[float, float, float], ...]  # each joint's position in its MuJoCo body [m]
     drives: tuple[_Drive, ...]
     q_home: tuple[float, ...] | None
@@ -595,6 +596,7 @@ def _edited(mf: ModelFile) -> tuple[mujoco.MjSpec, _Plan]:
     integrator = mujoco.mjtIntegrator(int(spec.option.integrator)).name.removeprefix("mjINT_")
     plan = _Plan(
         joints=tuple(_joint(model, j) for j in chain.joints),
+        locked=tuple(sorted((_joint(model, j), v) for j, v in chain.locked.items())),
         shifts=tuple(tuple(float(v) for v in model.jnt_pos[j]) for j in chain.joints),
         drives=tuple(drives),
         q_home=q_home,
@@ -692,8 +694,9 @@ def _tool_point(model: mujoco.MjModel, where: str, owner: dict, n: int, tool_sit
 @functools.cache
 def read_mjcf(mf: ModelFile, name: str | None = None, q_home: tuple[float, ...] | None = None) -> SerialArm:
     """The :class:`SerialArm` of an MJCF file as the testbed simulates it (the module docstring says how),
-    read from the compiled simulation model; its ``model_file`` is ``mf`` and its ``notes`` say what was
-    changed. Read once a process per file and choice.
+    read from the compiled simulation model; its ``model_file`` is ``mf`` with every joint the testbed
+    locks in ``locked`` (the gripper's too), and its ``notes`` say what was changed. Read once a process per
+    file and choice.
 
     Args:
         mf: the file and the testbed's choices for it (locked joints, tool site, timestep, integrator).
@@ -725,7 +728,7 @@ def read_mjcf(mf: ModelFile, name: str | None = None, q_home: tuple[float, ...] 
         ee,
         source=mf.path,
         q_home=None if home is None else tuple(float(v) for v in home),
-        model_file=mf,
+        model_file=replace(mf, locked=plan.locked),
         notes=notes,
     ).with_gravity(float(-model.opt.gravity[2]))  # along -z: _refuse_unsupported
 

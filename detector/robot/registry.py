@@ -30,6 +30,8 @@ __all__ = [
     "DESCRIBED_ROBOTS",
     "INSTALL_HINT",
     "load_robot",
+    "canonical_name",
+    "robot_label",
     "robot_names",
     "robots_directory",
     "assumed_friction",
@@ -64,11 +66,16 @@ class Friction:
         coulomb: a Coulomb level per joint [N m], for scenarios that ask for Coulomb friction (None: none
             known).
         source: where the numbers come from, or that they are an assumption and why.
+        armature: the reflected rotor inertia I_a per joint [kg m^2] (a URDF has no field for it; 0 where
+            none is known).
+        armature_source: where it comes from, or that none is known.
     """
 
     viscous: tuple[float, ...]
     coulomb: tuple[float, ...] | None
     source: str
+    armature: tuple[float, ...] | float = 0.0
+    armature_source: str = "none known: 0 (the URDF's link inertias alone)"
 
 
 def assumed_friction(effort_limits: tuple[float, ...]) -> tuple[float, ...]:
@@ -88,6 +95,11 @@ def assumed_friction(effort_limits: tuple[float, ...]) -> tuple[float, ...]:
 _GAZ_PHI1 = (0.54615, 0.87224, 0.64068, 1.2794, 0.83904, 0.30301, 0.56489)
 _GAZ_PHI2 = (5.1181, 9.0657, 10.136, 5.5903, 8.3469, 17.133, 10.336)
 
+_MENAGERIE_ARMATURE = (
+    "assumed: 0.1 kg m^2 on every joint, as MuJoCo Menagerie's {file} of the same robot sets it (an estimate of "
+    "that model, not an identification; the maker publishes no rotor inertias)"
+)
+
 FRICTION: dict[str, Friction] = {
     "panda": Friction(
         # The identified law is a smoothed Coulomb friction with no viscous term; the paper's model is viscous
@@ -96,6 +108,8 @@ FRICTION: dict[str, Friction] = {
         viscous=tuple(round(a * b / 4.0, 6) for a, b in zip(_GAZ_PHI1, _GAZ_PHI2, strict=True)),
         coulomb=_GAZ_PHI1,
         source="Gaz et al. 2019 (RA-L): f_v = phi1 phi2 / 4, the slope at rest of their sigmoid; Coulomb phi1",
+        armature=0.1,
+        armature_source=_MENAGERIE_ARMATURE.format(file="franka_emika_panda/panda.xml"),
     ),
     "ur5": Friction(
         viscous=assumed_friction((150.0, 150.0, 150.0, 28.0, 28.0, 28.0)),
@@ -106,6 +120,8 @@ FRICTION: dict[str, Friction] = {
         viscous=assumed_friction((50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0)),
         coulomb=None,
         source="assumed: f_v = 0.01 s/rad x the URDF's effort limit (the URDF's damping 10/5/2 is Gazebo tuning)",
+        armature=0.1,
+        armature_source=_MENAGERIE_ARMATURE.format(file="ufactory_xarm7/xarm7.xml"),
     ),
 }
 """Each described robot's joint friction, with its source."""
@@ -198,8 +214,9 @@ def _parse_described(directory: Path, entry: DescribedRobot) -> SerialArm:
         locked=dict(entry.locked),
         tool_frame=entry.tool_frame,
         viscous_friction=friction.viscous,
+        armature=friction.armature,
         q_home=entry.q_home,
-        source=f"example-robot-data {entry.file}; friction: {friction.source}",
+        source=f"example-robot-data {entry.file}; friction: {friction.source}; armature: {friction.armature_source}",
     )
 
 
@@ -267,6 +284,28 @@ def coulomb_friction_of(name: str) -> tuple[float, ...] | None:
     return None if friction is None else friction.coulomb
 
 
+def is_file_name(name: str) -> bool:
+    """Whether a robot name is a file's path (it ends with ``.urdf`` or ``.xml``, or holds a directory)."""
+    return name.lower().endswith((".urdf", ".xml")) or "/" in name or "\\" in name
+
+
+def canonical_name(name: str) -> str:
+    """A built-in robot's name as the registry spells it: lower case, ``chainN`` without leading zeros
+    (``CHAIN7`` and ``chain07`` are ``chain7``); a file's path as it is."""
+    if is_file_name(name):
+        return name
+    lowered = name.strip().lower()
+    chain = _CHAIN.fullmatch(lowered)
+    return f"chain{int(chain.group(1))}" if chain else lowered
+
+
+def robot_label(name: str) -> str:
+    """The short name a robot's outputs carry (``runs/<scenario>-<label>/``): a built-in robot's canonical
+    name, a file's name (``panda.xml``, ``ur5_robot.urdf``), so that a file and a built-in robot of one
+    name do not share outputs."""
+    return Path(name).name if is_file_name(name) else canonical_name(name)
+
+
 def robot_names() -> list[str]:
     """The names a user can give, with the chains written out as examples."""
     return ["arm3r", "chain6", "chain7", *DESCRIBED_ROBOTS]
@@ -309,7 +348,7 @@ def load_robot(name: str | RobotChoice) -> ArmParams | SerialArm:
         ModelFileError: a file that is not a serial arm of revolute joints.
     """
     choice = name if isinstance(name, RobotChoice) else RobotChoice(name)
-    name = choice.name
+    name = canonical_name(choice.name)
     chain = _CHAIN.fullmatch(name)
     joints = int(chain.group(1)) if chain else 0
     if name == "arm3r" or 1 <= joints <= MAX_CHAIN:
@@ -330,8 +369,8 @@ def load_robot(name: str | RobotChoice) -> ArmParams | SerialArm:
                 q_home=entry.q_home if choice.q_home is None else choice.q_home,
             )
         return _described(entry)
-    if name.endswith((".urdf", ".xml")):
-        return _from_file(Path(name), choice)
+    if is_file_name(name):
+        return _from_file(Path(name).expanduser(), choice)
     raise InvalidParameterError(
         f"unknown robot {name!r}: choose arm3r (the paper's arm), chainN with N from 1 to {MAX_CHAIN}, "
         f"{', '.join(DESCRIBED_ROBOTS)} (with example-robot-data), or a .urdf or .xml file",
