@@ -123,7 +123,8 @@ def row(path: Path, name: str) -> str:
     state = free.arm_state
     tracking = f"{err:.3g}" + ("" if state.failure is None else " (lost)")
     physics = f"{state.timestep_s:g} s {state.integrator}"
-    return f"| `{name}` | {_honoured(arm)}; {physics} | {check} | {gap} | {tracking} | {fa} | {pushes} | {ratio} | {spin} |"
+    cells = [f"`{name}`", f"{_honoured(arm)}; {physics}", check, gap, tracking, fa, pushes, ratio, spin]
+    return "| " + " | ".join(cells) + " |"
 
 
 HEADER = (

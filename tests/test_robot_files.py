@@ -97,10 +97,8 @@ def test_the_friction_gap_is_reported_within_its_bound() -> None:
 def test_pinocchio_is_no_reference_for_inertia_mujoco_takes_from_geoms(tmp_path: Path, capsys) -> None:
     """A moving body without <inertial> gets its geoms' inertia from MuJoCo, which Pinocchio's MJCF parser
     does not compute: the check names the body, holds the model to MuJoCo on the file, and passes."""
-    text = HAND.read_text().replace(
-        '<body name="hand" pos="0 0 0.06">\n                <inertial mass="0.4" pos="0 0 0.02" diaginertia="0.0005 0.0003 0.0005"/>',
-        '<body name="hand" pos="0 0 0.06">',
-    )
+    inertial = '<inertial mass="0.4" pos="0 0 0.02" diaginertia="0.0005 0.0003 0.0005"/>'
+    text = HAND.read_text().replace(inertial, "")
     assert text != HAND.read_text()
     path = tmp_path / "geoms.xml"
     path.write_text(text)
@@ -190,6 +188,8 @@ def test_the_default_task_on_a_file_tracks_and_detects_both_pushes() -> None:
 
 
 # ---------------------------------------------------------------- refused in one line
+_FIXED = '<fixed name="t"><joint joint="ja" coef="1"/><joint joint="jb" coef="1"/></fixed>'
+_BODY_C = '<body name="c"><joint name="jc" axis="1 0 0"/><inertial mass="1" pos="0 0 0" diaginertia="1 1 1"/></body>'
 _ARM = """<mujoco><worldbody><body name="a" pos="0 0 0.1"><joint name="ja" axis="0 0 1" {extra}/>
 <inertial mass="1" pos="0 0 0.05" diaginertia="0.01 0.01 0.01"/>
 <body name="b" pos="0 0 0.1" {body}><joint name="jb" type="{kind}" axis="0 1 0"/>
@@ -204,9 +204,7 @@ _ARM = """<mujoco><worldbody><body name="a" pos="0 0 0.1"><joint name="ja" axis=
         ({"extra": 'stiffness="10"'}, "joint 'ja' has a spring (stiffness)"),
         ({"extra": 'ref="20"'}, "joint 'ja' has ref=0.349"),  # MJCF angles are degrees by default
         (
-            {
-                "tail": '<tendon><fixed name="t"><joint joint="ja" coef="1"/><joint joint="jb" coef="1"/></fixed></tendon>'
-            },
+            {"tail": f"<tendon>{_FIXED}</tendon>"},
             "tendon 't' couples moving joints",
         ),
         (
@@ -216,7 +214,7 @@ _ARM = """<mujoco><worldbody><body name="a" pos="0 0 0.1"><joint name="ja" axis=
         (
             {
                 "kind": "slide",
-                "inner": '<body name="c"><joint name="jc" axis="1 0 0"/><inertial mass="1" pos="0 0 0" diaginertia="1 1 1"/></body>',
+                "inner": _BODY_C,
             },
             "joint 'jb' is a slide and carries the joints ['jc']",
         ),
@@ -252,12 +250,19 @@ def test_locking_a_joint_of_the_chain_adds_to_the_default_locks_and_keeps_the_ho
     assert own.worst < ATOL_NM
 
 
-_URDF = """<robot name="r"><link name="base"/>
-<link name="a"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
-<link name="b"><inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+_LINK = '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+_URDF = (
+    """<robot name="r"><link name="base"/>
+<link name="a">"""
+    + _LINK
+    + """</link>
+<link name="b">"""
+    + _LINK
+    + """</link>
 <joint name="j1" type="{kind}"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/><limit {limit}/></joint>
 <joint name="j2" type="revolute"><parent link="a"/><child link="b"/><origin xyz="0 0 0.2"/><axis xyz="0 1 0"/>
 <limit lower="-1" upper="1" effort="10" velocity="1"/>{mimic}</joint></robot>"""
+)
 
 
 @pytest.mark.parametrize(

@@ -6,10 +6,10 @@ What is in it (entity paths; ``time`` is the one timeline, in seconds):
   true q), with its solids under ``.../geom``: for an arm simulated from its MJCF file, every geom of the
   file as MuJoCo compiled it (meshes, boxes, capsules ...; ``.../geom/visual/<k>`` and the collision geoms,
   translucent, under ``.../geom/collision/<k>``); else the description's meshes (a URDF's), its cylinders,
-  or a line to the next joint where it has none; ``world/ee`` the end-effector; ``world/path/desired`` and ``world/path/actual`` the
-  two paths as lines; ``world/contact`` the point each push acts at (its named contact point: the
-  end-effector or a point on another link) and ``world/push`` the force there as an arrow (1 cm per N),
-  while the push acts. The 3D scene is decimated to ``scene_hz``.
+  or a line to the next joint where it has none; ``world/ee`` the end-effector; ``world/path/desired`` and
+  ``world/path/actual`` the two paths as lines; ``world/contact`` the point each push acts at (its named
+  contact point: the end-effector or a point on another link) and ``world/push`` the force there as an
+  arrow (1 cm per N), while the push acts. The 3D scene is decimated to ``scene_hz``.
 - ``plots/q/actual``, ``plots/q/desired``, ``plots/qd``, ``plots/tau_ext`` (the true J_c^T F),
   ``plots/residual/<detector>`` with ``plots/threshold/<detector>`` (+T and -T), and
   ``plots/x_hat/<detector>`` for the adaptive detectors: every physics (or detector) sample, one series
@@ -206,7 +206,7 @@ def _file_geometry(rec: rr.RecordingStream, arm: SerialArm) -> None:
         p_geom = r_link.T @ (data.geom_xpos[g] - o_link)
         collision = model.geom_contype[g] != 0 or model.geom_conaffinity[g] != 0
         rgba = model.mat_rgba[model.geom_matid[g]] if model.geom_matid[g] >= 0 else model.geom_rgba[g]
-        color = [int(round(255 * c)) for c in rgba[:3]] + [_COLLISION_ALPHA if collision else 255]
+        color = [round(255 * float(c)) for c in rgba[:3]] + [_COLLISION_ALPHA if collision else 255]
         shape = _geom_shape(model, g, color)
         if shape is None:
             continue
