@@ -14,7 +14,10 @@ is downloaded. For each arm file (default: :data:`FILES`, those present under ``
   happened);
 - the default pushes: per push, the delay of each of the two detectors and the link each isolates (``!``
   where it is not the pushed link), the largest commanded torque over the effort limit, and, where a
-  last-link push spins a light wrist, its largest joint excursion during the push.
+  last-link push spins a light wrist, its largest joint excursion during the push;
+- the cost: the default episode (three detectors) over as many plain ``mj_step`` of the same simulated
+  model (collision geometry included) from Python, the median of 3 pairs timed back to back (``bench``'s
+  ratio, :func:`detector.cli.bench.paired_ratio`).
 
 CI has no copy of Menagerie, so docs/robots.md quotes this table (with the command) and no test compares it.
 """
@@ -22,12 +25,15 @@ CI has no copy of Menagerie, so docs/robots.md quotes this table (with the comma
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from detector.cli.bench import mujoco_only, paired_ratio
 from detector.control.tracking import TrackingBounds
 from detector.episode.run import run_episode
 from detector.evaluation.file_check import file_agreement
@@ -78,7 +84,14 @@ def _check(arm) -> tuple[str, str]:
     own = file_agreement(arm, states)
     worst = max(own.worst, agreement(arm, n_states=20, seed=0).worst)
     gap = max(own.friction_gap) if own.friction_gap else 0.0
-    return f"{worst:.0e}", (f"{gap:.2f}" if gap > 0 else "-")
+    return _bound(worst), (f"{gap:.2f}" if gap > 0 else "-")
+
+
+def _bound(worst: float) -> str:
+    """Round-off as a bound (``< 1e-12``), never as its digits; a disagreement above 1e-9 as its value."""
+    if worst >= 1e-9:
+        return f"{worst:.1e} (fails)"
+    return f"< 1e-{math.floor(-math.log10(worst))}" if worst > 0 else "0"
 
 
 def _run(scenario, pushes: bool):
@@ -113,7 +126,8 @@ def row(path: Path, name: str) -> str:
         arm = as_serial_arm(load_robot(RobotChoice(str(path))))
         scenario = parse_scenario({"robot": str(path)}, "<menagerie>", "paper-collision")
     except TestbedError as exc:
-        return f"| `{name}` | refused: {exc} | | | | | | |"
+        # The message names the file by its absolute path; the table names it by its place in Menagerie.
+        return f"| `{name}` | refused: {str(exc).replace(os.path.abspath(path), name)} | | | | | | | | |"
     check, gap = _check(arm)
     free = _run(scenario, pushes=False)
     err = max(free.arm_state.max_tracking_error_rad)
@@ -123,15 +137,18 @@ def row(path: Path, name: str) -> str:
     state = free.arm_state
     tracking = f"{err:.3g}" + ("" if state.failure is None else " (lost)")
     physics = f"{state.timestep_s:g} s {state.integrator}"
+    episode = replace(scenario.episode, tracking=TrackingBounds(allow=True))
+    cost = paired_ratio(lambda: mujoco_only(arm), lambda: run_episode(episode, scenario.detectors), 3)
     cells = [f"`{name}`", f"{_honoured(arm)}; {physics}", check, gap, tracking, fa, pushes, ratio, spin]
+    cells.append(f"{cost['ratio']:.2f}")
     return "| " + " | ".join(cells) + " |"
 
 
 HEADER = (
     "| file | honoured | check [N m] | friction gap [N m] | no push: error [rad] | false alarms m/a | "
     "pushes: delay [ms]/isolated link, momentum and adaptive | max abs(tau)/limit | first push: largest "
-    "joint error [rad] |\n"
-    "|---|---|---|---|---|---|---|---|---|"
+    "joint error [rad] | episode / MuJoCo alone |\n"
+    "|---|---|---|---|---|---|---|---|---|---|"
 )
 
 

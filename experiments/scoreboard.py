@@ -166,7 +166,12 @@ def soak(robot: str, hours: float, seed: int = 0) -> EpisodeResult:
         viscous_friction_rate=tuple(float(v) for v in 0.5 * fv / duration),
         coulomb_friction=0.3,
     )
-    episode = replace(scenario.episode, sensors=DEFAULT_NOISE, changes=changes, log_every=100, duration_s=duration)
+    # The controller is told of no change either (as in the built-in all-at-once): its tracking degrades, the
+    # bound is that scenario's.
+    tracking = builtin_scenarios(robot)["all-at-once"].episode.tracking
+    episode = replace(
+        scenario.episode, sensors=DEFAULT_NOISE, changes=changes, log_every=100, duration_s=duration, tracking=tracking
+    )
     return run_episode(episode, _detectors(scenario.detectors))
 
 

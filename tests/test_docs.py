@@ -259,6 +259,7 @@ SHORTENED = {
     ".venv/bin/collision-testbed bench": "--repeats 1 --workers 1",
     ".venv/bin/collision-testbed bench --robot chain7": "--repeats 1 --workers 1",
     ".venv/bin/collision-testbed bench --robot panda": "--repeats 1 --workers 1",
+    ".venv/bin/collision-testbed bench --robot tests/models/arm4_hand.xml": "--repeats 1 --workers 1",
     ".venv/bin/python experiments/paper_gains.py": "--k 20 --lambda1 150 --lambda2 110",
     ".venv/bin/python experiments/unknown_dynamics.py": "--scenarios sensor-noise",
     ".venv/bin/python experiments/long_run.py": "--hours 0.01",
@@ -270,7 +271,12 @@ NOT_RUN = {
     "make run": "it creates the environment this test runs in",
     "make test": "it runs this test",
     "make lock": "it rewrites the repository's constraints.txt from the environment installed now",
-    ".venv/bin/rerun runs/paper-collision/recording.rrd": "it opens a window; `rerun rrd verify` on the file runs",
+    ".venv/bin/rerun runs/paper-collision-arm3r/recording.rrd": (
+        "it opens a window; `rerun rrd verify` on the file runs"
+    ),
+    ".venv/bin/python experiments/menagerie.py --menagerie ../mujoco_menagerie": (
+        "it needs a copy of MuJoCo Menagerie with its meshes, which CI does not have"
+    ),
 }
 
 AS_IS_LIMIT_S = 30.0  # a command that takes longer belongs in SHORTENED

@@ -208,7 +208,7 @@ def test_calibration_survives_the_run_it_suggests_and_has_a_floor(tmp_path: Path
     monkeypatch.chdir(tmp_path)
     assert main(["calibrate", "--duration", "2", "--detectors", "momentum,paper"]) == 0
     out, err = capsys.readouterr()
-    thr = Path("runs") / "paper-collision-thresholds.toml"
+    thr = Path("runs") / "paper-collision-arm3r-thresholds.toml"
     written = tomllib.loads(thr.read_text())["thresholds"]
     # The exact model leaves the paper's residual at round-off: the floor stands in, with a warning.
     # So does the momentum observer's (about 1e-3 N m over 2 s): both get the floor, with a warning.
@@ -219,7 +219,7 @@ def test_calibration_survives_the_run_it_suggests_and_has_a_floor(tmp_path: Path
     assert suggested[:2] == ["collision-testbed", "run"] and suggested[-2:] == ["--thresholds", str(thr)]
     assert main([*suggested[1:], "--no-recording", "--no-figures"]) == 0
     assert tomllib.loads(thr.read_text())["thresholds"] == written, "the run replaced the calibration"
-    summary = json.loads((Path("runs") / "paper-collision" / "summary.json").read_text())
+    summary = json.loads((Path("runs") / "paper-collision-arm3r" / "summary.json").read_text())
     assert summary["detectors"]["paper"]["false_alarms"]["count"] == 0
     np.testing.assert_allclose(summary["detectors"]["momentum"]["thresholds"], written["momentum"], rtol=1e-5)
 

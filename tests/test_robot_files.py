@@ -110,10 +110,11 @@ def test_pinocchio_is_no_reference_for_inertia_mujoco_takes_from_geoms(tmp_path:
     assert "not a reference: body 'hand'" in capsys.readouterr().out
 
 
-def test_check_holds_the_file_and_prints_each_reference(capsys) -> None:
+def test_check_holds_the_file_and_prints_each_reference(capsys, monkeypatch) -> None:
+    monkeypatch.chdir(HAND.parents[2])
     assert main(["check", "--robot", str(HAND), "--states", "10"]) == 0
     out = capsys.readouterr().out
-    assert f"reading the file itself ({HAND.resolve()}, 2 locked joint(s) held)" in out
+    assert "reading the file itself (tests/models/arm4_hand.xml, 2 locked joint(s) held)" in out
     assert "vs pinocchio.rnea (buildModelFromMJCF)" in out and "friction, by construction not checked" in out
     assert out.rstrip().endswith("OK: all agree to 1e-9")
 
@@ -336,3 +337,40 @@ def test_load_robot_and_the_model_are_exported() -> None:
     arm = detector.load_robot(str(HAND))
     tau = detector.AnalyticModel(arm).inverse_dynamics(np.zeros(4), np.zeros(4), np.ones(4))
     assert tau.shape == (4,)
+
+
+def test_a_sweep_marks_a_point_that_lost_its_path_failed(tmp_path: Path) -> None:
+    """The light wrist without its armature loses its path (module docs/robots.md): a sweep's point on it
+    is a failed row naming why, not a result."""
+    from detector.sweep.run import SweepConfig, run_point, sweep_points
+
+    bare = tmp_path / "bare_wrist.xml"
+    bare.write_text(WRIST.read_text().replace(' armature="0.02"', ""))
+    assert bare.read_text() != WRIST.read_text()
+    config = SweepConfig(
+        robot=str(bare),
+        magnitudes=(5.0,),
+        onsets=(1.0,),
+        durations=(0.2,),
+        duration_s=3.0,
+        directions=SweepConfig().directions[:1],
+    )
+    rows = run_point(config.resolve_scenario(), config, sweep_points(config)[0])
+    assert len(rows) == 1 and rows[0]["error"].startswith("TrackingError: the arm lost its path"), rows
+
+
+def test_an_actuator_s_own_armature_moves_to_its_joint(tmp_path: Path) -> None:
+    """MuJoCo 4 actuators may carry an armature (here from the file's default class, gear 2 on the
+    shoulder): it belongs to the drive, so the joint gets gear^2 times it and the testbed's motors none;
+    MuJoCo reading the file agrees."""
+    if not hasattr(mujoco.MjModel, "actuator_armature"):
+        pytest.skip("this MuJoCo has no actuator armature")
+    text = WRIST.read_text().replace("<worldbody>", '<default><motor armature="0.3"/></default>\n  <worldbody>')
+    text = text.replace('<motor joint="shoulder"', '<motor joint="shoulder" gear="2"')
+    path = tmp_path / "drives.xml"
+    path.write_text(text.replace('forcerange="-30 30"', 'forcerange="-15 15"'))
+    arm = load_mjcf(path)
+    np.testing.assert_allclose(arm.armature, [0.1 + 4 * 0.3, 0.02 + 0.3], atol=1e-12)
+    np.testing.assert_allclose(arm.effort_limits, [30.0, 5.0], atol=0)
+    np.testing.assert_allclose(simulation_model(arm).actuator_armature, 0.0, atol=0)
+    assert file_agreement(arm, random_states(5, seed=3, joints=arm.n)).worst < ATOL_NM

@@ -21,7 +21,7 @@ from detector.model.dynamics import AnalyticModel
 from detector.robot.description import SerialArm
 from detector.robot.mjcf import to_mjcf
 from detector.robot.mjcf_file import load_mjcf
-from detector.robot.registry import DESCRIBED_ROBOTS, FRICTION, load_robot, robots_directory
+from detector.robot.registry import DESCRIBED_ROBOTS, FRICTION, RobotChoice, load_robot, robots_directory
 from detector.robot.urdf import load_urdf
 
 ROBOTS_DIR = robots_directory()
@@ -64,6 +64,7 @@ def test_dynamics_match_pinocchio_on_the_original_urdf(robot) -> None:
     pm, pd = _pinocchio(name)
     assert pm.nv == arm.n
     fv = np.array(arm.viscous_friction)  # Pinocchio's rnea has no friction; ours is the registry's table
+    pm.armature[:] = arm.armature  # a URDF has no armature either: the table's, which rnea and crba add
     for q, qd, qdd in _states(arm.n, seed=13):
         np.testing.assert_allclose(
             model.inverse_dynamics(q, qd, qdd), pin.rnea(pm, pd, q, qd, qdd) + fv * qd, rtol=0, atol=ATOL_NM
@@ -270,18 +271,18 @@ def test_the_middle_link_push_is_detected_and_isolated_to_its_link(default_runs,
 @needs_data
 @pytest.mark.parametrize("name", NAMES)
 def test_the_last_link_push_is_detected(default_runs, name: str) -> None:
-    """Detected by both on every arm, and isolated to the last link and identified within 2 N of its 100 N
-    there, but on the xArm7: its link 7 (the flange, 1e-4 kg m^2 about its axis) is so light that under
-    computed torque at kp = 80 the push spins it 2.5 rad in 0.1 s, the push's moment about joint 7 turns over
-    and stays under the threshold, and isolation names link 6 (docs/robots.md)."""
+    """Detected by both on every arm, isolated to the last link and identified within 2 N there. The
+    xArm7's link 7 (its flange, 1e-4 kg m^2 about its axis) holds against the push with the 0.1 kg m^2 of
+    armature its table gives it (as Menagerie's xarm7.xml); without it, computed torque at kp = 80 spun the
+    flange 2.5 rad in 0.1 s and isolation named link 6 (docs/robots.md)."""
     result = default_runs[name]
     n = result.q.shape[1]
     for trace in result.detectors.values():
         push = trace.metrics.pushes[0]
         assert push.link == n and push.detected and push.delay_ms < 10.0, (name, trace.spec.name, push)
-        assert push.isolated_link == (6 if name == "xarm7" else n), (name, trace.spec.name, push)
-        if name != "xarm7":  # identified at the point it acts (linkN: the tool frame is on the last axis)
-            assert push.force_estimate_error_isolated_N < 2.0, (name, trace.spec.name, push)
+        assert push.isolated_link == n, (name, trace.spec.name, push)
+        # identified at the point it acts (linkN: the tool frame is on the last axis)
+        assert push.force_estimate_error_isolated_N < 2.0, (name, trace.spec.name, push)
 
 
 def test_identification_assumes_the_point_the_last_link_push_acts_at() -> None:
@@ -374,3 +375,22 @@ def _excitation():
     from detector.control.excitation import FourierExcitation
 
     return FourierExcitation()
+
+
+@needs_data
+def test_a_robot_table_s_locks_add_to_the_robot_s_own_and_the_pose_follows() -> None:
+    """Locking the Panda's wrist joint keeps its fingers locked too; the home pose, the friction table and
+    its Coulomb levels follow the six joints left."""
+    from detector.io.scenario import parse_scenario
+
+    arm = load_robot(RobotChoice("panda", locked=(("panda_joint7", 0.5),)))
+    assert arm.n == 6 and dict(arm.model_file.locked) == {
+        "panda_finger_joint1": 0.0,
+        "panda_finger_joint2": 0.0,
+        "panda_joint7": 0.5,
+    }
+    np.testing.assert_allclose(arm.q_home, DESCRIBED_ROBOTS["panda"].q_home[:6], atol=0)
+    np.testing.assert_allclose(arm.viscous_friction, FRICTION["panda"].viscous[:6], atol=0)
+    table = {"robot": {"name": "panda", "locked": {"panda_joint7": 0.5}}, "changes": {"coulomb_friction": "robot"}}
+    scenario = parse_scenario(table, "<test>", "t")
+    np.testing.assert_allclose(scenario.episode.changes.coulomb_friction, FRICTION["panda"].coulomb[:6], atol=0)

@@ -508,6 +508,15 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def _shown(path: str) -> str:
+    """``path`` relative to the working directory where it lies below it, as a user would write it."""
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:  # another drive
+        return path
+    return path if rel.startswith("..") else rel
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
     from detector.evaluation.file_check import file_agreement
     from detector.evaluation.reference import agreement, random_states
@@ -521,8 +530,10 @@ def _cmd_check(args: argparse.Namespace) -> int:
     print(f"{what}, rigid body with armature and viscous friction, {args.states} random states (seed {args.seed}),")
     print("|q| <= pi, |qd| <= 3 rad/s, |qdd| <= 10 rad/s^2; largest absolute difference:")
     rows = list(result.torque_rows())
-    simulated = "the file as the testbed simulates it" if arm.simulates_file else "the generated MJCF"
-    print(f"  against MuJoCo on {simulated} and Pinocchio on the generated MJCF:")
+    if arm.simulates_file:
+        print("  against MuJoCo on the file as the testbed simulates it and Pinocchio on the generated MJCF:")
+    else:
+        print("  against MuJoCo and Pinocchio on the generated MJCF:")
     for label, value, unit in rows:
         print(f"    {label:<50} {value:9.2e} {unit}")
     worst = result.worst
@@ -530,7 +541,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
         mf = arm.model_file
         own = file_agreement(arm, random_states(args.states, args.seed, joints=arm.n))
         held = f", {len(mf.locked)} locked joint(s) held" if mf.locked else ""
-        print(f"  against MuJoCo and Pinocchio reading the file itself ({mf.path}{held}):")
+        print(f"  against MuJoCo and Pinocchio reading the file itself ({_shown(mf.path)}{held}):")
         for label, value, unit in own.rows():
             if np.isnan(value):
                 print(f"    {label:<50} not a reference: {own.pinocchio_unable}")
@@ -588,14 +599,15 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     print(f"{'name':<{width}}  joints  source")
     for name, n, source in rows:
         print(f"{name:<{width}}  {n:>6}  {source}")
-    print("or a path to a .urdf or .xml (MJCF) file of a serial arm of revolute joints")
+    print("or the path of an MJCF or URDF file of a serial arm, simulated as the file describes it (docs/robots.md)")
     return 0
 
 
 # ---------------------------------------------------------------- parser
 ROBOT_HELP = (
     "the robot: arm3r (the paper's arm, default), chainN (a seeded DH chain of N = 1 to 12 joints), ur5, panda, "
-    "xarm7 (with example-robot-data), or a .urdf or MJCF .xml file; `collision-testbed robots` lists them"
+    "xarm7 (with example-robot-data), or the path of an MJCF or URDF file, simulated as the file describes it; "
+    "`collision-testbed robots` lists them"
 )
 
 
@@ -672,13 +684,14 @@ def _parser() -> argparse.ArgumentParser:
         help="run one episode and write summary, recording and figures",
         description="Run one episode with all chosen detectors side by side. Writes summary.json, "
         "recording.rrd (open it with the `rerun` viewer installed beside this command), timeseries.npz and "
-        "figures/ into --out (default runs/SCENARIO/).",
+        "figures/ into --out (default runs/SCENARIO-ROBOT/).",
     )
     _add_scenario_args(run)
     run.add_argument(
         "--out",
         metavar="DIR",
-        help="output directory: new, empty or an earlier run's, which is replaced whole (default: runs/<scenario>/)",
+        help="output directory: new, empty or an earlier run's, which is replaced whole "
+        "(default: runs/<scenario>-<robot>/)",
     )
     run.add_argument("--no-recording", action="store_true", help="skip the Rerun recording")
     run.add_argument("--no-figures", action="store_true", help="skip the matplotlib figures")
@@ -692,7 +705,7 @@ def _parser() -> argparse.ArgumentParser:
         "per detector and joint (paper section 5) to a TOML file for `run --thresholds FILE`.",
     )
     _add_scenario_args(cal, pushes=False)
-    cal.add_argument("--out", metavar="FILE", help="thresholds file (default: runs/<scenario>-thresholds.toml)")
+    cal.add_argument("--out", metavar="FILE", help="thresholds file (default: runs/<scenario>-<robot>-thresholds.toml)")
     cal.add_argument("--margin", type=float, default=0.1, help="safety margin as a fraction of 2 m_r (default 0.1)")
     cal.add_argument(
         "--noise-sigmas",
@@ -729,7 +742,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("--config", metavar="SWEEP.toml", help="a sweep file: a [sweep] table with these keys")
     sweep.add_argument(
-        "--out", metavar="DIR", help="output directory: new, empty or this sweep's (default: runs/sweep-<scenario>/)"
+        "--out",
+        metavar="DIR",
+        help="output directory: new, empty or this sweep's (default: runs/sweep-<scenario>-<robot>/)",
     )
     sweep.add_argument("--scenario", metavar="NAME", help="base scenario (default: paper-collision)")
     sweep.add_argument("--robot", metavar="NAME", help=ROBOT_HELP)

@@ -349,7 +349,7 @@ class ModelArrays(NamedTuple):
 
     Attributes:
         kinematics: the chain's geometry (:class:`detector.model.kernels.Kinematics`).
-        standard: the 12 n standard parameters pi (``AnalyticModel.standard_parameters()``).
+        standard: the 13 n standard parameters pi (``AnalyticModel.standard_parameters()``).
         columns: the base parameters' columns of the standard regressors (int64), in the order of X.
         rot, org, chain: scratch of :func:`detector.model.kernels.chain` (n x 3 x 3, n x 3, n x (2n+2) x 6).
     """

@@ -11,6 +11,8 @@ of a locked gripper, limits and contacts exert nothing at rest; friction loss is
 
 A URDF gives no armature and no identified friction (its ``<dynamics>`` is simulator tuning): the model's,
 from the per-robot table, are added to Pinocchio's torque and to MuJoCo's with its damping switched off.
+An MJCF actuator's own armature and damping (MuJoCo 4), which Pinocchio's MJCF parser does not read, are
+added to Pinocchio's side as MuJoCo reads them (gear^2 times each).
 An MJCF body that moves with the arm and has no ``<inertial>`` takes its inertia from its geoms, which
 MuJoCo computes (mesh volumes included) and Pinocchio's MJCF parser does not: Pinocchio is then no
 reference for that file, and the check says which body (the generated MJCF, with the inertias written out,
@@ -104,7 +106,26 @@ class FileReference:
         self._viscous = extra  # the table's f_v added to MuJoCo's torque (its damping is off)
         self._armature = np.array(arm.armature) if self.urdf else np.zeros(self.n)
         damping = np.asarray(self.pin.damping, dtype=float)[self.pin_v]
-        self._pin_viscous = np.array(arm.viscous_friction) if self.urdf else damping
+        drive_armature, drive_damping = self._drives(names)
+        self._pin_viscous = np.array(arm.viscous_friction) if self.urdf else damping + drive_damping
+        self._pin_armature = self._armature + drive_armature
+
+    def _drives(self, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """What MuJoCo 4 actuators add to their joints (gear^2 times their own armature and damping), as
+        MuJoCo reads the file: Pinocchio's MJCF parser knows joints only, so it is added to its side."""
+        armature, damping = np.zeros(self.n), np.zeros(self.n)
+        if self.urdf or not hasattr(self.mj, "actuator_armature"):
+            return armature, damping
+        joint_of = {self._mj_joint(name, "dofadr"): k for k, name in enumerate(names)}
+        for a in range(self.mj.nu):
+            if self.mj.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+                continue
+            k = joint_of.get(int(self.mj.jnt_dofadr[self.mj.actuator_trnid[a, 0]]))
+            if k is not None:
+                g2 = float(self.mj.actuator_gear[a, 0]) ** 2
+                armature[k] += g2 * float(self.mj.actuator_armature[a])
+                damping[k] += g2 * float(np.ravel(self.mj.actuator_damping[a])[0])
+        return armature, damping
 
     def _mj_joint(self, name: str, what: str) -> int:
         j = mujoco.mj_name2id(self.mj, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -154,13 +175,13 @@ class FileReference:
         """The arm's rows of ``pinocchio.rnea`` on the file, with the damping Pinocchio read (``model.damping``;
         rnea leaves it out) and, for a URDF, the table's friction and armature [N m]."""
         tau = pin.rnea(self.pin, self.pd, *self._pin_state(q, qd, qdd))[self.pin_v]
-        return tau + self._pin_viscous * qd + self._armature * qdd
+        return tau + self._pin_viscous * qd + self._pin_armature * qdd
 
     def mass_matrix_pinocchio(self, q: np.ndarray) -> np.ndarray:
         qp, _, _ = self._pin_state(q, np.zeros(self.n), np.zeros(self.n))
         m = np.array(pin.crba(self.pin, self.pd, qp))
         m = np.triu(m) + np.triu(m, 1).T  # crba fills the upper triangle only
-        return m[np.ix_(self.pin_v, self.pin_v)] + np.diag(self._armature)
+        return m[np.ix_(self.pin_v, self.pin_v)] + np.diag(self._pin_armature)
 
 
 def _geom_inertia_body(path: Path, model: mujoco.MjModel, chain: list[str]) -> str | None:

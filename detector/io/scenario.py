@@ -668,7 +668,7 @@ def parse_scenario(
             )
         if given == "robot":
             changes_reader.raw("coulomb_friction")
-            table_coulomb = coulomb_friction_of(robot_name)
+            table_coulomb = coulomb_friction_of(robot_name, tuple(j.name for j in as_serial_arm(arm).joints))
             if table_coulomb is None or len(table_coulomb) != arm.n:
                 raise changes_reader.error(
                     "coulomb_friction",

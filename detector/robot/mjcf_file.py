@@ -40,6 +40,7 @@ from __future__ import annotations
 import copy
 import functools
 import math
+import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -151,7 +152,7 @@ def _refuse_unsupported(model: mujoco.MjModel, where: str) -> None:
                 "the testbed simulates a fixed-base arm of hinge joints"
             )
     for b in range(1, model.nbody):
-        if model.body_gravcomp[b] != 0.0:
+        if model.body_gravcomp[b] != 0.0 and model.body_weldid[b] != 0:  # on a body that moves
             raise ModelFileError(
                 f"{where}: body {_body(model, b)!r} has gravcomp={model.body_gravcomp[b]:g}, a gravity compensation "
                 "no analytic model of the testbed has: remove it from the file"
@@ -328,7 +329,8 @@ def _equality_moot(model: mujoco.MjModel, chain: _Chain, moot_tendons: set[int],
     if kind == mujoco.mjtEq.mjEQ_TENDON:
         return all(t < 0 or t in moot_tendons for t in (a, b))
     if kind in (mujoco.mjtEq.mjEQ_CONNECT, mujoco.mjtEq.mjEQ_WELD):
-        objtype = int(model.eq_objtype[e])
+        objtypes = getattr(model, "eq_objtype", None)  # sites as well as bodies since MuJoCo 3.2
+        objtype = int(objtypes[e]) if objtypes is not None else int(mujoco.mjtObj.mjOBJ_BODY)
         return chain.link[_body_of(model, objtype, a)] == chain.link[_body_of(model, objtype, b)]
     return False
 
@@ -513,8 +515,7 @@ def _edit(
         if drive.damping:
             _add_damping(js, drive.damping)
         motor = spec.add_actuator(name=f"{SITE_PREFIX}motor{k + 1}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        motor.set_to_motor()
-        motor.gear = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        _plain_motor(motor)
         motor.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
         finite = math.isfinite(drive.effort)
         motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE if finite else mujoco.mjtLimited.mjLIMITED_FALSE
@@ -546,6 +547,23 @@ def _exclude_base(spec: mujoco.MjSpec, model: mujoco.MjModel, chain: _Chain) -> 
     parent = int(model.body_parentid[first])
     if parent != 0 and chain.link[parent] < 0:
         spec.add_exclude(name=f"{SITE_PREFIX}base", bodyname1=_body(model, parent), bodyname2=_body(model, first))
+
+
+def _plain_motor(motor: mujoco.MjsActuator) -> None:
+    """A torque motor with gear 1 and nothing else: what the file's default class gives every actuator
+    (an armature, a damping, a delay) is undone, since the file's own drives' went to their joints."""
+    motor.set_to_motor()
+    motor.gear = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    for name in ("armature", "delay"):
+        if hasattr(motor, name):
+            setattr(motor, name, 0.0)
+    if hasattr(motor, "nsample"):
+        motor.nsample = 0
+    damping = getattr(motor, "damping", None)
+    if isinstance(damping, np.ndarray):
+        motor.damping = np.zeros_like(damping)
+    elif damping is not None:
+        motor.damping = 0.0
 
 
 def _options(spec: mujoco.MjSpec, mf: ModelFile) -> None:
@@ -750,7 +768,7 @@ def load_mjcf(
     if timestep_s is not None and not (math.isfinite(timestep_s) and timestep_s > 0.0):
         raise ModelFileError(f"the physics step must be a time > 0 [s], got {timestep_s!r}")
     mf = ModelFile(
-        str(Path(path).resolve()),
+        os.path.abspath(path),
         locked=tuple(sorted((locked or {}).items())),
         tool_site=tool_site,
         timestep_s=None if timestep_s is None else float(timestep_s),

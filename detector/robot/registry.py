@@ -61,7 +61,7 @@ ASSUMED_VISCOUS_PER_EFFORT = 0.01
 class Friction:
     """A robot's joint friction and where its numbers come from.
 
-    Attributes:
+    Attributes (per joint: over :attr:`joints`, the robot's own chain, base out):
         viscous: f_v per joint [N m s/rad] (eq. 2.2), what the simulated arm gets.
         coulomb: a Coulomb level per joint [N m], for scenarios that ask for Coulomb friction (None: none
             known).
@@ -69,6 +69,7 @@ class Friction:
         armature: the reflected rotor inertia I_a per joint [kg m^2] (a URDF has no field for it; 0 where
             none is known).
         armature_source: where it comes from, or that none is known.
+        joints: the names of the joints the per-joint values are of.
     """
 
     viscous: tuple[float, ...]
@@ -76,6 +77,13 @@ class Friction:
     source: str
     armature: tuple[float, ...] | float = 0.0
     armature_source: str = "none known: 0 (the URDF's link inertias alone)"
+    joints: tuple[str, ...] = ()
+
+    def of(self, values: tuple[float, ...], joints: tuple[str, ...]) -> tuple[float, ...]:
+        """The entries of a per-joint table (over :attr:`joints`, the robot's own chain) for ``joints``, the
+        chain left when some of them are locked."""
+        by_name = dict(zip(self.joints, values, strict=True))
+        return tuple(by_name[j] for j in joints)
 
 
 def assumed_friction(effort_limits: tuple[float, ...]) -> tuple[float, ...]:
@@ -110,11 +118,20 @@ FRICTION: dict[str, Friction] = {
         source="Gaz et al. 2019 (RA-L): f_v = phi1 phi2 / 4, the slope at rest of their sigmoid; Coulomb phi1",
         armature=0.1,
         armature_source=_MENAGERIE_ARMATURE.format(file="franka_emika_panda/panda.xml"),
+        joints=tuple(f"panda_joint{i}" for i in range(1, 8)),
     ),
     "ur5": Friction(
         viscous=assumed_friction((150.0, 150.0, 150.0, 28.0, 28.0, 28.0)),
         coulomb=None,
         source="assumed: f_v = 0.01 s/rad x the URDF's effort limit (no identified UR5 friction at hand)",
+        joints=(
+            "shoulder_pan_joint",
+            "shoulder_lift_joint",
+            "elbow_joint",
+            "wrist_1_joint",
+            "wrist_2_joint",
+            "wrist_3_joint",
+        ),
     ),
     "xarm7": Friction(
         viscous=assumed_friction((50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0)),
@@ -122,6 +139,7 @@ FRICTION: dict[str, Friction] = {
         source="assumed: f_v = 0.01 s/rad x the URDF's effort limit (the URDF's damping 10/5/2 is Gazebo tuning)",
         armature=0.1,
         armature_source=_MENAGERIE_ARMATURE.format(file="ufactory_xarm7/xarm7.xml"),
+        joints=tuple(f"joint{i}" for i in range(1, 8)),
     ),
 }
 """Each described robot's joint friction, with its source."""
@@ -191,6 +209,25 @@ def robots_directory() -> Path | None:
     return None
 
 
+def _customised(entry: DescribedRobot, choice: RobotChoice) -> DescribedRobot:
+    """A described robot with a ``[robot]`` table's choices: its locks added to the robot's own (a value
+    given for one of those replaces it), and its home pose, or the robot's over the joints left unlocked."""
+    if not choice.customised:
+        return entry
+    locked = dict(entry.locked) | dict(choice.locked or ())
+    q_home = entry.q_home
+    if choice.q_home is not None:
+        q_home = choice.q_home
+    elif set(locked) - set(dict(entry.locked)):  # the home pose is over the robot's own chain
+        q_home = tuple(q for j, q in zip(FRICTION[entry.name].joints, entry.q_home, strict=True) if j not in locked)
+    return replace(
+        entry,
+        locked=tuple(locked.items()),
+        tool_frame=entry.tool_frame if choice.tool_frame is None else choice.tool_frame,
+        q_home=q_home,
+    )
+
+
 def _described(entry: DescribedRobot) -> SerialArm:
     directory = robots_directory()
     if directory is None:
@@ -208,12 +245,13 @@ def _parse_described(directory: Path, entry: DescribedRobot) -> SerialArm:
     from detector.robot.urdf import load_urdf
 
     friction = FRICTION[entry.name]
+    joints = tuple(j for j in friction.joints if j not in dict(entry.locked))
     return load_urdf(
         directory / entry.file,
         name=entry.name,
         locked=dict(entry.locked),
         tool_frame=entry.tool_frame,
-        viscous_friction=friction.viscous,
+        viscous_friction=friction.of(friction.viscous, joints),
         armature=friction.armature,
         q_home=entry.q_home,
         source=f"example-robot-data {entry.file}; friction: {friction.source}; armature: {friction.armature_source}",
@@ -278,10 +316,13 @@ def _with_source(arm: SerialArm, source: str) -> SerialArm:
     return replace(arm, source=source)
 
 
-def coulomb_friction_of(name: str) -> tuple[float, ...] | None:
-    """The Coulomb levels [N m] of :data:`FRICTION` for the robot called ``name``; None where none is known."""
+def coulomb_friction_of(name: str, joints: tuple[str, ...] | None = None) -> tuple[float, ...] | None:
+    """The Coulomb levels [N m] of :data:`FRICTION` for the robot called ``name`` (of the chain ``joints``,
+    default its own); None where none is known."""
     friction = FRICTION.get(name)
-    return None if friction is None else friction.coulomb
+    if friction is None or friction.coulomb is None:
+        return None
+    return friction.coulomb if joints is None else friction.of(friction.coulomb, joints)
 
 
 def is_file_name(name: str) -> bool:
@@ -317,8 +358,8 @@ class RobotChoice:
 
     Attributes:
         name: a name of :data:`ROBOTS` or a ``.urdf`` / ``.xml`` path.
-        locked: URDF joints held fixed, name -> position [rad or m] (None: the robot's own choice, the
-            Panda's fingers; for a file, every prismatic joint at 0).
+        locked: joints held fixed, name -> position [rad or m], added to those the robot or its file locks
+            already (a built-in robot's fingers; a file's gripper and finger slides).
         tool_frame: the URDF link (MJCF site) whose origin is the ``ee`` point (None: the robot's own).
         q_home: the initial configuration [rad] (None: the robot's own).
         timestep_s: the physics step [s] of an MJCF file's simulation (None: the file's).
@@ -360,15 +401,7 @@ def load_robot(name: str | RobotChoice) -> ArmParams | SerialArm:
         arm = ArmParams() if name == "arm3r" else random_chain(joints, seed=joints)
         return arm if choice.q_home is None else replace(arm, q_home=choice.q_home)
     if name in DESCRIBED_ROBOTS:
-        entry = DESCRIBED_ROBOTS[name]
-        if choice.customised:
-            entry = replace(
-                entry,
-                locked=entry.locked if choice.locked is None else choice.locked,
-                tool_frame=entry.tool_frame if choice.tool_frame is None else choice.tool_frame,
-                q_home=entry.q_home if choice.q_home is None else choice.q_home,
-            )
-        return _described(entry)
+        return _described(_customised(DESCRIBED_ROBOTS[name], choice))
     if is_file_name(name):
         return _from_file(Path(name).expanduser(), choice)
     raise InvalidParameterError(

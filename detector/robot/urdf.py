@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from pathlib import Path
@@ -312,7 +313,7 @@ def load_urdf(
     missing = [m.path for m in build.meshes if not Path(m.path).is_file()]
     if missing:
         notes.append(f"{len(missing)} mesh file(s) not found (the recording draws lines there), e.g. {missing[0]}")
-    mf = ModelFile(str(path.resolve()), locked=tuple(sorted(held.items())), tool_site=tool_frame, kind="urdf")
+    mf = ModelFile(os.path.abspath(path), locked=tuple(sorted(held.items())), tool_site=tool_frame, kind="urdf")
     arm = serial_arm(
         name or root.get("name") or path.stem,
         build.bodies,

@@ -12,7 +12,7 @@ import numpy as np
 
 from detector._validate import vector
 from detector.exceptions import InvalidParameterError, ModelFileError, PhysicsError
-from detector.robot.arm import ArmParams
+from detector.robot.arm import ArmParams, as_serial_arm
 from detector.robot.description import EE, LinkInertia, SerialArm
 from detector.robot.mjcf import to_mjcf
 from detector.robot.mjcf_file import SITE_PREFIX, simulation_model, site_name
@@ -168,6 +168,12 @@ class Simulator:
         self.n = n = int(self.model.nu)
         self.from_file = isinstance(source, SerialArm) and source.simulates_file
         self.site_id(EE)  # the end-effector must be there
+        # The inertia each body was given: the description's links, exactly as written into the generated
+        # MJCF (MuJoCo keeps them in principal axes, to round-off); a file's bodies as MuJoCo compiled them.
+        self._given: dict[int, LinkInertia] = {}
+        if source is None or (isinstance(source, ArmParams | SerialArm) and not self.from_file):
+            links = as_serial_arm(source).links
+            self._given = {self.body_id(i + 1): link for i, link in enumerate(links)}
         # Views, not copies: they follow the data as MuJoCo writes it.
         self.q_sensor = self.data.sensordata[0:n]
         self.qd_sensor = self.data.sensordata[n : 2 * n]
@@ -235,9 +241,11 @@ class Simulator:
 
     def add_point_mass(self, mass_kg: float, point: str) -> None:
         """Attach a point mass [kg] at a contact point (a payload at the end-effector), keeping the state:
-        the point's MuJoCo body gets its own inertia with the mass merged in (:meth:`set_body_inertia`)."""
+        the point's MuJoCo body gets the inertia it was given with the mass merged in
+        (:meth:`set_body_inertia`)."""
         body, position = self.point_in_body(point)
-        self.set_body_inertia(body, self.body_inertia(body).with_point_mass(mass_kg, position))
+        given = self._given.get(body) or self.body_inertia(body)
+        self.set_body_inertia(body, given.with_point_mass(mass_kg, position))
 
     def set_link_inertia(self, link: int, inertia: LinkInertia) -> None:
         """Give the body joint ``link`` (1-based) turns new inertial parameters (:meth:`set_body_inertia`)."""
@@ -260,6 +268,7 @@ class Simulator:
         self.model.body_ipos[body] = inertia.com
         self.model.body_inertia[body] = moments
         self.model.body_iquat[body] = quat
+        self._given[body] = inertia
         saved = {name: getattr(self.data, name).copy() for name in ("qpos", "qvel", "act", "qacc_warmstart")}
         time_s = self.data.time
         mujoco.mj_setConst(self.model, self.data)
