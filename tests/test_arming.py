@@ -155,6 +155,7 @@ def test_the_scenario_keys_set_the_episode_arming(tmp_path: Path) -> None:
     assert builtin_scenarios()["paper-collision"].episode.arming == ArmingConfig()
 
 
+@pytest.mark.slow
 def test_model_error_the_adaptive_residual_arms_and_then_has_no_false_alarm(model) -> None:
 
     s = builtin_scenarios()["model-error"]

@@ -53,6 +53,7 @@ def _fails(argv: list[str], capsys, *needles: str, code: int = 2) -> str:
 
 
 # ---------------------------------------------------------------- broken physics
+@pytest.mark.slow
 def test_a_huge_push_breaks_the_physics_and_the_run_says_so(tmp_path: Path) -> None:
     out = tmp_path / "o"
     done = _cli("run", "--duration", "1", "--push", BROKEN_PUSH, *QUIET, "--out", str(out), cwd=tmp_path)
@@ -199,6 +200,7 @@ def test_a_utf8_byte_order_mark_is_fine(tmp_path: Path) -> None:
     assert load_scenario(path).episode.duration_s == 5.0
 
 
+@pytest.mark.slow
 def test_a_sweep_that_is_not_a_table_is_one_line(tmp_path: Path) -> None:
     path = tmp_path / "sweep.toml"
     path.write_text("sweep = 5\n")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 
+@pytest.mark.slow
 def test_bench_prints_every_figure_as_json(capsys) -> None:
     """The benchmark's figures exist and are sane (no timing is asserted: the machine is shared)."""
     import json

@@ -30,6 +30,8 @@ import pytest
 
 from detector.cli.commands import main
 
+pytestmark = pytest.mark.slow  # runs every command of the docs
+
 REPO = Path(__file__).resolve().parent.parent
 DOCS = [REPO / "README.md", REPO / "experiments" / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 
@@ -270,6 +272,7 @@ SHORTENED = {
 NOT_RUN = {
     "make run": "it creates the environment this test runs in",
     "make test": "it runs this test",
+    "make test-fast": "it runs the suite this test belongs to",
     "make lock": "it rewrites the repository's constraints.txt from the environment installed now",
     ".venv/bin/rerun runs/paper-collision-arm3r/recording.rrd": (
         "it opens a window; `rerun rrd verify` on the file runs"

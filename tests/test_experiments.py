@@ -99,6 +99,7 @@ def test_recording_entities_match_the_writer(tmp_path: Path) -> None:
         assert rows[entity] == n, entity
 
 
+@pytest.mark.slow
 def test_a_thinned_log_still_writes_every_output(tmp_path: Path) -> None:
     scenario = tmp_path / "thin.toml"
     scenario.write_text(
@@ -128,6 +129,7 @@ def test_figures_are_non_empty_images(short_run: Path) -> None:
         assert image[..., :3].std() > 0.05, f"{name} is blank"
 
 
+@pytest.mark.slow
 def test_contact_free_run_gets_the_contact_free_figure_numbers(tmp_path: Path) -> None:
     assert main(["run", "paper-contact-free", "--duration", "2", "--no-recording", "--out", str(tmp_path / "cf")]) == 0
     names = {p.name for p in (tmp_path / "cf" / "figures").iterdir()}
@@ -437,6 +439,7 @@ def test_scoreboard_scores_the_paper_episode() -> None:
     assert paper.false_alarms_per_hour == 0.0 and paper.hours == pytest.approx((40.0 - 0.519) / 3600.0, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_scoreboard_script_prints_every_robot_scenario_and_detector() -> None:
     """The script's table has one row per scenario and detector of each robot (the paper's arm here), and
     three more for the adaptive residual's options (``adaptive-load``, ``adaptive-state``,

@@ -23,6 +23,8 @@ import pytest
 from detector.cli import commands as cli
 from detector.io._outdir import MARKER
 
+pytestmark = pytest.mark.slow  # kills and restarts real processes
+
 CLI = [sys.executable, "-m", "detector.cli"]
 QUICK_RUN = ["run", "--no-push", "--duration", "1", "--no-recording", "--no-figures"]
 # 12 points of 4 s, two workers: a sweep that is still running when its first point is on disk.

@@ -26,6 +26,8 @@ from packaging.utils import canonicalize_name
 
 from detector.resources import scenario_dir
 
+pytestmark = pytest.mark.slow  # builds and installs the wheel in a new environment
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGE_FILES = ("pyproject.toml", "README.md", "LICENSE", "detector", "models", "experiments/scenarios")
 

@@ -249,6 +249,7 @@ def test_the_paper_table_keeps_its_layout() -> None:
     ]
 
 
+@pytest.mark.slow
 def test_figures_for_seven_joints_have_a_panel_per_joint(seven_joint_result: EpisodeResult, tmp_path) -> None:
     import matplotlib.image as mpimg
 

@@ -125,6 +125,7 @@ def test_a_push_on_link_2_is_isolated_to_link_2_where_joint_2_feels_it(point_swe
     assert rows["push1"]["isolated_link"] == 1 and not rows["push1"]["isolation_correct"]
 
 
+@pytest.mark.slow
 def test_killed_sweep_resumes_to_the_same_table(small_sweep: Path, tmp_path: Path) -> None:
     out = tmp_path / "killed"
     seen = []
@@ -187,6 +188,7 @@ def test_a_sweep_where_every_point_failed_exits_non_zero(tmp_path: Path, capsys,
     assert "2 point(s) failed; the first: SensorError: joint 2 velocity sensor read nan" in err
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_workers_or_order(small_sweep: Path, tmp_path: Path) -> None:
     out = tmp_path / "two"
     run_sweep(SMALL, out, workers=2)
@@ -197,6 +199,7 @@ def test_results_do_not_depend_on_workers_or_order(small_sweep: Path, tmp_path: 
     assert all(full[i] == seed for i, seed in sample.items())
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_rows(small_sweep: Path, tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
@@ -232,6 +235,7 @@ def test_bad_sweeps_are_refused_before_any_work(overrides: dict, message: str) -
         load_sweep_config(None, overrides)
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_is_refused_before_any_work(tmp_path: Path) -> None:
     pytest.importorskip("distributed")
     with pytest.raises(ConfigError, match=r"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:9'"):
@@ -262,6 +266,7 @@ def test_sweep_file(tmp_path: Path) -> None:
     assert parse_directions("axes")[0] == ("+x", (1.0, 0.0, 0.0))
 
 
+@pytest.mark.slow
 def test_sweep_command_writes_results_summary_and_figures(tmp_path: Path, capsys) -> None:
     out = tmp_path / "cli"
     argv = ["sweep", "--magnitudes", "0,60", "--onsets", "3", "--durations", "0.5", "--duration", "8"]

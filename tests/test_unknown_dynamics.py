@@ -110,6 +110,7 @@ def test_noise_hurts_the_papers_adaptation_not_its_differencing() -> None:
     assert result.detectors["adaptive"].metrics.false_alarms.count == 0
 
 
+@pytest.mark.slow
 def test_short_long_run() -> None:
     """Three minutes of experiments/long_run.py: no adaptive false alarm once armed (there were two in the
     first minute while its gate judged the raw residual)."""
