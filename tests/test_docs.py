@@ -280,6 +280,10 @@ NOT_RUN = {
     ".venv/bin/python experiments/menagerie.py --menagerie ../mujoco_menagerie": (
         "it needs a copy of MuJoCo Menagerie with its meshes, which CI does not have"
     ),
+    ".venv/bin/collision-testbed run --robot ../mujoco_menagerie/unitree_z1/z1.xml --no-push --no-recording "
+    "--no-figures": "it needs a copy of MuJoCo Menagerie, which CI does not have",
+    ".venv/bin/collision-testbed run docs/examples/viscous-desired.toml --robot ../mujoco_menagerie/unitree_z1/z1.xml "
+    "--no-push --no-recording --no-figures": "it needs a copy of MuJoCo Menagerie, which CI does not have",
 }
 
 AS_IS_LIMIT_S = 30.0  # a command that takes longer belongs in SHORTENED

@@ -156,6 +156,26 @@ def test_a_light_wrist_with_friction_loss_tracks_with_the_coulomb_feedforward() 
     assert errors["desired"] < 0.05 and errors["sensed"] > 4.0 * errors["desired"]
 
 
+def test_damping_beyond_the_step_needs_the_viscous_term_fed_forward(tmp_path: Path) -> None:
+    """The light wrist without armature or friction loss and with 1 N m s/rad of damping, which MuJoCo
+    integrates implicitly: a step divides the torque by I + d dt = 21 I at 2 ms. The viscous term on the
+    sensed velocity (eq. 4.1) cancels the damping and leaves the rest of the command on 21 times the inertia
+    it was computed for; fed forward (docs/examples/viscous-desired.toml) the damping acts on the error."""
+    text = WRIST.read_text().replace('armature="0.02" damping="0.05" frictionloss="1"', 'damping="1"')
+    assert 'damping="1"/>' in text
+    path = tmp_path / "damped_wrist.xml"
+    path.write_text(text)
+    example = load_scenario(Path(__file__).parents[1] / "docs" / "examples" / "viscous-desired.toml")
+    assert example.episode.gains.viscous_from == "desired"
+    scenario = _scenario({"name": str(path), "tool_frame": "tool"})
+    base = replace(scenario.episode, pushes=(), duration_s=5.0, tracking=TrackingBounds(allow=True))
+    errors = {}
+    for source in ("desired", "sensed"):
+        run = run_episode(replace(base, gains=replace(base.gains, viscous_from=source)), scenario.detectors[:1])
+        errors[source] = run.arm_state.max_tracking_error_rad[1]
+    assert errors["desired"] < 1e-3 and errors["sensed"] > 20.0 * errors["desired"]
+
+
 def test_lost_tracking_is_a_failure_unless_the_scenario_allows_it(tmp_path: Path) -> None:
     """A bound below what the arm achieves: one line naming the joint, its bound and the time; exit 3
     and no output; with ``allow`` the run goes on and its summary says why it is no result."""
