@@ -266,6 +266,10 @@ SHORTENED = {
     ".venv/bin/python experiments/unknown_dynamics.py": "--scenarios sensor-noise",
     ".venv/bin/python experiments/long_run.py": "--hours 0.01",
     ".venv/bin/python experiments/scoreboard.py": "--robots arm3r --soak-hours 0.01",
+    # About 30 s as written (33 s at the lowest versions); their tables are compared in full elsewhere.
+    ".venv/bin/collision-testbed run --robot chain7": "--no-figures",
+    ".venv/bin/collision-testbed run --robot panda": "--no-figures",
+    ".venv/bin/python experiments/robots.py": "--robots ur5",
 }
 
 # Commands this test cannot run, and why.
