@@ -350,3 +350,12 @@ def test_a_failed_figure_write_ends_a_sweep_with_one_line_and_keeps_the_results(
     )
     assert (out / "results.parquet").is_file() and (out / "summary.json").is_file()
     assert len(list((out / "points").glob("point-*.parquet"))) == 2
+
+
+@pytest.mark.parametrize("argv", [["check", "--states", "0"], ["check", "--states", "-1"], ["bench", "--repeats", "0"]])
+def test_a_count_of_nothing_is_refused_not_reported_as_agreement(argv: list[str], capsys) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(argv)
+    assert done.value.code == 2
+    err = capsys.readouterr().err
+    assert "at least 1" in err and "Traceback" not in err

@@ -241,6 +241,8 @@ _ARM = """<mujoco><worldbody><body name="a" pos="0 0 0.1"><joint name="ja" axis=
         ),
         ({"tail": '<option gravity="0 9.81 0"/>'}, "does not point along -z"),
         ({"tail": '<option><flag damper="disable"/></option>'}, '<flag damper="disable"/>'),
+        ({"tail": '<option><flag frictionloss="disable"/></option>'}, '<flag frictionloss="disable"/>'),
+        ({"tail": '<option density="1.2"/>'}, "<option density> = 1.2 gives the arm fluid forces"),
     ],
 )
 def test_what_cannot_be_honoured_is_refused_in_one_line(tmp_path: Path, parts: dict, needle: str, capsys) -> None:
@@ -251,6 +253,23 @@ def test_what_cannot_be_honoured_is_refused_in_one_line(tmp_path: Path, parts: d
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("\n") == 1, err
     assert needle in err and str(path) in err, err
+
+
+def test_a_motor_s_ctrlrange_is_its_effort_limit_and_a_position_servo_s_is_not(tmp_path: Path) -> None:
+    """A motor's force is gain x gear x ctrl with ctrl clipped to ctrlrange; a position servo's ctrlrange
+    is a range of positions."""
+    fields = {"extra": "", "body": "", "kind": "hinge", "inner": ""}
+    tail = '<actuator><motor joint="ja" gear="50" ctrlrange="-1 1"/><position joint="jb" ctrlrange="-1 1"/></actuator>'
+    path = tmp_path / "arm.xml"
+    path.write_text(_ARM.format(**fields, tail=tail))
+    arm = load_mjcf(path)
+    assert arm.effort_limits == (50.0, np.inf)
+    assert simulation_model(arm).actuator_ctrlrange[0].tolist() == [-50.0, 50.0]
+
+
+def test_a_model_friction_other_than_the_file_s_is_refused() -> None:
+    with pytest.raises(ConfigError, match=r"key 'arm.viscous_friction': is the MJCF file's joint damping"):
+        parse_scenario({"robot": str(HAND), "arm": {"viscous_friction": 5.0}}, "<test>", "t")
 
 
 def test_a_locked_joint_outside_its_range_and_an_unknown_one_are_refused() -> None:
@@ -303,6 +322,29 @@ def test_a_urdf_that_cannot_be_honoured_is_refused_in_one_line(tmp_path: Path, p
         with pytest.raises(ModelFileError) as err:
             load_robot(str(path))
         assert needle in str(err.value) and "\n" not in str(err.value), str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "needle"),
+    [
+        ('<parent link="a"/>', '<parent link="ax"/>', "joint 'j2' names <parent link='ax'>, no link"),
+        ('<link name="b">', '<link name="a">', "two <link> elements are named 'a'"),
+        ('<child link="b"/>', '<child link="a"/>', "link 'a' is the child of two joints"),
+        ('<joint name="j2"', "<joint", "a <joint> has no name"),
+        ('<mass value="1"/>', '<mass value="-1"/>', "a mass of -1 kg"),
+        ('ixx="0.01" iyy', 'ixx="0.05" iyy', "principal moments 0.01, 0.01, 0.05 kg m^2 are no body's"),
+        ('effort="10"', 'effort="-10"', "<limit effort=-10> is negative"),
+        ('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>', "<axis xyz='0 0 0'> has no direction"),
+    ],
+)
+def test_a_malformed_urdf_tree_or_inertia_is_refused_in_one_line(tmp_path: Path, old: str, new: str, needle: str):
+    text = _URDF.format(kind="revolute", limit='lower="-1" upper="1" effort="5" velocity="1"', mimic="")
+    assert old in text
+    path = tmp_path / "arm.urdf"
+    path.write_text(text.replace(old, new))
+    with pytest.raises(ModelFileError) as err:
+        load_robot(str(path))
+    assert needle in str(err.value) and "\n" not in str(err.value), str(err.value)
 
 
 def test_a_urdf_keeps_its_mimic_fingers_locked_and_its_effort_limits() -> None:

@@ -245,6 +245,17 @@ def _apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
     return replace(scenario, episode=episode, detectors=tuple(detectors))
 
 
+def _count(text: str) -> int:
+    """A whole number >= 1, for flags that count what is done (a check of no state checks nothing)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: at least 1")
+    return value
+
+
 def _out_flag(text: str) -> str:
     # Path("") is ".", which would be refused as the current directory: say what was typed instead.
     if not text.strip():
@@ -788,7 +799,7 @@ def _parser() -> argparse.ArgumentParser:
         "--repeats repetitions; the first (loading or compiling) episode apart.",
     )
     bench.add_argument("--json", action="store_true", help="print the figures as one JSON object")
-    bench.add_argument("--repeats", type=int, default=5, help="repetitions of each timing (default 5)")
+    bench.add_argument("--repeats", type=_count, default=5, help="repetitions of each timing (default 5)")
     bench.add_argument("--workers", metavar="N,M", help="worker counts for the sweep throughput (default 1 and all)")
     bench.add_argument("--robot", metavar="NAME", default="arm3r", help=ROBOT_HELP)
     bench.set_defaults(func=_cmd_bench)
@@ -801,7 +812,7 @@ def _parser() -> argparse.ArgumentParser:
         "a robot read from a file, on that file itself (MJCF or URDF); exits 1 if any difference is above 1e-9. "
         "The friction loss of an MJCF file is compared apart and reported.",
     )
-    check.add_argument("--states", type=int, default=100, help="number of random states (default 100)")
+    check.add_argument("--states", type=_count, default=100, help="number of random states (default 100)")
     check.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     check.add_argument("--robot", default="arm3r", metavar="NAME", help=ROBOT_HELP)
     check.set_defaults(func=_cmd_check)

@@ -56,6 +56,14 @@ def _urdf_without_geometry(path: Path) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+_ON_JOINT = (int(mujoco.mjtTrn.mjTRN_JOINT), int(mujoco.mjtTrn.mjTRN_JOINTINPARENT))  # gear acts on a joint
+
+
+def _first_line(exc: Exception) -> str:
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return "; ".join(lines[:2]) if lines else type(exc).__name__
+
+
 class FileReference:
     """MuJoCo and Pinocchio on the arm's own file, its locked joints held (module docstring).
 
@@ -76,11 +84,14 @@ class FileReference:
         names = [j.name for j in arm.joints]
         locked = dict(mf.locked)
         # MuJoCo
-        if self.urdf:
-            self.mj = mujoco.MjModel.from_xml_string(_urdf_without_geometry(self.path))
-            self.mj.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_DAMPER)
-        else:
-            self.mj = mujoco.MjModel.from_xml_path(str(self.path))
+        try:
+            if self.urdf:
+                self.mj = mujoco.MjModel.from_xml_string(_urdf_without_geometry(self.path))
+                self.mj.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_DAMPER)
+            else:
+                self.mj = mujoco.MjModel.from_xml_path(str(self.path))
+        except ValueError as exc:
+            raise ModelFileError(f"MuJoCo cannot read {self.path} as a reference: {_first_line(exc)}") from None
         self.mj.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
         self.mj.opt.gravity[:] = (0.0, 0.0, -arm.gravity)
         self.md = mujoco.MjData(self.mj)
@@ -91,7 +102,10 @@ class FileReference:
         self.mj_q = np.array([self._mj_joint(name, "qposadr") for name in names])
         # Pinocchio
         build = pin.buildModelFromUrdf if self.urdf else pin.buildModelFromMJCF
-        self.pin = build(str(self.path))
+        try:
+            self.pin = build(str(self.path))
+        except (ValueError, RuntimeError) as exc:
+            raise ModelFileError(f"Pinocchio cannot read {self.path} as a reference: {_first_line(exc)}") from None
         self.pin.gravity.linear = np.array([0.0, 0.0, -arm.gravity])
         self.pd = self.pin.createData()
         self.pin_joints = [self._pin_joint(name) for name in names]
@@ -118,7 +132,7 @@ class FileReference:
             return armature, damping
         joint_of = {self._mj_joint(name, "dofadr"): k for k, name in enumerate(names)}
         for a in range(self.mj.nu):
-            if self.mj.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+            if int(self.mj.actuator_trntype[a]) not in _ON_JOINT:
                 continue
             k = joint_of.get(int(self.mj.jnt_dofadr[self.mj.actuator_trnid[a, 0]]))
             if k is not None:

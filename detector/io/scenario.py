@@ -311,6 +311,9 @@ def _arm_from(reader: _Reader, base: ArmParams | SerialArm) -> ArmParams | Seria
         for key in reader.table:
             if key != "viscous_friction":
                 raise reader.error(key, f"is a field of DH arms; the robot {base.name!r} is read from a description")
+        if base.simulates_file and reader.has("viscous_friction"):
+            # The simulated arm is the file's own; a model with other damping would not be the arm simulated.
+            raise reader.error("viscous_friction", "is the MJCF file's joint damping: set it in the file")
         fv = reader.numbers("viscous_friction", base.n, allow_scalar=True)
         return _guard(reader, "viscous_friction", lambda: base.with_friction(fv)) if fv is not None else base
     if not (reader.has("dh_a") and isinstance(reader.raw("dh_a"), list) and len(reader.raw("dh_a")) != base.n):

@@ -166,11 +166,22 @@ def _refuse_unsupported(model: mujoco.MjModel, where: str) -> None:
         (mujoco.mjtDisableBit.mjDSBL_CONSTRAINT, "constraint"),
         (mujoco.mjtDisableBit.mjDSBL_DAMPER, "damper"),
         (mujoco.mjtDisableBit.mjDSBL_GRAVITY, "gravity"),
+        (mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS, "frictionloss"),
+        (mujoco.mjtDisableBit.mjDSBL_CLAMPCTRL, "clampctrl"),
+        (getattr(mujoco.mjtDisableBit, "mjDSBL_SENSOR", 0), "sensor"),
     ):
-        if flags & int(bit):
+        if int(bit) and flags & int(bit):
             raise ModelFileError(
-                f'{where}: <option><flag {what}="disable"/> switches off a term of the arm\'s dynamics; the testbed '
-                "simulates the arm with it: remove the flag"
+                f'{where}: <option><flag {what}="disable"/> switches off part of what the testbed '
+                "simulates or reads: remove the flag"
+            )
+    fluid = {"density": float(model.opt.density), "viscosity": float(model.opt.viscosity)}
+    fluid["wind"] = float(np.linalg.norm(model.opt.wind))
+    for key, value in fluid.items():
+        if value != 0.0:
+            raise ModelFileError(
+                f"{where}: <option {key}> = {value:g} gives the arm fluid forces no analytic model of the testbed "
+                "has: remove it from the file"
             )
     if getattr(model.opt, "disableactuator", 0):
         raise ModelFileError(f"{where}: <option actuatorgroupdisable> switches actuators off; remove it")
@@ -406,17 +417,35 @@ class _Drive:
     note: str
 
 
+def _torque_gain(model: mujoco.MjModel, a: int) -> float | None:
+    """The gain of an actuator whose force is gain x ctrl (a motor: fixed gain, no bias, no activation),
+    or None for any other (a position servo's ctrlrange is a range of positions, not of torques)."""
+    direct = (
+        model.actuator_gaintype[a] == mujoco.mjtGain.mjGAIN_FIXED
+        and model.actuator_biastype[a] == mujoco.mjtBias.mjBIAS_NONE
+        and model.actuator_dyntype[a] == mujoco.mjtDyn.mjDYN_NONE
+    )
+    return abs(float(model.actuator_gainprm[a, 0])) if direct else None
+
+
 def _drive(model: mujoco.MjModel, where: str, j: int, a: int | None) -> _Drive:
     name = _joint(model, j)
     limits, sources = [], []
     armature = damping = 0.0
     if a is not None:
         gear = abs(float(model.actuator_gear[a, 0]))
+        named = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
+        named = repr(named) if named else "its actuator"
         if model.actuator_forcelimited[a]:
             lo, hi = (gear * float(v) for v in model.actuator_forcerange[a])
             limits.append(min(-lo, hi))
-            named = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
-            sources.append(f"forcerange x gear of {repr(named) if named else 'its actuator'}")
+            sources.append(f"forcerange x gear of {named}")
+        torque = _torque_gain(model, a)
+        if torque is not None and model.actuator_ctrllimited[a]:
+            # A direct torque actuator's force is gain x ctrl, and MuJoCo clips ctrl to ctrlrange.
+            lo, hi = (gear * torque * float(v) for v in model.actuator_ctrlrange[a])
+            limits.append(min(-lo, hi))
+            sources.append(f"ctrlrange x gain x gear of {named}")
         armature = gear**2 * float(getattr(model, "actuator_armature", np.zeros(model.nu))[a])
         damping = gear**2 * float(getattr(model, "actuator_damping", np.zeros(model.nu))[a])
         if np.any(getattr(model, "actuator_dampingpoly", np.zeros((model.nu, 1)))[a]):
@@ -427,7 +456,10 @@ def _drive(model: mujoco.MjModel, where: str, j: int, a: int | None) -> _Drive:
         sources.append("actuatorfrcrange")
     effort = min(limits) if limits else math.inf
     if not effort > 0.0:
-        raise ModelFileError(f"{where}: joint {name!r} has an effort limit of {effort:g} N m: it could not move")
+        raise ModelFileError(
+            f"{where}: joint {name!r} cannot be driven both ways ({' and '.join(sources)} leave it no torque "
+            "of one sign): it could not follow a path"
+        )
     source = " and ".join(sources) if sources else "none in the file"
     return _Drive(effort, armature, damping, f"{name}: {effort:.4g} N m ({source})")
 

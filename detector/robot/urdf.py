@@ -143,25 +143,64 @@ def _limit(element: ET.Element | None, key: str, default: float, where: str = ""
     return value
 
 
+def _axis(joint: ET.Element, where: str) -> np.ndarray:
+    """The joint's unit ``<axis xyz>`` (x where absent); a zero or non-finite one is refused."""
+    axis = _floats(joint.find("axis"), "xyz", "1 0 0", f"{where} <axis>")
+    norm = float(np.linalg.norm(axis))
+    if not (math.isfinite(norm) and norm > 0.0):
+        raise ModelFileError(f"{where}: <axis xyz={' '.join(f'{v:g}' for v in axis)!r}> has no direction")
+    return axis / norm
+
+
+def _has_inertia(inertial: ET.Element, where: str) -> bool:
+    t = inertial.find("inertia")
+    return any(_limit(t, key, 0.0, where) != 0.0 for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"))
+
+
+def _unique(elements: list[ET.Element], tag: str, where: str) -> dict[str, ET.Element]:
+    """The elements by name; a missing or repeated name is refused."""
+    out: dict[str, ET.Element] = {}
+    for element in elements:
+        name = element.get("name")
+        if not name:
+            raise ModelFileError(f"{where}: a <{tag}> has no name")
+        if name in out:
+            raise ModelFileError(f"{where}: two <{tag}> elements are named {name!r}")
+        out[name] = element
+    return out
+
+
 class _Tree:
     """A URDF's links and joints, and which joints lie below which link."""
 
     def __init__(self, root: ET.Element, where: str) -> None:
         self.where = where
-        self.links = {link.get("name"): link for link in root.findall("link")}
-        self.joints = {j.get("name"): j for j in root.findall("joint")}
+        self.links = _unique(root.findall("link"), "link", where)
+        self.joints = _unique(root.findall("joint"), "joint", where)
         self.children: dict[str, list[ET.Element]] = {}
-        child_links = set()
-        for j in self.joints.values():
+        child_links: set[str] = set()
+        for name, j in self.joints.items():
             parent, child = j.find("parent"), j.find("child")
             if parent is None or child is None:
-                raise ModelFileError(f"{where}: joint {j.get('name')!r} lacks a <parent> or <child>")
+                raise ModelFileError(f"{where}: joint {name!r} lacks a <parent> or <child>")
+            for end in (parent, child):
+                if end.get("link") not in self.links:
+                    raise ModelFileError(f"{where}: joint {name!r} names <{end.tag} link={end.get('link')!r}>, no link")
+            if child.get("link") in child_links:
+                raise ModelFileError(f"{where}: link {child.get('link')!r} is the child of two joints")
             self.children.setdefault(parent.get("link"), []).append(j)  # type: ignore[arg-type]
-            child_links.add(child.get("link"))
+            child_links.add(child.get("link"))  # type: ignore[arg-type]
         roots = [n for n in self.links if n not in child_links]
         if len(roots) != 1:
             raise ModelFileError(f"{where}: a URDF tree has one root link, this one has {roots}")
         self.root = roots[0]
+        below, stack = {self.root}, [self.root]
+        while stack:  # one parent per link and one root: a link the root does not reach lies on a cycle
+            for j in self.children.get(stack.pop(), []):
+                below.add(self.child(j))
+                stack.append(self.child(j))
+        if len(below) != len(self.links):
+            raise ModelFileError(f"{where}: links {sorted(set(self.links) - below)} form a cycle of joints")
 
     @staticmethod
     def child(joint: ET.Element) -> str:
@@ -225,6 +264,8 @@ def _locks(tree: _Tree, user: Mapping[str, float]) -> tuple[dict[str, float], li
                 f"{tree.where}: joint {name!r} is prismatic and carries the joints {below}; only revolute joints move "
                 "the arm here: lock it ([robot] locked)"
             )
+        elif kind is None:
+            raise ModelFileError(f"{tree.where}: joint {name!r} has no type")
         else:
             raise ModelFileError(f"{tree.where}: joint {name!r} is {kind}; only revolute joints move the arm here")
     for j in gripper:
@@ -364,19 +405,33 @@ class _Builder:
             self._moving(moving, body, rot, pos)
 
     def _part(self, link: ET.Element, link_name: str, rot: np.ndarray, pos: np.ndarray) -> Part | None:
+        """The link's ``<inertial>`` in the body's frame, or None where it has no mass."""
         inertial = link.find("inertial")
         if inertial is None:
             return None
         where = f"{self.where} link {link_name} <inertial>"
         m = _limit(inertial.find("mass"), "value", 0.0, where)
-        if not m > 0.0:
+        if not math.isfinite(m):
+            raise ModelFileError(f"{where}: a mass of {m:g} kg")
+        if m < 0.0 or (m == 0.0 and inertial.find("inertia") is not None and _has_inertia(inertial, where)):
+            raise ModelFileError(f"{where}: a mass of {m:g} kg{' with a rotational inertia' if m == 0 else ''}")
+        if m == 0.0:
             return None
+        if inertial.find("inertia") is None:
+            raise ModelFileError(f"{where}: a mass of {m:g} kg and no <inertia>")
         r_in, c = _origin(inertial, where)
         t = inertial.find("inertia")
         k = {key: _limit(t, key, 0.0, where) for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
         tensor = np.array(
             [[k["ixx"], k["ixy"], k["ixz"]], [k["ixy"], k["iyy"], k["iyz"]], [k["ixz"], k["iyz"], k["izz"]]]
         )
+        moments = np.linalg.eigvalsh(tensor)  # ascending
+        tol = 1e-9 * max(float(moments[-1]), 1e-12)
+        if moments[0] < -tol or moments[0] + moments[1] < moments[2] - tol:
+            raise ModelFileError(
+                f"{where}: principal moments {', '.join(f'{v:.3g}' for v in moments)} kg m^2 are no body's "
+                "(each >= 0, any two adding up to at least the third)"
+            )
         r_body = rot @ r_in  # inertial frame -> body frame
         return Part(m, rot @ c + pos, r_body @ tensor @ r_body.T)
 
@@ -401,8 +456,7 @@ class _Builder:
     def _locked_offset(self, j: ET.Element, r_o: np.ndarray, p_o: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A locked joint's placement with its motion at the locked value folded in."""
         jname, jtype = j.get("name"), j.get("type")
-        axis = _floats(j.find("axis"), "xyz", "1 0 0", f"{self.where} joint {jname} <axis>")
-        axis = axis / np.linalg.norm(axis)
+        axis = _axis(j, f"{self.where} joint {jname}")
         value = float(self.locked[jname])  # type: ignore[index]
         if jtype in _REVOLUTE:
             return r_o @ axis_angle(axis, value), p_o
@@ -414,11 +468,14 @@ class _Builder:
         jname = j.get("name")
         where = f"{self.where} joint {jname}"
         r_o, p_o = _origin(j, where)
-        axis = _floats(j.find("axis"), "xyz", "1 0 0", f"{where} <axis>")
+        axis = _axis(j, where)
         if body >= 0:
             self.bodies[body].bone_end = rot @ p_o + pos
         lim = j.find("limit")
         velocity, effort = _limit(lim, "velocity", math.inf, where), _limit(lim, "effort", math.inf, where)
+        for key, value in (("velocity", velocity), ("effort", effort)):
+            if value < 0.0:
+                raise ModelFileError(f"{where}: <limit {key}={value:g}> is negative; a limit is a magnitude")
         joint = Joint(
             name=jname,  # type: ignore[arg-type]
             position=tuple(rot @ p_o + pos),  # type: ignore[arg-type]
