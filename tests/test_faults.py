@@ -430,3 +430,21 @@ def test_a_failed_run_leaves_no_directory_it_made_and_a_corrupt_marker_is_named(
     (tmp_path / "r" / MARKER).write_text("not json")
     result = _cli(tmp_path, *QUICK_RUN, "--out", "r")
     assert result.returncode == 2 and f"its {MARKER} is not one this program wrote" in _error_line(result)
+
+
+def test_a_run_killed_before_its_marker_is_in_place_leaves_nothing_after_the_next(tmp_path: Path) -> None:
+    """A kill between making ``.NAME.tmp-PID`` and renaming its marker into place leaves a directory with only
+    the half-written marker: the next run removes it; one holding anything else stays."""
+    from detector.io._outdir import remove_stale
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    pid = int(dead.stdout)
+    half = tmp_path / f".keep.tmp-{pid}"
+    half.mkdir()
+    (half / f".{MARKER}.tmp-{pid}").write_text("{")  # as detector.io._atomic names it
+    other = tmp_path / f".other.tmp-{pid}"
+    other.mkdir()
+    (other / f".{MARKER}.tmp-{pid}").write_text("{")
+    (other / "notes.txt").write_text("the user's")
+    assert remove_stale(tmp_path) == [half]
+    assert not half.exists() and (other / "notes.txt").exists()

@@ -367,11 +367,13 @@ def claim(out_dir: str | Path, kind: str, known: frozenset[str] | None = None) -
 
 # ---------------------------------------------------------------- what killed processes leave behind
 def _ours(entry: Path) -> bool:
-    """A directory of this program made on this host (by its marker), or an empty one."""
+    """A directory of this program made on this host (by its marker), or one that holds nothing but a
+    half-written marker (a kill between making the directory and renaming its marker into place)."""
+    half_written = f".{MARKER}.tmp-"
     try:
         if not entry.is_dir() or entry.is_symlink():
             return False
-        if not any(entry.iterdir()):
+        if all(e.name.startswith(half_written) and e.is_file() for e in entry.iterdir()):
             return True
     except OSError:
         return False
