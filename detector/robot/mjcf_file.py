@@ -49,7 +49,7 @@ import numpy as np
 
 from detector.exceptions import ModelFileError
 from detector.robot.description import ContactPoint, Joint, ModelFile, SerialArm
-from detector.robot.tree import Body, Part, axis_angle, matrix_quat, serial_arm
+from detector.robot.tree import Body, Part, axis_angle, check_locked_value, matrix_quat, serial_arm
 
 __all__ = [
     "SITE_PREFIX",
@@ -271,15 +271,8 @@ def _rest(model: mujoco.MjModel, home: np.ndarray, j: int) -> float:
 
 def _check_locked_values(model: mujoco.MjModel, where: str, locked: dict[int, float]) -> None:
     for j, value in locked.items():
-        if not math.isfinite(value):
-            raise ModelFileError(f"{where}: joint {_joint(model, j)!r} is locked at {value!r}, not a number")
-        if model.jnt_limited[j]:
-            lo, hi = (float(v) for v in model.jnt_range[j])
-            slack = 1e-9 * max(1.0, abs(lo), abs(hi))
-            if not lo - slack <= value <= hi + slack:
-                raise ModelFileError(
-                    f"{where}: joint {_joint(model, j)!r} is locked at {value:g}, outside its range [{lo:g}, {hi:g}]"
-                )
+        lo, hi = (float(v) for v in model.jnt_range[j]) if model.jnt_limited[j] else (-math.inf, math.inf)
+        check_locked_value(where, _joint(model, j), value, lo, hi)
 
 
 def _links_of_bodies(model: mujoco.MjModel, kids: list[list[int]], chain: list[int]) -> np.ndarray:

@@ -28,12 +28,24 @@ __all__ = [
     "merge_parts",
     "link_contact_point",
     "serial_arm",
+    "check_locked_value",
 ]
 
 LINK_RADIUS_M = 0.05
 """How far off its own joint's axis a link's contact point is put at least [m]: the order of the radius of
 the link tubes of 5 to 10 kg arms (the UR5's and the Panda's are 0.045 to 0.065 m). An assumption, not a
 measured surface: the meshes are not read for it."""
+
+
+def check_locked_value(where: str, joint: str, value: float, lower: float, upper: float) -> None:
+    """Refuse a locked joint's value that is not a number or lies outside ``[lower, upper]`` (either end may
+    be infinite: no limit) by more than 1e-9, in one line naming the joint."""
+    if not math.isfinite(value):
+        raise ModelFileError(f"{where}: joint {joint!r} is locked at {value!r}, not a number")
+    if not lower - 1e-9 <= value <= upper + 1e-9:
+        raise ModelFileError(
+            f"{where}: joint {joint!r} is locked at {value:g}, outside its range [{lower:g}, {upper:g}]"
+        )
 
 
 def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:

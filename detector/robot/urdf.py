@@ -51,7 +51,7 @@ import numpy as np
 
 from detector.exceptions import ModelFileError
 from detector.robot.description import Joint, Mesh, ModelFile, SerialArm
-from detector.robot.tree import Body, Part, axis_angle, matrix_quat, serial_arm
+from detector.robot.tree import Body, Part, axis_angle, check_locked_value, matrix_quat, serial_arm
 
 __all__ = ["load_urdf", "resolve_mesh_path", "package_directories"]
 
@@ -299,11 +299,7 @@ def _lock_mimics(tree: _Tree, locked: dict[str, float]) -> None:
 
 def _check_locked(tree: _Tree, locked: Mapping[str, float]) -> None:
     for name, value in locked.items():
-        lower, upper = tree.range_of(tree.joints[name])
-        if not (math.isfinite(value) and lower - 1e-9 <= value <= upper + 1e-9):
-            raise ModelFileError(
-                f"{tree.where}: joint {name!r} is locked at {value!r}, outside its range [{lower:g}, {upper:g}]"
-            )
+        check_locked_value(tree.where, name, value, *tree.range_of(tree.joints[name]))
 
 
 def load_urdf(
