@@ -309,18 +309,18 @@ def test_duration_cuts_a_push_that_would_run_past_the_new_end_and_says_so(capsys
 
 
 def test_an_episode_too_long_for_memory_is_refused_before_any_work(tmp_path: Path, capsys, monkeypatch) -> None:
-    import detector.episode.run
+    import detector.episode.plan
 
-    monkeypatch.setattr(detector.episode.run, "available_memory_bytes", lambda: 2**30)
+    monkeypatch.setattr(detector.episode.plan, "available_memory_bytes", lambda: 2**30)
     line = _fails(["run", "--duration", "1e5", *QUIET, "--out", str(tmp_path / "o")], capsys, "a 100000 s episode")
     assert "GiB of logs in memory, more than the 1.0 GiB available" in line and "shorten the episode" in line
     assert not (tmp_path / "o").exists()
 
 
 def test_the_refusal_suggests_log_every_when_it_would_fit(tmp_path: Path, capsys, monkeypatch) -> None:
-    import detector.episode.run
+    import detector.episode.plan
 
-    monkeypatch.setattr(detector.episode.run, "available_memory_bytes", lambda: 20 * 2**30)
+    monkeypatch.setattr(detector.episode.plan, "available_memory_bytes", lambda: 20 * 2**30)
     _fails(["run", "--duration", "1e5", *QUIET, "--out", str(tmp_path / "o")], capsys, "log_every = 10 needs about")
 
 

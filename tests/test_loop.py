@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from detector import AnalyticModel, InvalidParameterError, SensorError
-from detector._numba_cache import REGISTERED, SOURCES, _PackageCacheLocator
+from detector import _numba_cache
+from detector._numba_cache import REGISTERED, _PackageCacheLocator
 from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.evaluation.events import estimate_force, find_events
 from detector.evaluation.reference import MujocoReference
@@ -74,10 +75,11 @@ def test_sensor_latency_quantization_and_noise() -> None:
 def test_nan_from_a_sensor_is_an_error() -> None:
     """A non-finite reading stops the loop at that step with the channel and joint; the episode says so in
     one line. (MuJoCo's own readings are finite while its state is: the readings are replaced here.)"""
-    from detector.episode import loop
-    from detector.episode.run import _loop_records, _Plan, _raise_status
+    from detector.episode import detect, loop
+    from detector.episode.plan import Plan
+    from detector.episode.run import _loop_records, _raise_status
 
-    plan = _Plan(EpisodeConfig(duration_s=0.5, pushes=()), [DetectorSpec("momentum")])
+    plan = Plan(EpisodeConfig(duration_s=0.5, pushes=()), [DetectorSpec("momentum")])
     mj, cfg, st = _loop_records(plan)
     readings = np.zeros(9)
     readings[4] = np.nan  # joint 2's velocity
@@ -88,20 +90,22 @@ def test_nan_from_a_sensor_is_an_error() -> None:
     )
     logs = loop.Logs(np.zeros((len(loop.LOG_JOINT), 10, n)), np.zeros((len(loop.LOG_CARTESIAN), 10, 3)))
     stream = loop.Stream(np.zeros((10, n)), np.zeros((10, n)), np.zeros((10, n)))
-    taken = loop.run_chunk(0, 10, mj._replace(sensordata=readings), cfg, inputs, st, logs, stream)
+    out = detect.build_outputs(plan, st)
+    taken = loop.run_chunk(0, 10, mj._replace(sensordata=readings), cfg, inputs, st, logs, stream, out.loop)
     assert taken == 0 and st.status.tolist() == [loop.SENSOR, 0, 1, 1]
     plan.sim.data.sensordata[4] = np.nan
     with pytest.raises(SensorError, match=r"^joint 2 velocity sensor read nan at t = 0\.000 s$"):
-        _raise_status(plan, st)
+        _raise_status(plan, st, out)
 
 
 def test_the_push_the_loop_writes_is_what_mujoco_applies() -> None:
     """The xfrc_applied rows the loop wrote, through MuJoCo's own dynamics, equal J_c^T F of the analytic
     contact Jacobian (so the moment about the centre of mass is right), for two pushes on two links."""
-    from detector.episode.run import _Plan, _simulate
+    from detector.episode.plan import Plan
+    from detector.episode.run import _simulate
 
     pushes = (Push(0.1, 0.2, (4.0, -9.0, 6.0), point="link1"), Push(0.1, 0.2, (-7.0, 3.0, 5.0), point="ee"))
-    plan = _Plan(EpisodeConfig(duration_s=0.3, pushes=pushes), [DetectorSpec("momentum")])
+    plan = Plan(EpisodeConfig(duration_s=0.3, pushes=pushes), [DetectorSpec("momentum")])
     raw = _simulate(plan, None)
     # The episode ends inside both pushes: xfrc_applied still holds the last step's rows, made at the
     # positions of that step's start (the last logged q).
@@ -225,17 +229,30 @@ def test_a_push_at_a_point_the_arm_lacks_is_refused() -> None:
 
 
 def test_cache_is_invalidated_by_any_compiled_source(tmp_path, monkeypatch) -> None:
-    """numba stamps a function with its own file's hash; ours hashes all of SOURCES."""
+    """numba stamps a function with its own file's hash; ours hashes every file of the package."""
     assert REGISTERED
     files = [tmp_path / "a.py", tmp_path / "b.py"]
     for f in files:
         f.write_text("x = 1\n")
-    monkeypatch.setattr("detector._numba_cache.SOURCES", tuple(files))
+    monkeypatch.setattr("detector._numba_cache.sources", lambda: tuple(files))
     locator = _PackageCacheLocator.__new__(_PackageCacheLocator)
     before = locator.get_source_stamp()
-    files[1].write_text("x = 2\n")
+    files[1].write_text("x = 22\n")
     assert locator.get_source_stamp() != before
-    assert all(path.is_file() for path in SOURCES)
+
+
+def test_the_stamp_covers_every_source_and_outside_detectors(tmp_path, monkeypatch) -> None:
+    """The sources are derived: every module of the package, and a compiled detector registered from
+    outside it once it is registered (none is listed by hand)."""
+    package = {p.resolve() for p in _numba_cache.PACKAGE.rglob("*.py")}
+    for module in ("model/kernels.py", "detectors/momentum.py", "detectors/adaptive.py", "episode/loop.py"):
+        assert (_numba_cache.PACKAGE / module).resolve() in package
+    assert package <= set(_numba_cache.sources())
+    outside = tmp_path / "mine.py"
+    outside.write_text("x = 1\n")
+    monkeypatch.setattr(_numba_cache, "_EXTRA", set())
+    _numba_cache.add_source(outside)
+    assert outside.resolve() in _numba_cache.sources()
 
 
 USER_DETECTOR = '''

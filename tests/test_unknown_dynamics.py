@@ -12,7 +12,8 @@ import pytest
 
 from detector import AnalyticModel, ArmParams, ConfigError, InvalidParameterError, link_inertias
 from detector.detectors import AdaptiveConfig, MomentumConfig, PaperConfig
-from detector.episode.run import DetectorSpec, EpisodeConfig, _Plan, _simulate, run_episode
+from detector.episode.plan import Plan
+from detector.episode.run import DetectorSpec, EpisodeConfig, _simulate, run_episode
 from detector.evaluation.events import find_events
 from detector.evaluation.metrics import recovery_time
 from detector.evaluation.reference import random_states
@@ -55,7 +56,7 @@ def test_payload_in_mujoco_matches_the_analytic_model_with_the_payload() -> None
 def test_friction_drift_and_coulomb_friction_reach_mujoco() -> None:
     changes = ArmChanges(viscous_friction_rate=(0.05, 0.1, 0.0), coulomb_friction=0.3)
     cfg = EpisodeConfig(duration_s=2.0, pushes=(), changes=changes)
-    plan = _Plan(cfg, [DetectorSpec("momentum")])
+    plan = Plan(cfg, [DetectorSpec("momentum")])
     _simulate(plan, None)
     # The last step set f_v(t) = f_v(0) + rate t at t = 1.999 s.
     np.testing.assert_allclose(plan.sim.model.dof_damping, [2 + 0.05 * 1.999, 2 + 0.1 * 1.999, 2.0], atol=1e-12)

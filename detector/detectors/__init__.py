@@ -1,8 +1,9 @@
-"""The detector family: one abstract interface, one module per detector (as mink's ``tasks/``).
+"""The detector family: one interface, one module per detector (as mink's ``tasks/``), one registry.
 
-Each module holds its config (a frozen dataclass), its state (a NamedTuple of arrays) and its compiled
-block loop, for any number of joints; :class:`Detector` is the interface (``update`` one sample, ``run`` a
-block), and :class:`PythonDetector` runs any object with ``update(q, qd, tau)`` beside the built-ins.
+A compiled detector's module holds its config (a frozen dataclass), its settings and state (NamedTuples of
+arrays) and its compiled per-sample step (:mod:`.compiled`), for any number of joints; :class:`Detector`
+is the interface (``update`` one sample, ``run`` a block), :class:`PythonDetector` runs any object with
+``update(q, qd, tau)`` beside the built-ins, and :mod:`.registry` names the kinds:
 
 =========== ============================= =========================================================
 name        class                         what
@@ -14,11 +15,15 @@ python      :class:`PythonDetector`       a user's detector in plain Python (:mo
 =========== ============================= =========================================================
 """
 
+from collections.abc import Iterator, Mapping
+
 from detector.detectors.adaptive import AdaptiveConfig, AdaptiveResidual
-from detector.detectors.detector import CompiledDetector, Detector, Divergence, PythonDetector
+from detector.detectors.compiled import CompiledDetector
+from detector.detectors.detector import Detector, Divergence, PythonDetector
 from detector.detectors.momentum import MomentumConfig, MomentumObserver
 from detector.detectors.paper import PaperAdaptiveResidual, PaperConfig
 from detector.detectors.python import PythonConfig, load_python_detector
+from detector.detectors.registry import KINDS, BuildContext, Kind, register
 
 __all__ = [
     "Detector",
@@ -33,13 +38,26 @@ __all__ = [
     "AdaptiveResidual",
     "PythonConfig",
     "load_python_detector",
+    "Kind",
+    "KINDS",
+    "BuildContext",
+    "register",
     "DETECTOR_KINDS",
 ]
 
-DETECTOR_KINDS = {
-    "momentum": (MomentumObserver, MomentumConfig),
-    "paper": (PaperAdaptiveResidual, PaperConfig),
-    "adaptive": (AdaptiveResidual, AdaptiveConfig),
-    "python": (PythonDetector, PythonConfig),
-}
-"""The detectors by the name users see, with their config classes."""
+
+class _KindsView(Mapping):
+    """A live view of :data:`KINDS`: each kind's (class, config class)."""
+
+    def __getitem__(self, name: str) -> tuple[type, type]:
+        kind = KINDS[name]
+        return kind.detector, kind.config
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(KINDS)
+
+    def __len__(self) -> int:
+        return len(KINDS)
+
+
+DETECTOR_KINDS = _KindsView()

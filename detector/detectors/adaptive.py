@@ -4,19 +4,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from detector._validate import fail, flag, non_negative, positive, show
-from detector.detectors.detector import (
-    CompiledDetector,
-    check_step,
-    first_gain,
-    gain_vector,
-    joint_vector,
-    log_parameters,
-)
+from detector.detectors.compiled import CompiledDetector
+from detector.detectors.detector import check_step, first_gain, gain_vector, joint_vector
 from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
@@ -26,7 +20,7 @@ __all__ = [
     "AdaptiveSettings",
     "AdaptiveState",
     "adaptive_divergence",
-    "adaptive_run",
+    "adaptive_step",
 ]
 
 _DENORMAL_FLUSH = 1e-150  # far above the denormal range (2e-308), far below anything physical
@@ -185,7 +179,7 @@ class AdaptiveState(NamedTuple):
         r_f: the smoothed residual (n,) [N m]; snaps: X_hat as it was one and two snapshot periods ago
         (2 x c), the older one restored when a collision becomes suspected.
         timers: [time of the last suspect sample, start of the current suspicion (NaN: none)] [s].
-        y_p, y_beta: the standard Y_p and Y_beta (2 x n x 12 n) of the current and the previous sample, the
+        y_p, y_beta: the standard Y_p and Y_beta (2 x n x 13 n) of the current and the previous sample, the
             sample of global index g in slot ``g % 2`` (read at the base columns: no copy per sample).
         tau0: the previous sample's torque (n,) [N m].
         s: scratch (n,); gram, factor: scratch (n x n).
@@ -236,12 +230,134 @@ def _announced(settings, t):
     return False
 
 
-@kernels.jit
-def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, parameters, log_every):
-    """The filtered-regressor residual and its gated adaptation over a block (global indices ``start ..``).
+@kernels.inline
+def _filter(settings, state, model, g, tau0, r):
+    """Step 1 and 2: Phi, z and r (written to ``r``), r_f and, unless suspected, sigma^2; returns whether a
+    collision is suspected (some ``|r_f,j| > eta T_j``) and whether some ``|r_f,j|`` is outside its dead zone."""
+    dt, k, thr, cols = settings.dt, settings.k, settings.thresholds, model.columns
+    phi, z, x, s, r_f, r_last = state.phi, state.z, state.x, state.s, state.r_f, state.r_last
+    y_p, y_beta, noise_var = state.y_p, state.y_beta, state.noise_var
+    n, c = r.shape[0], cols.shape[0]
+    cur, prev = g % 2, (g + 1) % 2
+    sm = settings.smoothing
+    suspect = False
+    for j in range(n):
+        kj = k[j]
+        acc = 0.0
+        for b in range(c):
+            col = cols[b]
+            v = phi[j, b] + kj * ((y_p[cur, j, col] - y_p[prev, j, col]) + dt * (y_beta[prev, j, col] - phi[j, b]))
+            if abs(v) < _DENORMAL_FLUSH:
+                v = 0.0
+            phi[j, b] = v
+        z[j] += kj * dt * (tau0[j] - z[j])
+        for b in range(c):
+            acc += phi[j, b] * x[b]
+        rj = acc - z[j]
+        r[j] = rj
+        s[j] = rj - r_last[j]
+        r_last[j] = rj
+        r_f[j] += sm * (rj - r_f[j])
+        if abs(r_f[j]) > settings.gate_ratio * thr[j]:
+            suspect = True
+    rate = dt / settings.noise_window_s
+    shrink = math.sqrt(sm / (2.0 - sm))  # r_f's noise over r's, for white noise
+    lively = False
+    for j in range(n):
+        # Sensor noise, not a contact: a push's first steps of K dt tau_ext each would widen the dead zone
+        # for seconds after it (the noise window), and with it stall the adaptation.
+        if not suspect:
+            noise_var[j] += rate * (0.5 * s[j] * s[j] - noise_var[j])
+        if abs(r_f[j]) > max(settings.dead_zone * thr[j], settings.noise_sigmas * shrink * math.sqrt(noise_var[j])):
+            lively = True
+    return suspect, lively
+
+
+@kernels.inline
+def _rollback(settings, state, g, fresh, told):
+    """Step 3: the snapshots of X_hat, and the rollback when a suspicion begins (``fresh``: none was)."""
+    every = settings.rollback_every
+    if every <= 0:
+        return
+    x, snaps, timers = state.x, state.snaps, state.timers
+    c = x.shape[0]
+    if fresh and not math.isnan(timers[1]) and not told:
+        # A collision is suspected from now on: the steps of the last rollback_s were taken on its rising
+        # edge, below the gate (r_f lags r), and learned part of it: undo them.
+        for b in range(c):
+            x[b] = snaps[0, b]
+    elif not fresh and math.isnan(timers[1]):
+        # A suspicion just ended: what was learned during it (a re-armed load, an announced one) stays, so
+        # the snapshots start again from here, not from before it.
+        for b in range(c):
+            snaps[0, b] = x[b]
+            snaps[1, b] = x[b]
+    elif math.isnan(timers[1]) and g % every == 0:
+        for b in range(c):
+            snaps[0, b] = snaps[1, b]
+            snaps[1, b] = x[b]
+
+
+@kernels.inline
+def _adapt_load(settings, state, n):
+    """Step 4 along the load's direction d: ``X_hat += alpha d`` (and X0), returns the first entry beyond
+    the limit or -1."""
+    phi, r_f, x, x0, d = state.phi, state.r_f, state.x, state.x0, settings.load_direction
+    c = x.shape[0]
+    num, den = 0.0, settings.lambda0
+    for j in range(n):
+        acc = 0.0
+        for b in range(c):
+            acc += phi[j, b] * d[b]
+        num += acc * r_f[j]
+        den += acc * acc
+    alpha = -settings.dt * settings.gamma * num / den
+    bad = -1
+    for b in range(c):
+        x[b] += alpha * d[b]
+        x0[b] += alpha * d[b]  # the told load joins the nominal the leakage relaxes towards
+        if bad < 0 and not abs(x[b]) <= settings.limit:
+            bad = b
+    return bad
+
+
+@kernels.inline
+def _adapt_all(settings, state, n):
+    """Step 4 in every direction: the normalized gradient step, leakage and projection; returns the first
+    entry beyond the limit or -1."""
+    phi, r_f, x, x0, s, gram = state.phi, state.r_f, state.x, state.x0, state.s, state.gram
+    c = x.shape[0]
+    for a in range(n):
+        for a2 in range(a, n):  # symmetric: the upper triangle, mirrored
+            acc = 0.0
+            for b in range(c):
+                acc += phi[a, b] * phi[a2, b]
+            gram[a, a2] = acc + (settings.lambda0 if a == a2 else 0.0)
+            gram[a2, a] = gram[a, a2]
+        s[a] = r_f[a]
+    if not kernels.solve_spd(gram, s, state.factor):
+        s[:] = math.nan  # only a non-finite Phi makes the Gram matrix indefinite: diverge
+    dt, gamma, leak, limit = settings.dt, settings.gamma, settings.leakage, settings.limit
+    bad = -1
+    for b in range(c):
+        step = 0.0
+        for j in range(n):
+            step += phi[j, b] * s[j]
+        x[b] -= dt * (gamma * step + leak * (x[b] - x0[b]))
+        if x[b] < settings.lower[b]:  # projection: a Coulomb level or an armature is >= 0
+            x[b] = settings.lower[b]
+        if bad < 0 and not abs(x[b]) <= limit:
+            bad = b
+    return bad
+
+
+@kernels.inline
+def adaptive_step(model, settings, state, g, q, qd, tau, r):
+    """One sample of the filtered-regressor residual and its gated adaptation.
 
     For every sample after the first (the equations of :class:`AdaptiveResidual`; subscript 0 = the previous
-    sample):
+    sample), with the standard ``Y_p`` and ``Y_beta`` of this sample from the kinematics pass in
+    ``model.chain``:
 
     1. ``Phi += K[(Y_p - Y_p0) + dt (Y_beta0 - Phi)]`` (entries below 1e-150 flushed to 0: decaying entries
        would sink into denormals, which slow the arithmetic severalfold), ``z += K dt (tau0 - z)``,
@@ -254,139 +370,44 @@ def adaptive_run(model, settings, state, start, q, qd, tau, residual, adapting, 
     4. adapt if the gate is open (at ``t = (g + 1) dt``) and some
        ``|r_f,j| > max(dead_zone T_j, noise_sigmas sigma_j sqrt(a / (2 - a)))``:
        ``X_hat -= dt (gamma Phi^T (Phi Phi^T + lambda0 I)^-1 r_f + leakage (X_hat - X0))``,
-       the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`), then each Coulomb level
-       projected onto ``f_c >= 0`` (a parameter projection, not in the paper); in the window of an
+       the n x n solve by Cholesky (:func:`detector.model.kernels.solve_spd`), then each Coulomb level and
+       armature projected onto ``>= 0`` (a parameter projection, not in the paper); in the window of an
        announced load change, or for ``rearm_after_s`` after a re-arm (``rearm_as_load``), instead, along
        the load's direction d alone (:func:`_load_direction`):
        ``X_hat += alpha d``, ``alpha = -dt gamma (Phi d)^T r_f / (|Phi d|^2 + lambda0)``, d added to X0 too.
 
-    Returns ``(sample, parameter, value)`` of the first adapted sample with an entry of X_hat beyond the
-    limit or not finite, else (-1, -1, 0).
+    Diverged (``bad >= 0``) when an adapted entry of X_hat is beyond the limit or not finite.
     """
-    dt, k, thr = settings.dt, settings.k, settings.thresholds
-    x, x0, phi, z, r_last, noise_var = state.x, state.x0, state.phi, state.z, state.r_last, state.noise_var
-    y_p, y_beta, tau0, s, r_f = state.y_p, state.y_beta, state.tau0, state.s, state.r_f
-    gram, factor, timers, cols = state.gram, state.factor, state.timers, model.columns
-    n, c = q.shape[1], cols.shape[0]
-    rate = dt / settings.noise_window_s
-    snaps = state.snaps
-    sm = settings.smoothing
-    shrink = math.sqrt(sm / (2.0 - sm))  # r_f's noise over r's, for white noise
-    for i in range(q.shape[0]):
-        g = start + i
-        cur, prev = g % 2, (g + 1) % 2
-        kernels.chain(model.kinematics, q[i], qd[i], model.rot, model.org, model.chain)
-        kernels.momentum_regressor(model.chain, qd[i], y_p[cur])
-        kernels.beta_regressor(model.chain, qd[i], y_beta[cur])
-        adapt = False
-        bad = -1
-        if g == 0:
-            for j in range(n):
-                residual[i, j] = 0.0
-        else:
-            suspect = False
-            lively = False  # some residual is outside its dead zone
-            for j in range(n):
-                kj = k[j]
-                acc = 0.0
-                for b in range(c):
-                    col = cols[b]
-                    v = phi[j, b] + kj * (
-                        (y_p[cur, j, col] - y_p[prev, j, col]) + dt * (y_beta[prev, j, col] - phi[j, b])
-                    )
-                    if abs(v) < 1e-150:
-                        v = 0.0
-                    phi[j, b] = v
-                z[j] += kj * dt * (tau0[j] - z[j])
-                for b in range(c):
-                    acc += phi[j, b] * x[b]
-                rj = acc - z[j]
-                residual[i, j] = rj
-                s[j] = rj - r_last[j]
-                r_last[j] = rj
-                r_f[j] += sm * (rj - r_f[j])
-                if abs(r_f[j]) > settings.gate_ratio * thr[j]:
-                    suspect = True
-            for j in range(n):
-                # Sensor noise, not a contact: a push's first steps of K dt tau_ext each would widen the dead
-                # zone for seconds after it (the noise window), and with it stall the adaptation.
-                if not suspect:
-                    noise_var[j] += rate * (0.5 * s[j] * s[j] - noise_var[j])
-                if abs(r_f[j]) > max(
-                    settings.dead_zone * thr[j], settings.noise_sigmas * shrink * math.sqrt(noise_var[j])
-                ):
-                    lively = True
-            fresh = math.isnan(timers[1])
-            tg = (g + 1) * dt
-            told = _announced(settings, tg)
-            adapt = _gate(settings, timers, tg, suspect, told) and lively
-            every = settings.rollback_every
-            if every > 0:
-                if fresh and not math.isnan(timers[1]) and not told:
-                    # A collision is suspected from now on: the steps of the last rollback_s were taken on its
-                    # rising edge, below the gate (r_f lags r), and learned part of it: undo them.
-                    for b in range(c):
-                        x[b] = snaps[0, b]
-                elif not fresh and math.isnan(timers[1]):
-                    # A suspicion just ended: what was learned during it (a re-armed load, an announced one)
-                    # stays, so the snapshots start again from here, not from before it.
-                    for b in range(c):
-                        snaps[0, b] = x[b]
-                        snaps[1, b] = x[b]
-                elif math.isnan(timers[1]) and g % every == 0:
-                    for b in range(c):
-                        snaps[0, b] = snaps[1, b]
-                        snaps[1, b] = x[b]
-            # Re-armed after a long suspicion, which is taken for a load (rearm_after_s): learned first as a
-            # load at the tool, along d, for as long again, then in every direction.
-            held = tg - timers[1]
-            as_load = settings.rearm_as_load and settings.rearm_after_s <= held < 2.0 * settings.rearm_after_s
-            if adapt and (as_load or told):
-                # Told of a load change at the tool: the one unknown is its mass, so X_hat moves along the
-                # direction d a point mass there gives X (its gravity, first moments and inertia together):
-                # alpha = -dt gamma (Phi d)^T r_f / (|Phi d|^2 + lambda0), X_hat += alpha d.
-                d = settings.load_direction
-                num, den = 0.0, settings.lambda0
-                for j in range(n):
-                    acc = 0.0
-                    for b in range(c):
-                        acc += phi[j, b] * d[b]
-                    num += acc * r_f[j]
-                    den += acc * acc
-                alpha = -dt * settings.gamma * num / den
-                for b in range(c):
-                    x[b] += alpha * d[b]
-                    x0[b] += alpha * d[b]  # the told load joins the nominal the leakage relaxes towards
-                    if bad < 0 and not abs(x[b]) <= settings.limit:
-                        bad = b
-            elif adapt:
-                for a in range(n):
-                    for a2 in range(a, n):  # symmetric: the upper triangle, mirrored
-                        acc = 0.0
-                        for b in range(c):
-                            acc += phi[a, b] * phi[a2, b]
-                        gram[a, a2] = acc + (settings.lambda0 if a == a2 else 0.0)
-                        gram[a2, a] = gram[a, a2]
-                    s[a] = r_f[a]
-                if not kernels.solve_spd(gram, s, factor):
-                    s[:] = math.nan  # only a non-finite Phi makes the Gram matrix indefinite: diverge
-                gamma, leak, limit = settings.gamma, settings.leakage, settings.limit
-                for b in range(c):
-                    step = 0.0
-                    for j in range(n):
-                        step += phi[j, b] * s[j]
-                    x[b] -= dt * (gamma * step + leak * (x[b] - x0[b]))
-                    if x[b] < settings.lower[b]:  # projection: a Coulomb level is >= 0
-                        x[b] = settings.lower[b]
-                    if bad < 0 and not abs(x[b]) <= limit:
-                        bad = b
+    n = q.shape[0]
+    cur = g % 2
+    kernels.momentum_regressor(model.chain, qd, state.y_p[cur])
+    kernels.beta_regressor(model.chain, qd, state.y_beta[cur])
+    adapt = False
+    bad = -1
+    if g == 0:
         for j in range(n):
-            tau0[j] = tau[i, j]
-        adapting[i] = adapt
-        if bad >= 0:
-            return i, bad, x[bad]
-        log_parameters(parameters, start, i, log_every, x)
-    return -1, -1, 0.0
+            r[j] = 0.0
+    else:
+        suspect, lively = _filter(settings, state, model, g, state.tau0, r)
+        timers = state.timers
+        fresh = math.isnan(timers[1])
+        tg = (g + 1) * settings.dt
+        told = _announced(settings, tg)
+        adapt = _gate(settings, timers, tg, suspect, told) and lively
+        _rollback(settings, state, g, fresh, told)
+        # Re-armed after a long suspicion, which is taken for a load (rearm_after_s): learned first as a load
+        # at the tool, along d, for as long again, then in every direction.
+        held = tg - timers[1]
+        as_load = settings.rearm_as_load and settings.rearm_after_s <= held < 2.0 * settings.rearm_after_s
+        if adapt and (as_load or told):
+            bad = _adapt_load(settings, state, n)
+        elif adapt:
+            bad = _adapt_all(settings, state, n)
+    for j in range(n):
+        state.tau0[j] = tau[j]
+    if bad >= 0:
+        return adapt, bad, state.x[bad]
+    return adapt, -1, 0.0
 
 
 def _lower_bounds(model: AnalyticModel) -> np.ndarray:
@@ -425,7 +446,7 @@ class AdaptiveResidual(CompiledDetector):
     is taken only while no collision is suspected (the gate in :class:`AdaptiveConfig`) and some residual
     is outside its noise-aware dead zone (so that sensor noise does not drive it); the gate, the dead zone
     and the step see r smoothed over ``smoothing_s`` (5 ms), the detection sees r. The compiled step is
-    :func:`adaptive_run`.
+    :func:`adaptive_step`.
 
     Args:
         model: nominal model (any n); its ``parameters()`` are the initial X_hat and the target of the leakage.
@@ -442,7 +463,14 @@ class AdaptiveResidual(CompiledDetector):
     """
 
     name = "adaptive"
-    _kernel = staticmethod(adaptive_run)
+    Settings = AdaptiveSettings
+    State = AdaptiveState
+    step = staticmethod(adaptive_step)
+
+    @classmethod
+    def build(cls, model: AnalyticModel, dt_s: float, config: object, context: Any) -> AdaptiveResidual:
+        """One told the thresholds and the announced load changes of ``context``."""
+        return cls(model, dt_s, config, thresholds=tuple(context.thresholds), announcements=context.announcements)
 
     def __init__(
         self,

@@ -7,33 +7,28 @@ A detector takes the sensed joint positions q [rad], velocities qd [rad/s] and t
 - A detector written in plain Python subclasses :class:`Detector` and implements ``update`` alone (or is
   any object with ``update(q, qd, tau)``, wrapped in :class:`PythonDetector`); the default ``run`` loops
   over ``update`` in Python, so it runs wherever the built-in detectors run, at its own speed.
-- The built-in detectors derive from :class:`CompiledDetector`: each module holds its config (a frozen
-  dataclass), its state (a ``NamedTuple`` of numpy arrays) and its compiled block loop; ``run`` calls that
-  loop once per block and ``update`` calls it on a block of one sample, so there is one implementation of
-  each update.
+- The built-in detectors derive from :class:`detector.detectors.compiled.CompiledDetector`: each module
+  holds its config (a frozen dataclass), its state (a ``NamedTuple`` of numpy arrays) and its compiled
+  per-sample step, which the step loop runs inside the physics step and ``run`` and ``update`` run over
+  a block, so there is one implementation of each update.
 """
 
 from __future__ import annotations
 
 import abc
-from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
 from detector._validate import fail, finite, positive, show
 from detector.exceptions import DivergenceError, InvalidParameterError
-from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
 __all__ = [
     "Detector",
-    "CompiledDetector",
     "PythonDetector",
     "Divergence",
-    "ModelArrays",
-    "model_arrays",
     "gain_vector",
     "joint_vector",
     "check_step",
@@ -126,9 +121,11 @@ class Divergence:
 class Detector(abc.ABC):
     """A residual-based collision detector fed sensor data one sample, or one block of samples, at a time.
 
-    Every detector reports its residual in one convention: an estimate of the external joint torque,
-    ``r -> tau_ext`` (+J^T F) [N m]. It sees only what a real robot gives: the sensed q, qd and the torque
-    applied by the motors, never the simulator's state.
+    A joint-torque detector's residual estimates the external joint torque, ``r -> tau_ext`` (+J^T F)
+    [N m], one entry per joint; a scalar detector's (``scalar = True``, :attr:`width` 1) is one number in
+    its :attr:`unit` (an energy-based residual estimates the power the contact force does [W]). It sees
+    only what a real robot gives: the sensed q, qd and the torque applied by the motors, never the
+    simulator's state.
 
     Args:
         model: the detector's own nominal model (may differ from the simulated arm); None for a detector
@@ -137,6 +134,10 @@ class Detector(abc.ABC):
     """
 
     name: str = "detector"
+    scalar: bool = False
+    """Whether the residual is one number rather than one per joint."""
+    unit: str = "N m"
+    """The residual's unit."""
 
     def __init__(self, model: AnalyticModel | None, dt_s: float) -> None:
         self.model = model
@@ -145,13 +146,19 @@ class Detector(abc.ABC):
         self._divergence: Divergence | None = None
 
     @property
+    def width(self) -> int:
+        """Entries of the residual: n (one per joint) unless the detector says 1 (a scalar residual)."""
+        return 1 if self.scalar else (self.model.n if self.model is not None else 0)
+
+    @property
     def time_s(self) -> float:
         """The time of the next sample [s]: ``samples * dt_s``."""
         return self.samples * self.dt_s
 
     @abc.abstractmethod
     def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Take the sample (q [rad], qd [rad/s], tau [N m]) and return the residual r [N m] (n-vector).
+        """Take the sample (q [rad], qd [rad/s], tau [N m]) and return the residual r: n numbers [N m], or
+        one for a scalar residual (:attr:`width`, :attr:`unit`).
 
         Raises:
             DivergenceError: an adaptive detector's parameters ran away (then and at every later call).
@@ -194,7 +201,8 @@ class Detector(abc.ABC):
 
         Args:
             q, qd, tau: the sensed positions [rad], velocities [rad/s] and applied torques [N m], m x n each.
-            residual: m x n, receives r [N m] of every sample (NaN from a divergence on).
+            residual: m x width (n, or 1 for a scalar residual), receives r of every sample (NaN from a
+                divergence on).
             adapting: m (bool or uint8), receives whether each sample adapted the parameters.
             parameters: for adaptive detectors, receives X_hat after each sample whose global index (counted
                 from the detector's first sample ever) is a multiple of ``log_every``, in order, one per row:
@@ -254,9 +262,11 @@ def _check_block(
     m, n = q.shape
     if det.model is not None and n != det.model.n:
         raise fail(owner, "q", f"must have one column per joint of the model ({det.model.n}), got {n}")
+    w = det.width or n
     for name, a in (("q", q), ("qd", qd), ("tau", tau), ("residual", residual)):
-        if not isinstance(a, np.ndarray) or a.shape != (m, n) or a.dtype != np.float64:
-            raise fail(owner, name, f"must be a float64 array of shape {(m, n)}, got {_describe(a)}")
+        shape = (m, w) if name == "residual" else (m, n)
+        if not isinstance(a, np.ndarray) or a.shape != shape or a.dtype != np.float64:
+            raise fail(owner, name, f"must be a float64 array of shape {shape}, got {_describe(a)}")
         if not a.flags.c_contiguous:
             raise fail(owner, name, "must be C-contiguous (np.ascontiguousarray)")
     if not residual.flags.writeable:
@@ -341,143 +351,3 @@ class PythonDetector(Detector):
     @property
     def adapting(self) -> bool:
         return bool(getattr(self.detector, "adapting", False))
-
-
-# ---------------------------------------------------------------- the compiled detectors' shared part
-class ModelArrays(NamedTuple):
-    """A detector's nominal model as the arrays its compiled step reads, with the scratch of its chain pass.
-
-    Attributes:
-        kinematics: the chain's geometry (:class:`detector.model.kernels.Kinematics`).
-        standard: the 13 n standard parameters pi (``AnalyticModel.standard_parameters()``).
-        columns: the base parameters' columns of the standard regressors (int64), in the order of X.
-        rot, org, chain: scratch of :func:`detector.model.kernels.chain` (n x 3 x 3, n x 3, n x (2n+2) x 6).
-    """
-
-    kinematics: kernels.Kinematics
-    standard: np.ndarray
-    columns: np.ndarray
-    rot: np.ndarray
-    org: np.ndarray
-    chain: np.ndarray
-
-
-def model_arrays(model: AnalyticModel) -> ModelArrays:
-    """The :class:`ModelArrays` of a model (copies: the detector's model cannot change under it)."""
-    n = model.n
-    kin = model.kinematics
-    return ModelArrays(
-        kinematics=kernels.Kinematics(*(np.ascontiguousarray(a, dtype=float).copy() for a in kin)),
-        standard=np.ascontiguousarray(model.standard_parameters(), dtype=float),
-        columns=np.array(model.base.columns, dtype=np.int64),
-        rot=np.zeros((n, 3, 3)),
-        org=np.zeros((n, 3)),
-        chain=np.zeros((n, kernels.chain_rows(n), 6)),
-    )
-
-
-@kernels.inline
-def log_row(start, i, log_every):
-    """The X_hat row of block sample i (global index ``start + i``), or -1 if that sample is not logged."""
-    g = start + i
-    if g % log_every != 0:
-        return -1
-    return g // log_every - (start + log_every - 1) // log_every
-
-
-@kernels.inline
-def log_parameters(parameters, start, i, log_every, x):
-    """X_hat after block sample i into its row of ``parameters``, if that sample is logged."""
-    row = log_row(start, i, log_every)
-    if row >= 0 and parameters.shape[0] > 0:
-        for b in range(x.shape[0]):
-            parameters[row, b] = x[b]
-
-
-class CompiledDetector(Detector):
-    """A detector whose block loop is compiled: ``run`` calls it once per block, ``update`` on one sample.
-
-    A subclass sets, in its ``__init__``, ``self._settings`` (a NamedTuple of its constants) and
-    ``self._state`` (a NamedTuple of arrays), and defines
-
-    - ``_kernel``: its compiled loop ``(model, settings, state, start, q, qd, tau, residual, adapting,
-      parameters, log_every) -> (sample, parameter, value)``, which returns ``sample = -1`` unless the
-      parameters diverged at that sample of the block;
-    - ``_message(t_s, index, value)``: the divergence message, for adaptive ones;
-    - ``n_parameters``: the size of X_hat (0 for none) and, if adaptive, ``_x``, the state array of X_hat.
-    """
-
-    _kernel: Callable[..., tuple[int, int, float]]
-    n_parameters: int = 0
-
-    def __init__(self, model: AnalyticModel, dt_s: float) -> None:
-        if not isinstance(model, AnalyticModel):
-            raise InvalidParameterError(f"{type(self).__name__} needs an AnalyticModel, got {type(model).__name__}")
-        super().__init__(model, dt_s)
-        n = model.n
-        self._arrays = model_arrays(model)
-        self._q1, self._qd1, self._tau1, self._r1 = (np.zeros((1, n)) for _ in range(4))
-        self._a1 = np.zeros(1, dtype=np.bool_)
-        self._no_log = np.zeros((0, max(self.n_parameters, 1)))
-        self._adapting = False
-
-    @property
-    def adapting(self) -> bool:
-        return self._adapting
-
-    def _message(self, t_s: float, index: int, value: float) -> str:  # pragma: no cover - fixed detectors
-        raise NotImplementedError
-
-    def _block(self, q, qd, tau, residual, adapting, parameters, log_every) -> Divergence | None:
-        start = self.samples
-        log = self._no_log if parameters is None else parameters
-        sample, index, value = self._kernel(
-            self._arrays, self._settings, self._state, start, q, qd, tau, residual, adapting, log, log_every
-        )
-        m = q.shape[0]
-        if sample < 0:
-            self.samples = start + m
-            if m:
-                self._adapting = bool(adapting[m - 1])
-            return None
-        self.samples = start + sample + 1
-        self._adapting = False
-        t_s = (start + sample) * self.dt_s
-        name = self.model.base.names[index]
-        self._divergence = Divergence(sample, t_s, index, name, value, self._message(t_s, index, value))
-        _fill_stopped(residual, adapting, parameters, sample, logged_rows(start, sample, log_every))
-        return self._divergence
-
-    def run(
-        self,
-        q: np.ndarray,
-        qd: np.ndarray,
-        tau: np.ndarray,
-        residual: np.ndarray,
-        adapting: np.ndarray,
-        parameters: np.ndarray | None = None,
-        log_every: int = 1,
-    ) -> Divergence | None:
-        _check_block(self, q, qd, tau, residual, adapting, parameters, log_every)
-        if self._divergence is not None:
-            _fill_stopped(residual, adapting, parameters, 0)
-            return self._divergence
-        return self._block(q, qd, tau, residual, adapting, parameters, log_every)
-
-    run.__doc__ = Detector.run.__doc__
-
-    def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        if self._divergence is not None:
-            raise DivergenceError(self._divergence.message)
-        self._q1[0], self._qd1[0], self._tau1[0] = q, qd, tau
-        divergence = self._block(self._q1, self._qd1, self._tau1, self._r1, self._a1, None, 1)
-        if divergence is not None:
-            raise DivergenceError(divergence.message)
-        return self._r1[0].copy()
-
-    update.__doc__ = Detector.update.__doc__
-
-    @property
-    def parameters(self) -> np.ndarray | None:
-        x = getattr(self._state, "x", None)
-        return None if x is None else x.copy()

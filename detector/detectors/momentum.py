@@ -7,11 +7,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from detector.detectors.detector import CompiledDetector, check_step, gain_vector, joint_vector
+from detector.detectors.compiled import CompiledDetector
+from detector.detectors.detector import check_step, gain_vector, joint_vector
 from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
-__all__ = ["MomentumConfig", "MomentumObserver", "MomentumSettings", "MomentumState", "momentum_run"]
+__all__ = ["MomentumConfig", "MomentumObserver", "MomentumSettings", "MomentumState", "momentum_step"]
 
 
 @dataclass(frozen=True)
@@ -46,27 +47,24 @@ class MomentumState(NamedTuple):
     beta: np.ndarray
 
 
-@kernels.jit
-def momentum_run(model, settings, state, start, q, qd, tau, residual, adapting, parameters, log_every):
-    """The observer over a block of samples (global indices ``start ..``); never diverges.
+@kernels.inline
+def momentum_step(model, settings, state, g, q, qd, tau, r):
+    """One sample of the observer (eq. 3.7 discretized); never diverges.
 
-    ``r_k = K [p_hat_k - p_hat_0 - sum_{j<k} (tau_j - beta_hat_j + r_j) dt]`` (eq. 3.7 discretized), with
-    ``p_hat`` (eq. 3.2) and ``beta_hat`` (eq. 3.3) from :func:`detector.model.kernels.momentum_beta`.
+    ``r_k = K [p_hat_k - p_hat_0 - sum_{j<k} (tau_j - beta_hat_j + r_j) dt]``, with ``p_hat`` (eq. 3.2) and
+    ``beta_hat`` (eq. 3.3) from :func:`detector.model.kernels.momentum_beta` on the kinematics pass in
+    ``model.chain``.
     """
     dt, k = settings.dt, settings.k
     p0, integral, p, beta = state.p0, state.integral, state.p, state.beta
-    for i in range(q.shape[0]):
-        kernels.chain(model.kinematics, q[i], qd[i], model.rot, model.org, model.chain)
-        kernels.momentum_beta(model.chain, model.standard, qd[i], p, beta)
-        first = start + i == 0
-        for j in range(q.shape[1]):
-            if first:
-                p0[j] = p[j]
-            r = k[j] * (p[j] - p0[j] - integral[j])
-            residual[i, j] = r
-            integral[j] += dt * (tau[i, j] - beta[j] + r)
-        adapting[i] = False
-    return -1, -1, 0.0
+    kernels.momentum_beta(model.chain, model.standard, qd, p, beta)
+    for j in range(q.shape[0]):
+        if g == 0:
+            p0[j] = p[j]
+        rj = k[j] * (p[j] - p0[j] - integral[j])
+        r[j] = rj
+        integral[j] += dt * (tau[j] - beta[j] + rj)
+    return False, -1, 0.0
 
 
 class MomentumObserver(CompiledDetector):
@@ -75,7 +73,8 @@ class MomentumObserver(CompiledDetector):
     .. math:: r_k = K\\Big[\\hat p_k - \\hat p_0 - \\sum_{j<k} (\\tau_j - \\hat\\beta_j + r_j)\\,\\Delta t\\Big]
 
     with ``p_hat = M_hat(q) qd`` (eq. 3.2) and ``beta_hat = G_hat + tau_f_hat - C_hat^T qd`` (eq. 3.3), so
-    that with an exact model ``r_dot = K (tau_ext - r)`` (eqs. 3.5, 3.7).
+    that with an exact model ``r_dot = K (tau_ext - r)`` (eqs. 3.5, 3.7). The compiled step is
+    :func:`momentum_step`.
 
     Args:
         model: the observer's nominal model (any n).
@@ -84,7 +83,9 @@ class MomentumObserver(CompiledDetector):
     """
 
     name = "momentum"
-    _kernel = staticmethod(momentum_run)
+    Settings = MomentumSettings
+    State = MomentumState
+    step = staticmethod(momentum_step)
 
     def __init__(self, model: AnalyticModel, dt_s: float, config: MomentumConfig | None = None) -> None:
         super().__init__(model, dt_s)
@@ -92,5 +93,5 @@ class MomentumObserver(CompiledDetector):
         k = joint_vector("MomentumConfig", "k", self.config.k, model.n)
         check_step("MomentumConfig", "k", k, self.dt_s)
         n = model.n
-        self._settings = MomentumSettings(self.dt_s, k)
+        self._settings = MomentumSettings(float(self.dt_s), k)
         self._state = MomentumState(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))

@@ -8,18 +8,12 @@ from typing import NamedTuple
 import numpy as np
 
 from detector._validate import flag, positive
-from detector.detectors.detector import (
-    CompiledDetector,
-    check_step,
-    first_gain,
-    gain_vector,
-    joint_vector,
-    log_parameters,
-)
+from detector.detectors.compiled import CompiledDetector
+from detector.detectors.detector import check_step, first_gain, gain_vector, joint_vector
 from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 
-__all__ = ["PaperConfig", "PaperAdaptiveResidual", "PaperSettings", "PaperState", "paper_divergence", "paper_run"]
+__all__ = ["PaperConfig", "PaperAdaptiveResidual", "PaperSettings", "PaperState", "paper_divergence", "paper_step"]
 
 
 @dataclass(frozen=True)
@@ -73,24 +67,27 @@ class PaperSettings(NamedTuple):
 
 class PaperState(NamedTuple):
     """The residual's state: X_hat (c,), the paper's r_hat (n,) [N m], the previous sample q0, qd0, tau0
-    (n,) and the scratch of an update (qdd and r_dot (n,), the standard regressor Y (n x 12 n))."""
+    (n,) and its kinematics pass chain0 (n x (2n+2) x 6), and the scratch of an update (qdd and r_dot (n,),
+    the standard regressor Y (n x 13 n))."""
 
     x: np.ndarray
     r_hat: np.ndarray
     q0: np.ndarray
     qd0: np.ndarray
     tau0: np.ndarray
+    chain0: np.ndarray
     qdd: np.ndarray
     r_dot: np.ndarray
     y: np.ndarray
 
 
-@kernels.jit
-def paper_run(model, settings, state, start, q, qd, tau, residual, adapting, parameters, log_every):
-    """Eqs. 3.8-3.9 over a block of samples (global indices ``start ..``), forward Euler.
+@kernels.inline
+def paper_step(model, settings, state, g, q, qd, tau, r):
+    """One sample of eqs. 3.8-3.9, forward Euler.
 
     At every sample after the first, with ``qdd = (qd_k - qd_{k-1}) / dt`` and ``Y = Y(q_{k-1}, qd_{k-1},
-    qdd)`` over the base parameters (columns ``model.columns`` of the standard regressor, eq. 2.3):
+    qdd)`` over the base parameters (columns ``model.columns`` of the standard regressor, eq. 2.3, on the
+    previous sample's kinematics pass ``state.chain0``):
 
     .. math::
 
@@ -98,51 +95,48 @@ def paper_run(model, settings, state, start, q, qd, tau, residual, adapting, par
         \\hat X \\leftarrow \\hat X + \\Delta t\\,(\\lambda_1^{-1} Y^T \\hat r + \\lambda_2^{-1} Y^T \\dot{\\hat r}),
         \\quad \\hat r \\leftarrow \\hat r + \\Delta t\\,\\dot{\\hat r}
 
-    and ``r = -r_hat`` is written. Returns ``(sample, parameter, value)`` of the first sample at which an
-    entry of X_hat is beyond the limit or not finite (or r_hat is not finite: parameter 0), else (-1, -1, 0).
+    and ``r = -r_hat`` is written. Diverged (``bad >= 0``) when an entry of X_hat is beyond the limit or
+    not finite (or r_hat is not finite: parameter 0).
     """
     dt, k, l1, l2, limit = settings.dt, settings.k, settings.lambda1, settings.lambda2, settings.limit
     x, r_hat, q0, qd0, tau0 = state.x, state.r_hat, state.q0, state.qd0, state.tau0
-    qdd, r_dot, y, cols = state.qdd, state.r_dot, state.y, model.columns
-    n, c = q.shape[1], cols.shape[0]
-    for i in range(q.shape[0]):
-        adapted = start + i > 0
-        bad = -1
-        if adapted:
-            for j in range(n):
-                qdd[j] = (qd[i, j] - qd0[j]) / dt
-            kernels.chain(model.kinematics, q0, qd0, model.rot, model.org, model.chain)
-            kernels.id_regressor(model.chain, qd0, qdd, y)
-            for j in range(n):
-                acc = 0.0
-                for b in range(c):
-                    acc += y[j, cols[b]] * x[b]
-                r_dot[j] = k[j] * (tau0[j] - acc - r_hat[j])
-            for b in range(c):
-                col = cols[b]
-                g1 = 0.0
-                g2 = 0.0
-                for j in range(n):
-                    g1 += y[j, col] * r_hat[j]
-                    g2 += y[j, col] * r_dot[j]
-                x[b] = x[b] + dt * (g1 / l1 + g2 / l2)
-                if bad < 0 and not abs(x[b]) <= limit:
-                    bad = b
-            finite = True
-            for j in range(n):
-                r_hat[j] = r_hat[j] + dt * r_dot[j]
-                if not np.isfinite(r_hat[j]):
-                    finite = False
-            if bad < 0 and not finite:
-                bad = 0
+    qdd, r_dot, y, cols, chain0 = state.qdd, state.r_dot, state.y, model.columns, state.chain0
+    n, c = q.shape[0], cols.shape[0]
+    adapted = g > 0
+    bad = -1
+    if adapted:
         for j in range(n):
-            q0[j], qd0[j], tau0[j] = q[i, j], qd[i, j], tau[i, j]
-            residual[i, j] = -r_hat[j]
-        adapting[i] = adapted
-        if bad >= 0:
-            return i, bad, x[bad]
-        log_parameters(parameters, start, i, log_every, x)
-    return -1, -1, 0.0
+            qdd[j] = (qd[j] - qd0[j]) / dt
+        kernels.id_regressor(chain0, qd0, qdd, y)
+        for j in range(n):
+            acc = 0.0
+            for b in range(c):
+                acc += y[j, cols[b]] * x[b]
+            r_dot[j] = k[j] * (tau0[j] - acc - r_hat[j])
+        for b in range(c):
+            col = cols[b]
+            g1 = 0.0
+            g2 = 0.0
+            for j in range(n):
+                g1 += y[j, col] * r_hat[j]
+                g2 += y[j, col] * r_dot[j]
+            x[b] = x[b] + dt * (g1 / l1 + g2 / l2)
+            if bad < 0 and not abs(x[b]) <= limit:
+                bad = b
+        finite = True
+        for j in range(n):
+            r_hat[j] = r_hat[j] + dt * r_dot[j]
+            if not np.isfinite(r_hat[j]):
+                finite = False
+        if bad < 0 and not finite:
+            bad = 0
+    for j in range(n):
+        q0[j], qd0[j], tau0[j] = q[j], qd[j], tau[j]
+        r[j] = -r_hat[j]
+    chain0[:, :, :] = model.chain
+    if bad >= 0:
+        return adapted, bad, x[bad]
+    return adapted, -1, 0.0
 
 
 class PaperAdaptiveResidual(CompiledDetector):
@@ -153,7 +147,7 @@ class PaperAdaptiveResidual(CompiledDetector):
         \\dot{\\hat r} = K(\\tau - Y(q, \\dot q, \\ddot q)\\hat X - \\hat r)                 \\quad(3.5, 3.8) \\\\
         \\dot{\\hat X} = \\lambda_1^{-1} Y^T \\hat r + \\lambda_2^{-1} Y^T \\dot{\\hat r}    \\quad(3.9)
 
-    integrated with forward Euler (:func:`paper_run`). The acceleration comes from differences of the
+    integrated with forward Euler (:func:`paper_step`). The acceleration comes from differences of the
     sensed velocity, ``qdd_k = (qd_{k+1} - qd_k) / dt``, paired with the sample (q_k, qd_k, tau_k) it
     belongs to, so each update lags the newest sample by one step; with an exact model and MuJoCo's explicit
     Euler this makes ``tau - Y X`` exactly ``-tau_ext``.
@@ -174,7 +168,9 @@ class PaperAdaptiveResidual(CompiledDetector):
     """
 
     name = "paper"
-    _kernel = staticmethod(paper_run)
+    Settings = PaperSettings
+    State = PaperState
+    step = staticmethod(paper_step)
 
     def __init__(self, model: AnalyticModel, dt_s: float, config: PaperConfig | None = None) -> None:
         super().__init__(model, dt_s)
@@ -183,9 +179,14 @@ class PaperAdaptiveResidual(CompiledDetector):
         check_step("PaperConfig", "k", k, self.dt_s)
         cfg, n = self.config, model.n
         self.n_parameters = model.base.size
-        self._settings = PaperSettings(self.dt_s, k, cfg.lambda1, cfg.lambda2, cfg.divergence_limit)
+        self._settings = PaperSettings(
+            float(self.dt_s), k, float(cfg.lambda1), float(cfg.lambda2), float(cfg.divergence_limit)
+        )
         z = np.zeros
-        self._state = PaperState(model.parameters(), z(n), z(n), z(n), z(n), z(n), z(n), z((n, model.n_standard)))
+        chain0 = z((n, kernels.chain_rows(n), 6))
+        self._state = PaperState(
+            model.parameters(), z(n), z(n), z(n), z(n), chain0, z(n), z(n), z((n, model.n_standard))
+        )
 
     def _message(self, t_s: float, index: int, value: float) -> str:
         return paper_divergence(self.config, self.dt_s, t_s, index, self.model.base.names[index], value)

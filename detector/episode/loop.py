@@ -19,14 +19,15 @@ One physics step k, in the order of :class:`detector.sim.simulator.Simulator`:
 5. ``mj_step2`` (actuation, acceleration, integration), checks, :func:`_sense_torque`, and the count of
    contacts MuJoCo found (a user's file keeps its collision geometry; the ground truth has no contact
    torque, so a contact stops the episode unless the scenario allows it);
-6. every ``decimation``-th step, the sample (q_s, qd_s, tau_s) goes to the detectors' stream.
+6. every ``decimation``-th step, the sample (q_s, qd_s, tau_s): :func:`_detect` steps every compiled
+   detector on it (:mod:`detector.detectors.compiled`), so each detector's residual, its alarm
+   (``Output.alarm``) and a divergence are known to the loop at the step they happen. The kinematics pass
+   is computed once per step and geometry: the controller's at the sensed state serves every detector on
+   the controller's geometry, and each other geometry's is computed once for all its detectors.
 
-The detectors are passive (nothing they compute reaches the arm), so they run after each chunk over the
-stream it recorded, each in its own compiled loop (:meth:`detector.detectors.Detector.run`): the same
-samples in the same order as if they ran inside the step, a detector needs no edit of this loop, and one
-written in plain Python runs beside the built-in ones at its own speed. Python runs between chunks of
-:data:`CHUNK_STEPS` steps: it samples the desired motion, the pushes and the sensor noise of the next
-chunk (vectorized, before the chunk), reports progress, runs the detectors over the chunk's stream and
+Python runs between chunks of :data:`CHUNK_STEPS` steps: it samples the desired motion, the pushes and the
+sensor noise of the next chunk (vectorized, before the chunk), runs the detectors written in plain Python
+over the chunk's samples (``stream``: they see the same samples, after the fact), reports progress and
 turns a status code from the loop into the exception the user sees.
 """
 
@@ -41,9 +42,11 @@ import llvmlite.binding as llvm
 import mujoco
 import numba
 import numpy as np
-from numba import types
+from numba import literal_unroll, types
 
 from detector.control.controller import ControlLaw, ControlWork, computed_torque
+from detector.detectors.compiled import detector_step, estimate
+from detector.model import kernels
 
 __all__ = [
     "LOG_JOINT",
@@ -58,6 +61,8 @@ __all__ = [
     "Logs",
     "Stream",
     "LoopState",
+    "Geometry",
+    "Detectors",
     "run_chunk",
     "is_compiled",
     "mujoco_library",
@@ -73,11 +78,12 @@ L_FORCE, L_EE, L_EEDES = range(len(LOG_CARTESIAN))
 CHUNK_STEPS = 4000
 
 
-OK, SENSOR, PHYSICS, TRACKING, SATURATED, CONTACT = 0, 1, 2, 3, 4, 5
+OK, SENSOR, PHYSICS, TRACKING, SATURATED, CONTACT, DIVERGED = 0, 1, 2, 3, 4, 5, 6
 """Codes the loop leaves in ``status[0]`` (``status = [code, step, a, b]``): finished, a non-finite sensor
 reading (a = channel, b = joint), broken physics (a = MuJoCo warning or -1, b = before/after mj_step2),
 lost tracking (a = joint), a command on its effort limit for too long (a = joint), an unscripted contact
-(a = the number of contacts)."""
+(a = the number of contacts), a detector that stops the episode diverged (a = its sample; its
+``Output.stopped`` says which parameter)."""
 
 
 def mujoco_library() -> str:
@@ -154,7 +160,8 @@ class Logs(NamedTuple):
 
 
 class Stream(NamedTuple):
-    """The detectors' samples of one chunk: (q_s, qd_s, tau_s), rows in order."""
+    """The detectors' samples of one chunk: (q_s, qd_s, tau_s), rows in order (for the detectors that
+    run outside the loop, in Python, and the evaluation)."""
 
     q: np.ndarray
     qd: np.ndarray
@@ -184,6 +191,31 @@ class LoopState(NamedTuple):
     saturation: np.ndarray  # int64 (3, n): steps on the limit now in a row, in all, the longest run
     contacts: np.ndarray  # int64 [steps with a contact, the first such step (-1: none)]
     failure: np.ndarray  # int64 [code, step, a, b] of the first failure counted (stop_on_failure off)
+
+
+class Geometry(NamedTuple):
+    """A detector model geometry other than the controller's, and its kinematics pass at the current sample
+    (the arrays every detector on that geometry reads as ``ModelArrays.rot``, ``org`` and ``chain``)."""
+
+    kinematics: kernels.Kinematics
+    rot: np.ndarray
+    org: np.ndarray
+    chain: np.ndarray
+
+
+class Detectors(NamedTuple):
+    """The compiled detectors the loop steps at each sample.
+
+    Attributes:
+        geometries: typed list of :class:`Geometry`, the detector geometries other than the controller's
+            (whose kinematics pass the controller leaves in ``LoopState.chain`` at the sensed state).
+        kinds: tuple of typed lists of :class:`detector.detectors.compiled.Slot`, one list per registered
+            compiled kind (empty where the episode has none of that kind), so that one compiled loop
+            serves every set of detectors.
+    """
+
+    geometries: object
+    kinds: tuple
 
 
 jit = numba.njit(cache=True, error_model="numpy")
@@ -346,11 +378,69 @@ def _sense_torque(mj, cfg, st, noise, row, n, k):
     return True
 
 
+@inline
+def _stop_slot(out, g, log_every):
+    """A stopped detector's sample g: NaN residual and X_hat row, not adapting."""
+    for j in range(out.residual.shape[1]):
+        out.residual[g, j] = math.nan
+    out.adapting[g] = False
+    if out.parameters.shape[0] > 0 and g % log_every == 0:
+        for b in range(out.parameters.shape[1]):
+            out.parameters[g // log_every, b] = math.nan
+
+
 @jit
-def run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream):
+def _step_slot(slot, st, g):
+    """Detector ``slot`` at sample g: its step on the sensed sample, then its alarm (some ``|r_j| > T_j``)
+    and its X_hat log; True if it diverged and stops the episode."""
+    out = slot.out
+    if out.stopped[0] >= 0:
+        _stop_slot(out, g, slot.log_every)
+        return False
+    r = out.residual[g]
+    adapt, bad, value = detector_step(slot.model, slot.settings, slot.state, g, st.q_s, st.qd_s, st.tau_s, r)
+    if bad >= 0:
+        out.stopped[0], out.stopped[1], out.value[0] = g, bad, value
+        _stop_slot(out, g, slot.log_every)
+        return slot.stop_episode
+    out.adapting[g] = adapt
+    alarm = False
+    for j in range(r.shape[0]):
+        if abs(r[j]) > out.thresholds[j]:
+            alarm = True
+    out.alarm[0] = 1 if alarm else 0
+    if alarm:
+        out.alarm[2] += 1
+        if out.alarm[1] < 0:
+            out.alarm[1] = g
+    if out.parameters.shape[0] > 0 and g % slot.log_every == 0:
+        x = estimate(slot.state)
+        for b in range(x.shape[0]):
+            out.parameters[g // slot.log_every, b] = x[b]
+    return False
+
+
+@jit
+def _detect(geometries, kinds, st, g, k):
+    """Every compiled detector at sample g (step k), on the kinematics pass of its geometry at the sensed
+    state: the controller's, computed this step by :func:`_control`, or one of ``dets.geometries``."""
+    for geo in geometries:
+        kernels.chain(geo.kinematics, st.q_s, st.qd_s, geo.rot, geo.org, geo.chain)
+    stop = False
+    for slots in literal_unroll(kinds):
+        for slot in slots:
+            if _step_slot(slot, st, g):
+                stop = True
+    if stop:
+        st.status[0], st.status[1], st.status[2], st.status[3] = DIVERGED, k, g, 0
+    return stop
+
+
+@jit
+def run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream, dets):
     """Physics steps [k0, k1): the stages above in order; the detectors' samples go to ``stream`` (row 0 is
-    the chunk's first sample). Returns the number of samples written; ``st.status[0]`` says why it stopped
-    early (:class:`Status`)."""
+    the chunk's first sample) and to the compiled detectors ``dets``. Returns the number of samples
+    taken; ``st.status[0]`` says why it stopped early (the codes above)."""
     n = st.q_s.shape[0]
     sample0 = st.counters[1]
     for k in range(k0, k1):
@@ -409,12 +499,15 @@ def run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream):
                 logs.cartesian[L_FORCE, li, r] = total
                 logs.cartesian[L_EEDES, li, r] = inputs.ee_desired[row, r]
         if k % cfg.decimation == 0:
-            i = st.counters[1] - sample0
+            g = st.counters[1]
+            i = g - sample0
             for j in range(n):
                 stream.q[i, j] = st.q_s[j]
                 stream.qd[i, j] = st.qd_s[j]
                 stream.tau[i, j] = st.tau_s[j]
             st.counters[1] += 1
+            if _detect(dets.geometries, dets.kinds, st, g, k):
+                break
     return st.counters[1] - sample0
 
 
