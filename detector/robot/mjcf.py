@@ -114,17 +114,28 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
     if arm is None:
         arm = ArmParams()
     desc = as_serial_arm(arm)
-    n = desc.n
-    if isinstance(arm, ArmParams):
-        header = _paper_header(arm) if arm == ArmParams() else _dh_header(arm)
-    else:
-        header = _generic_header(desc)
-    has_limits = any(_has_range(j.limits) for j in desc.joints)
+    paper = isinstance(arm, ArmParams) and arm == ArmParams()
+    header = _header(arm, desc, paper)
+    limits_off = any(_has_range(j.limits) for j in desc.joints) and not joint_limits_act
+    return "\n".join([*header, *_head_lines(desc, limits_off), *_body_lines(desc), *_tail_lines(desc, paper), ""])
+
+
+def _header(arm: ArmParams | SerialArm, desc: SerialArm, paper: bool) -> list[str]:
+    """The comment that opens the file: the paper's sources, a DH table's numbers, or the description's."""
+    if not isinstance(arm, ArmParams):
+        return _generic_header(desc)
+    return _paper_header(arm) if paper else _dh_header(arm)
+
+
+def _head_lines(desc: SerialArm, limits_off: bool) -> list[str]:
+    """From ``<mujoco>`` to the opening of ``<worldbody>``: compiler, option, flags and the visual class.
+
+    ``limits_off``: the arm states a joint range that must not act (``<flag limit="disable"/>``).
+    """
     flags = 'eulerdamp="disable" contact="disable"'
-    if has_limits and not joint_limits_act:
+    if limits_off:
         flags += ' limit="disable"'
     lines = [
-        *header,
         f'<mujoco model="{desc.name}">',
         '  <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>',
         "  <!-- 1 kHz physics; explicit damping (eulerdamp off) so tau_f = f_v qd holds step by step. -->",
@@ -140,11 +151,17 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
         "  <worldbody>",
         '    <light name="top" pos="0 0 3" dir="0 0 -1"/>',
     ]
-    if has_limits and not joint_limits_act:
+    if limits_off:
         lines.insert(
-            len(header) + 4,
+            4,
             "    <!-- Joint ranges are stated but do not act (limit disabled): a hard stop is an unmodelled force. -->",
         )
+    return lines
+
+
+def _body_lines(desc: SerialArm) -> list[str]:
+    """The nested bodies ``link1`` .. ``linkN``: joint, inertial, visual geoms and contact-point sites."""
+    lines: list[str] = []
     indent = "    "
     for i, (joint, link) in enumerate(zip(desc.joints, desc.links, strict=True)):
         inertia = np.asarray(link.inertia_com)
@@ -172,11 +189,20 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
             if p.link == i:
                 lines.append(f'{indent}  <site name="{p.name}" pos="{_vec(p.position)}" size="0.02"/>')
         indent += "  "
-    for _ in range(n):
+    for _ in range(desc.n):
         indent = indent[:-2]
         lines.append(f"{indent}</body>")
+    return lines
+
+
+def _tail_lines(desc: SerialArm, paper: bool) -> list[str]:
+    """From ``</worldbody>`` to ``</mujoco>``: motors, the sensors in ``[q, qd, tau]`` order, the home key.
+
+    ``paper``: the arm is the paper's, whose home key cites section 4.5.
+    """
+    n = desc.n
     home = "    <!-- Paper section 4.5: q = (pi/2, 0, pi/2), end-effector at (0, 0.5, 0.9). -->"
-    lines += [
+    return [
         "  </worldbody>",
         "  <actuator>",
         *[
@@ -190,13 +216,11 @@ def to_mjcf(arm: ArmParams | SerialArm | None = None, *, joint_limits_act: bool 
         *[f'    <actuatorfrc name="motor{i + 1}_torque" actuator="motor{i + 1}"/>' for i in range(n)],
         "  </sensor>",
         "  <keyframe>",
-        *([home] if isinstance(arm, ArmParams) and arm == ArmParams() else []),
+        *([home] if paper else []),
         f'    <key name="home" qpos="{_vec(desc.q_home)}"/>',
         "  </keyframe>",
         "</mujoco>",
-        "",
     ]
-    return "\n".join(lines)
 
 
 def _effort(joint: object) -> str:
