@@ -423,6 +423,30 @@ def desired_sample(kin, ik, t, row, state, out, w):
     for a in range(9):
         if not math.isfinite(row[a]):
             return NOT_FINITE
+    code = _position(kin, ik, t, row, state, w)
+    if code != OK:
+        return code
+    if n == 3:
+        return _square(kin, ik, t, row, state, out, w)
+    code = _rates(kin, ik, row, out, w)
+    if code != OK:
+        return code
+    for m in range(n):
+        out[m] = w.q[m]
+    for m in range(3 * n):
+        state[m] = out[m]
+    state[3 * n] = t
+    return OK
+
+
+@inline
+def _position(kin, ik, t, row, state, w):
+    """``q_d`` into ``w.q`` and J(q_d) into ``w.jac`` for the path point ``row[0:3]`` [m].
+
+    By the closed form (``ELBOW``) or DLS from the previous sample's Taylor step (:func:`desired_sample`).
+    Returns OK, UNREACHABLE, SINGULAR or NOT_CONVERGED, with ``w.diag`` as :func:`desired_sample` says.
+    """
+    n = (state.shape[0] - 1) // 3
     q = w.q
     if ik.method == ELBOW:
         geom = ik.elbow
@@ -434,22 +458,30 @@ def desired_sample(kin, ik, t, row, state, out, w):
             q[m] = q[m] + two_pi * np.round((state[m] - q[m]) / two_pi)
         kernels.poses(kin, q, w.rot, w.org)
         kernels.point_jacobian(kin, w.rot, w.org, ik.link, ik.point, w.p, w.jac)
-    else:
-        h = t - state[3 * n]
+        return OK
+    h = t - state[3 * n]
+    for m in range(n):
+        q[m] = state[m] + h * (state[n + m] + 0.5 * h * state[2 * n + m])
+    code = _dls(kin, ik, row[0:3], w)
+    if code != OK:
+        # Near a singularity qdd grows without bound and the Taylor step overshoots: start again from
+        # the previous q itself, so that the failure is classified where it happens (singular there).
         for m in range(n):
-            q[m] = state[m] + h * (state[n + m] + 0.5 * h * state[2 * n + m])
+            q[m] = state[m]
         code = _dls(kin, ik, row[0:3], w)
         if code != OK:
-            # Near a singularity qdd grows without bound and the Taylor step overshoots: start again from
-            # the previous q itself, so that the failure is classified where it happens (singular there).
-            for m in range(n):
-                q[m] = state[m]
-            code = _dls(kin, ik, row[0:3], w)
-            if code != OK:
-                w.diag[1] = pinv_factor(w.jac, w.qm, w.r)
-                return code
-    if n == 3:
-        return _square(kin, ik, t, row, state, out, w)
+            w.diag[1] = pinv_factor(w.jac, w.qm, w.r)
+    return code
+
+
+@inline
+def _rates(kin, ik, row, out, w):
+    """``qd_d = J^+ p_dot`` and ``qdd_d`` (module docstring) into ``out[n:3n]`` for n != 3, at ``w.q``.
+
+    ``w.jac`` holds J(q_d) and ``w.rot``, ``w.org``, ``w.p`` its poses (:func:`_position`). Returns OK, or
+    SINGULAR with J's smallest singular value [m] in ``w.diag[0]``.
+    """
+    n = w.q.shape[0]
     sv = pinv_factor(w.jac, w.qm, w.r)
     if sv < ik.min_sv:
         w.diag[0] = sv
@@ -465,32 +497,36 @@ def desired_sample(kin, ik, t, row, state, out, w):
             s -= jd[a, m] * qd[m]
         w.b[a] = s
     if n > 3:
-        # (I - J^+ J) J_dot^T (J J^T)^-1 p_dot, with (J J^T)^-1 p_dot = R^-1 y (y = R^-T p_dot, kept in w.y)
-        r = w.r
-        for i in range(2, -1, -1):
-            s = w.y[i]
-            for m in range(i + 1, 3):
-                s -= r[i, m] * w.y[m]
-            w.y[i] = s / r[i, i]
-        for m in range(n):
-            w.u[m] = jd[0, m] * w.y[0] + jd[1, m] * w.y[1] + jd[2, m] * w.y[2]
-        c0 = c1 = c2 = 0.0
-        for m in range(n):
-            c0 += w.qm[m, 0] * w.u[m]
-            c1 += w.qm[m, 1] * w.u[m]
-            c2 += w.qm[m, 2] * w.u[m]
-        for m in range(n):
-            w.u[m] -= w.qm[m, 0] * c0 + w.qm[m, 1] * c1 + w.qm[m, 2] * c2
+        _null_space_term(jd, w)
     pinv_solve(w.qm, w.r, w.b, qdd, w.y)
     if n > 3:
         for m in range(n):
             qdd[m] += w.u[m]
-    for m in range(n):
-        out[m] = q[m]
-    for m in range(3 * n):
-        state[m] = out[m]
-    state[3 * n] = t
     return OK
+
+
+@inline
+def _null_space_term(jd, w):
+    """``w.u = (I - J^+ J) J_dot^T (J J^T)^-1 p_dot`` (n > 3), from ``y = R^-T p_dot`` in ``w.y``.
+
+    ``(J J^T)^-1 p_dot = R^-1 y`` with ``J^T = Q R`` (:func:`pinv_factor`); ``w.y`` is overwritten by it.
+    """
+    n = w.u.shape[0]
+    r = w.r
+    for i in range(2, -1, -1):
+        s = w.y[i]
+        for m in range(i + 1, 3):
+            s -= r[i, m] * w.y[m]
+        w.y[i] = s / r[i, i]
+    for m in range(n):
+        w.u[m] = jd[0, m] * w.y[0] + jd[1, m] * w.y[1] + jd[2, m] * w.y[2]
+    c0 = c1 = c2 = 0.0
+    for m in range(n):
+        c0 += w.qm[m, 0] * w.u[m]
+        c1 += w.qm[m, 1] * w.u[m]
+        c2 += w.qm[m, 2] * w.u[m]
+    for m in range(n):
+        w.u[m] -= w.qm[m, 0] * c0 + w.qm[m, 1] * c1 + w.qm[m, 2] * c2
 
 
 @jit
