@@ -234,9 +234,9 @@ def _inertial(indent: str, com: object, mass: float, inertia: np.ndarray) -> lis
 
     A diagonal inertia is written as it is (``fullinertia`` with zero products: MuJoCo's principal-axis
     decomposition of a diagonal matrix is exact). Any other is written in its principal axes, found here
-    (``numpy.linalg.eigh``, exact to round-off): ``diaginertia`` and the ``quat`` of the axes. MuJoCo
-    3.10 (the lowest version supported) decomposed a ``fullinertia`` to about 1e-9 relative only, which put
-    the simulated Panda 1.3e-7 N m off its own description (4.0 to 1e-13).
+    (``numpy.linalg.eigh``, exact to round-off): ``diaginertia`` and the ``quat`` of the axes, so that the
+    simulated inertia does not depend on how exactly a MuJoCo version decomposes a ``fullinertia``
+    (docs/install.md, dependency bounds).
     """
     head = f'{indent}  <inertial pos="{_vec(com)}" mass="{_f(mass)}"'
     off = (inertia[0, 1], inertia[0, 2], inertia[1, 2])

@@ -61,8 +61,7 @@ class Sensors:
     them to MuJoCo's readings: latency, then quantization of the position, then this noise. The noise of
     each step is one row of 3n standard normals (position, velocity, torque, n each) times the configured
     standard deviations, drawn from one seeded generator chunk by chunk; numpy's stream does not depend on
-    how it is split, so the same seed gives the same noise, to the bit (for n = 3 the same draws as before
-    n was generic).
+    how it is split, so the same seed gives the same noise, to the bit.
 
     Args:
         config: the imperfections.
