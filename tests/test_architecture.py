@@ -36,9 +36,6 @@ MAX_PARAMS = 8
 # grow, and is removed when its function fits; a new function never joins it.
 KNOWN_LARGE_FUNCTIONS = {
     "cli/commands.py::_parser": (152, 0),
-    "detectors/adaptive.py::adaptive_run": (150, 11),
-    "detectors/momentum.py::momentum_run": (20, 11),
-    "detectors/paper.py::paper_run": (57, 11),
     "evaluation/metrics.py::evaluate": (158, 11),
     "io/figures.py::write_figures": (153, 3),
     "io/scenario.py::parse_scenario": (227, 5),

@@ -91,7 +91,7 @@ def test_nan_from_a_sensor_is_an_error() -> None:
     logs = loop.Logs(np.zeros((len(loop.LOG_JOINT), 10, n)), np.zeros((len(loop.LOG_CARTESIAN), 10, 3)))
     stream = loop.Stream(np.zeros((10, n)), np.zeros((10, n)), np.zeros((10, n)))
     out = detect.build_outputs(plan, st)
-    taken = loop.run_chunk(0, 10, mj._replace(sensordata=readings), cfg, inputs, st, logs, stream, out.loop)
+    taken = loop.run_chunk((0, 10), mj._replace(sensordata=readings), cfg, inputs, st, logs, stream, out.loop)
     assert taken == 0 and st.status.tolist() == [loop.SENSOR, 0, 1, 1]
     plan.sim.data.sensordata[4] = np.nan
     with pytest.raises(SensorError, match=r"^joint 2 velocity sensor read nan at t = 0\.000 s$"):

@@ -42,7 +42,8 @@ import llvmlite.binding as llvm
 import mujoco
 import numba
 import numpy as np
-from numba import literal_unroll, types
+from numba import types
+from numba.extending import overload
 
 from detector.control.controller import ControlLaw, ControlWork, computed_torque
 from detector.detectors.compiled import detector_step, estimate
@@ -389,10 +390,10 @@ def _stop_slot(out, g, log_every):
             out.parameters[g // log_every, b] = math.nan
 
 
-@jit
 def _step_slot(slot, st, g):
     """Detector ``slot`` at sample g: its step on the sensed sample, then its alarm (some ``|r_j| > T_j``)
-    and its X_hat log; True if it diverged and stops the episode."""
+    and its X_hat log; True if it diverged and stops the episode. Inlined per kind by :func:`step_slot`
+    (an overload, so each unrolled copy of :func:`_detect`'s loop is typed for its own kind)."""
     out = slot.out
     if out.stopped[0] >= 0:
         _stop_slot(out, g, slot.log_every)
@@ -420,29 +421,55 @@ def _step_slot(slot, st, g):
     return False
 
 
-@jit
-def _detect(geometries, kinds, st, g, k):
+def step_slot(slot, st, g):
+    """:func:`_step_slot`, in compiled code only."""
+    raise NotImplementedError("step_slot runs in compiled code only")
+
+
+@overload(step_slot, inline="always", jit_options={"cache": True})
+def _overload_step_slot(slot, st, g):
+    return _step_slot
+
+
+def step_kinds(kinds, st, g):
+    """:func:`step_slot` for every slot of every kind's list; True if one stops the episode (compiled
+    code only)."""
+    raise NotImplementedError("step_kinds runs in compiled code only")
+
+
+@overload(step_kinds, inline="always")
+def _overload_step_kinds(kinds, st, g):
+    # One loop per kind, each over a list of one type, written out for the tuple's length: numba's
+    # literal_unroll would copy the whole tuple of lists at every sample (about 1 us for three).
+    lines = ["def impl(kinds, st, g):", "    stop = False"]
+    for i in range(len(kinds)):
+        lines += [f"    for slot in kinds[{i}]:", "        if step_slot(slot, st, g):", "            stop = True"]
+    lines.append("    return stop")
+    scope = {"step_slot": step_slot}
+    exec("\n".join(lines), scope)
+    return scope["impl"]
+
+
+@inline
+def _detect(dets, st, g, k):
     """Every compiled detector at sample g (step k), on the kinematics pass of its geometry at the sensed
     state: the controller's, computed this step by :func:`_control`, or one of ``dets.geometries``."""
-    for geo in geometries:
+    for geo in dets.geometries:
         kernels.chain(geo.kinematics, st.q_s, st.qd_s, geo.rot, geo.org, geo.chain)
-    stop = False
-    for slots in literal_unroll(kinds):
-        for slot in slots:
-            if _step_slot(slot, st, g):
-                stop = True
-    if stop:
+    if step_kinds(dets.kinds, st, g):
         st.status[0], st.status[1], st.status[2], st.status[3] = DIVERGED, k, g, 0
-    return stop
+        return True
+    return False
 
 
 @jit
-def run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream, dets):
-    """Physics steps [k0, k1): the stages above in order; the detectors' samples go to ``stream`` (row 0 is
+def run_chunk(steps, mj, cfg, inputs, st, logs, stream, dets):
+    """Physics steps ``[k0, k1) = steps``: the stages above in order; the detectors' samples go to ``stream`` (row 0 is
     the chunk's first sample) and to the compiled detectors ``dets``. Returns the number of samples
     taken; ``st.status[0]`` says why it stopped early (the codes above)."""
     n = st.q_s.shape[0]
     sample0 = st.counters[1]
+    k0, k1 = steps
     for k in range(k0, k1):
         row = k - k0
         if cfg.drift:
@@ -506,7 +533,7 @@ def run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream, dets):
                 stream.qd[i, j] = st.qd_s[j]
                 stream.tau[i, j] = st.tau_s[j]
             st.counters[1] += 1
-            if _detect(dets.geometries, dets.kinds, st, g, k):
+            if _detect(dets, st, g, k):
                 break
     return st.counters[1] - sample0
 

@@ -171,7 +171,7 @@ def _simulate(plan: Plan, progress: Callable[[float], None] | None) -> dict:
             noise=plan.sensors.noise(k1 - k0),
             free=plan.contact_free(k0, k1),
         )
-        m = int(loop.run_chunk(k0, k1, mj, cfg, inputs, st, logs, stream, out.loop))
+        m = int(loop.run_chunk((k0, k1), mj, cfg, inputs, st, logs, stream, out.loop))
         i0 = int(st.counters[1]) - m
         det_q[i0 : i0 + m] = stream.q[:m]
         if det_qd is not None:
