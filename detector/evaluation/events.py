@@ -29,20 +29,25 @@ class CollisionEvent:
     Attributes:
         onset_s: first sample over threshold [s].
         end_s: first sample back under every threshold [s] (or the end of the record).
-        joints: the joints (1-based) that crossed their threshold during the event.
-        peak_residual: per joint (n of them), the residual of largest magnitude during the event, signed [N m].
+        joints: the entries (1-based) that crossed their threshold during the event: joints for a
+            per-joint residual, ``(1,)`` for one number (:mod:`detector.evaluation.residual`).
+        peak_residual: per entry (w of them), the residual of largest magnitude during the event, signed
+            [the residual's unit; N m per joint].
+        per_joint: whether the residual has one entry per joint.
         isolated_link: isolation: the most distal joint that crossed, the last link that can be in contact
-            (a force on link k gives ``tau_ext = J_c^T F`` with zeros after joint k, eq. 2.4), 1-based.
+            (a force on link k gives ``tau_ext = J_c^T F`` with zeros after joint k, eq. 2.4), 1-based;
+            None for a residual of one number, which cannot say.
     """
 
     onset_s: float
     end_s: float
     joints: tuple[int, ...]
     peak_residual: tuple[float, ...]
+    per_joint: bool = True
 
     @property
-    def isolated_link(self) -> int:
-        return max(self.joints)
+    def isolated_link(self) -> int | None:
+        return max(self.joints) if self.per_joint else None
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -57,8 +62,10 @@ def find_events(
     thresholds: np.ndarray,
     over: np.ndarray | None = None,
     merge_gap_s: float = 0.0,
+    per_joint: bool = True,
 ) -> list[CollisionEvent]:
-    """All collision events of a record (t: N [s], residual: N x n [N m], thresholds: n or one [N m]).
+    """All collision events of a record (t: N [s], residual: N x w, thresholds: w or one, or N x w, in the
+    residual's unit; w = n joints [N m], or 1 number with ``per_joint=False``).
 
     Runs of samples over threshold separated by less than ``merge_gap_s`` are one event: a residual that
     hovers at its threshold with noise on top crosses it many times within milliseconds, and a user counts
@@ -82,6 +89,7 @@ def find_events(
                 end_s=float(t[i1]) if i1 < len(t) else float(t[-1]),
                 joints=tuple(int(j) + 1 for j in np.flatnonzero(np.any(over[i0:i1], axis=0))),
                 peak_residual=tuple(float(seg[peak_idx[j], j]) for j in range(seg.shape[1])),
+                per_joint=per_joint,
             )
         )
     return events
