@@ -12,7 +12,7 @@ import pytest
 
 from detector.episode.run import run_episode
 from detector.evaluation.arming import ARMED_FROM_START, ArmingConfig, armed_at
-from detector.evaluation.metrics import evaluate
+from detector.evaluation.metrics import EpisodeTruth, ResidualRecord, evaluate
 from detector.exceptions import ConfigError, InvalidParameterError
 from detector.io.scenario import builtin_scenarios, load_scenario
 from detector.io.summary import push_table
@@ -24,6 +24,11 @@ DT = 0.001  # [s]
 T = 2.0  # every joint's threshold [N m]
 TAU = 0.2  # [s], the start-up transient's time constant
 ARMING = ArmingConfig(smoothing_s=0.0)  # 0.5 s at half the thresholds, on the raw samples (exact times)
+
+
+def _score(t, r, thresholds, pushes, q, model, settle_s, **truth):
+    """``evaluate`` of one record (``truth``: merge_gap_s, arming, load_changes of :class:`EpisodeTruth`)."""
+    return evaluate(ResidualRecord(t, r, thresholds, q, model), EpisodeTruth(pushes, settle_s, **truth))
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +57,7 @@ def _first_sample_after(t_s: float) -> float:
 def test_a_decaying_residual_arms_half_a_second_after_it_is_inside_half_its_thresholds(model) -> None:
     push = Push(5.0, 0.5, (20.0, 0.0, 0.0), "ee")
     t, r, q = _record((push,), bumps=((8.0, 0.05),))
-    m = evaluate(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
+    m = _score(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
     # 3 T e^{-t/tau} < 0.5 T from t = tau ln 6 on; armed 0.5 s later.
     expected = _first_sample_after(TAU * math.log(6.0)) + 0.5
     assert m.armed_at_s == pytest.approx(expected, abs=1e-9)
@@ -69,9 +74,9 @@ def test_a_decaying_residual_arms_half_a_second_after_it_is_inside_half_its_thre
 def test_arming_off_reproduces_the_old_counts(model) -> None:
     push = Push(5.0, 0.5, (20.0, 0.0, 0.0), "ee")
     t, r, q = _record((push,), bumps=((8.0, 0.05),))
-    old = evaluate(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1)  # arming=None
-    off = evaluate(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMED_FROM_START)
-    on = evaluate(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
+    old = _score(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1)  # arming=None
+    off = _score(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMED_FROM_START)
+    on = _score(t, r, T, (push,), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
     for m in (old, off):
         assert m.armed_at_s == 0.0 and m.unarmed_alarms.count == 0
         assert m.false_alarms.count == 2 and m.false_alarms.times_s == pytest.approx((0.0, 8.0))
@@ -87,7 +92,7 @@ def test_a_push_before_arming_is_not_armed_and_delays_arming(model) -> None:
     early = Push(0.1, 0.3, (20.0, 0.0, 0.0), "ee")
     late = Push(5.0, 0.5, (20.0, 0.0, 0.0), "ee")
     t, r, q = _record((early, late))
-    m = evaluate(t, r, T, (early, late), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
+    m = _score(t, r, T, (early, late), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
     # No arming window may hold a push window [0.1, 0.6): the quiet run begins at 0.6 s, after tau ln 6.
     assert TAU * math.log(6.0) < 0.6
     assert m.armed_at_s == pytest.approx(0.6 + 0.5, abs=1e-9)
@@ -102,11 +107,11 @@ def test_a_residual_that_never_settles_is_never_armed(model) -> None:
     t, r, q = _record(())
     r[:] = 0.6 * T  # inside the thresholds, outside half of them: no alarm, never armed
     r[5000:5100] = 2 * T
-    m = evaluate(t, r, T, (), q, model, settle_s=0.2, arming=ARMING)
+    m = _score(t, r, T, (), q, model, settle_s=0.2, arming=ARMING)
     assert m.armed_at_s is None
     assert m.false_alarms.count == 0 and m.unarmed_alarms.count == 1
     # A wider band (fraction 0.8) arms it after the window; a NaN (diverged) residual never arms.
-    assert evaluate(t, r, T, (), q, model, 0.2, arming=ArmingConfig(0.5, 0.8, 0.0)).armed_at_s == pytest.approx(0.5)
+    assert _score(t, r, T, (), q, model, 0.2, arming=ArmingConfig(0.5, 0.8, 0.0)).armed_at_s == pytest.approx(0.5)
     r[:] = np.nan
     assert armed_at(t, r, np.full(3, T), np.zeros(len(t), dtype=bool), ARMING) is None
 
@@ -119,7 +124,7 @@ def test_noise_peaks_do_not_keep_a_settled_residual_unarmed(model) -> None:
     r = np.random.default_rng(5).normal(0.0, 0.2 * T, size=(len(t), 3))
     r[::200] = 0.7 * T
     assert armed_at(t, r, np.full(3, T), np.zeros(len(t), dtype=bool), ARMING) is None
-    armed = evaluate(t, r, T, (), q, model, settle_s=0.2, arming=ArmingConfig()).armed_at_s
+    armed = _score(t, r, T, (), q, model, settle_s=0.2, arming=ArmingConfig()).armed_at_s
     assert armed == pytest.approx(0.019 + 0.5, abs=1e-9)
 
 
@@ -174,7 +179,9 @@ def test_model_error_the_adaptive_residual_arms_and_then_has_no_false_alarm(mode
     # Without arming the start-up alarm is the adaptive residual's one false alarm, as it was.
     trace = result.detectors["adaptive"]
     cfg = replace(s.episode, arming=ARMED_FROM_START)
-    old = evaluate(trace.t, trace.residual, adaptive.thresholds, cfg.pushes, trace.q_sensed, model, cfg.settle_s, 0.1)
+    old = _score(
+        trace.t, trace.residual, adaptive.thresholds, cfg.pushes, trace.q_sensed, model, cfg.settle_s, merge_gap_s=0.1
+    )
     assert old.false_alarms.count == 1 and old.armed_at_s == 0.0
     # The console says when each detector armed, and never for the momentum observer.
     from detector.io.summary import summarize
@@ -190,7 +197,7 @@ def test_alarms_at_load_changes_are_neither_false_alarms_nor_detections(model) -
     """A bump at an unannounced change (within settle_s) is an unexpected load; one within the window of
     an announced change is the announced load's; a later one is a false alarm."""
     t, r, q = _record((), bumps=((3.0, 0.05), (6.0, 0.05), (6.5, 0.05), (9.0, 0.05)))
-    m = evaluate(
+    m = _score(
         t, r, T, (), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING,
         load_changes=((3.0, 1.0, False), (6.0, 1.0, True)),
     )  # fmt: skip
@@ -199,7 +206,7 @@ def test_alarms_at_load_changes_are_neither_false_alarms_nor_detections(model) -
     assert m.false_alarms.times_s == pytest.approx((9.0,))
     assert m.unexpected_loads.total_time_s == pytest.approx(0.05, abs=1.5 * DT)
     assert m.false_alarms.total_time_s == pytest.approx(0.05, abs=1.5 * DT)
-    plain = evaluate(t, r, T, (), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
+    plain = _score(t, r, T, (), q, model, settle_s=0.2, merge_gap_s=0.1, arming=ARMING)
     assert plain.false_alarms.count == 4 and plain.unexpected_loads.count == 0
 
 

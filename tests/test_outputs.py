@@ -12,7 +12,7 @@ import pytest
 
 from detector.episode.run import DetectorSpec, DetectorTrace, EpisodeConfig, EpisodeResult
 from detector.evaluation.events import estimate_force, find_events, link_contact_point
-from detector.evaluation.metrics import evaluate
+from detector.evaluation.metrics import EpisodeTruth, ResidualRecord, evaluate
 from detector.evaluation.thresholds import calibrate_thresholds, paper_thresholds, validate_thresholds
 from detector.exceptions import InvalidParameterError
 from detector.io.summary import push_table, validate_summary
@@ -23,6 +23,11 @@ from detector.sim.pushes import Push
 N = 7
 CHAIN = random_chain(N, seed=N)
 PUSHES = (Push(0.5, 0.4, (12.0, -6.0, 9.0), "ee"), Push(1.2, 0.4, (-15.0, 10.0, 5.0), "link4"))
+
+
+def _score(t, r, thresholds, pushes, q, model, settle_s, **truth):
+    """``evaluate`` of one record (``truth``: merge_gap_s, arming, load_changes of :class:`EpisodeTruth`)."""
+    return evaluate(ResidualRecord(t, r, thresholds, q, model), EpisodeTruth(pushes, settle_s, **truth))
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +121,7 @@ def _synthetic(model: AnalyticModel, dt: float = 0.005, duration: float = 2.0, b
 def test_metrics_of_pushes_on_two_links(model: AnalyticModel) -> None:
     t, q, tau_ext, _, residual = _synthetic(model)
     thresholds = np.full(N, 1.0)
-    m = evaluate(t, residual, 1.0, PUSHES, q, model, settle_s=0.2)
+    m = _score(t, residual, 1.0, PUSHES, q, model, settle_s=0.2)
     assert m.thresholds == (1.0,) * N
     ee, link4 = m.pushes
     assert (ee.point, ee.link, link4.point, link4.link) == ("ee", 7, "link4", 4)
@@ -152,7 +157,7 @@ def test_a_wrong_isolation_is_told_and_identified_at_the_isolated_link(model: An
     residual = residual.copy()
     on = (t >= 1.2) & (t < 1.6)
     residual[on, 4] = 3.0
-    m = evaluate(t, residual, 1.0, PUSHES, q, model, settle_s=0.2)
+    m = _score(t, residual, 1.0, PUSHES, q, model, settle_s=0.2)
     push = m.pushes[1]
     assert push.isolated_link == 5 and push.isolation_correct is False
     late = (t >= 1.4 - 1e-9) & (t < 1.6 - 1e-9)
@@ -164,12 +169,18 @@ def test_a_wrong_isolation_is_told_and_identified_at_the_isolated_link(model: An
 
 def test_evaluate_refuses_what_does_not_fit(model: AnalyticModel) -> None:
     t, q, _, _, residual = _synthetic(model)
-    with pytest.raises(InvalidParameterError, match=r"residual must be N x 7 for the 7-joint model, got \(400, 3\)"):
-        evaluate(t, residual[:, :3], 1.0, PUSHES, q[:, :3], model, settle_s=0.2)
+    with pytest.raises(InvalidParameterError, match=r"q_sensed must be M x 7 for the 7-joint model, got \(400, 3\)"):
+        _score(t, residual[:, :3], 1.0, PUSHES, q[:, :3], model, settle_s=0.2)
+    with pytest.raises(
+        InvalidParameterError,
+        match=r"^detector 'detector': its residual has 3 entries; it must have 7 \(one per joint of the 7-joint arm\) "
+        r"or 1 \(one number\)$",
+    ):
+        _score(t, residual[:, :3], 1.0, PUSHES, q, model, settle_s=0.2)
     with pytest.raises(InvalidParameterError, match=r"thresholds must be one number or 7 \(one per joint\)"):
-        evaluate(t, residual, (1.0, 1.0, 1.0), PUSHES, q, model, settle_s=0.2)
+        _score(t, residual, (1.0, 1.0, 1.0), PUSHES, q, model, settle_s=0.2)
     with pytest.raises(InvalidParameterError, match="has no contact point 'link9'"):
-        evaluate(t, residual, 1.0, (Push(0.5, 0.4, (1.0, 0.0, 0.0), "link9"),), q, model, settle_s=0.2)
+        _score(t, residual, 1.0, (Push(0.5, 0.4, (1.0, 0.0, 0.0), "link9"),), q, model, settle_s=0.2)
 
 
 @pytest.fixture(scope="module")
@@ -179,7 +190,7 @@ def seven_joint_result(model: AnalyticModel) -> EpisodeResult:
     traces = {}
     for name, scale in (("momentum", 1.0), ("adaptive", 0.8)):
         r = residual * scale
-        metrics = evaluate(t, r, 1.0, PUSHES, q, model, settle_s=0.2)
+        metrics = _score(t, r, 1.0, PUSHES, q, model, settle_s=0.2)
         traces[name] = DetectorTrace(
             spec=DetectorSpec("momentum", name=name, thresholds=1.0),
             t=t,
@@ -240,7 +251,7 @@ def test_the_paper_table_keeps_its_layout() -> None:
     r = np.zeros((200, 3))
     r[50:80] = [14.7, -1.1, -4.3]
     push = Push(0.5, 0.3, (-25.0, 5.0, 0.0))
-    dets = {"momentum": {"kind": "momentum", **evaluate(t, r, 2.0, (push,), q, model, 0.2).to_dict()}}
+    dets = {"momentum": {"kind": "momentum", **_score(t, r, 2.0, (push,), q, model, 0.2).to_dict()}}
     assert push_table({"detectors": dets}).splitlines() == [
         "push  detector    detected  delay [ms]  joints  peak residual [N m]",
         "1     momentum    yes                0  1,3      +14.70   -1.10   -4.30",

@@ -16,6 +16,9 @@ For one episode and one detector (:func:`score`), from its metrics and the groun
 - **identification error**: the largest ``|F_hat - F|`` (RMS over the second half of the push) with the
   isolated link's contact Jacobian, over the detected pushes.
 
+A detector whose residual is one number (:mod:`detector.evaluation.residual`) has no ``tau_ext,j`` to hold
+to the theory: it is owed no push, and its cell has false alarms, unexpected loads and time to arm only.
+
 The theory (eqs. 3.6-3.7): after a step ``tau_ext`` a residual with gain K follows
 ``r_j(t) = tau_ext,j (1 - e^{-k_j t})``, so it crosses ``T_j`` at
 
@@ -35,7 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:  # the episode imports the evaluation: only the annotation needs it
-    from detector.episode.run import EpisodeResult
+    from detector.episode.run import DetectorTrace, EpisodeResult
 
 __all__ = ["DELAY_TOLERANCE", "OWED_RATIO", "Score", "score", "theory_delay_s"]
 
@@ -69,7 +72,7 @@ class Score:
         false_alarms: false alarms after arming (outside every push window).
         false_alarms_per_hour: ``false_alarms / hours`` [1/h], per hour armed (NaN: never armed).
         unexpected_loads: alarms at an unannounced load change (not false alarms).
-        owed: pushes owed a detection (:data:`OWED_RATIO`).
+        owed: pushes owed a detection (:data:`OWED_RATIO`); 0 for a residual of one number.
         missed: owed pushes not caught within :data:`DELAY_TOLERANCE` x theory + one step.
         worst_delay_ratio: the largest delay / theory delay over the detected pushes (None: none).
         worst_identification_N: the largest identification error over the detected pushes [N] (None: none).
@@ -89,10 +92,49 @@ class Score:
     diverged_at_s: float | None
 
 
+def _pushes(result: EpisodeResult, trace: DetectorTrace, step_s: float) -> tuple[int, int, list[float], list[float]]:
+    """Of one detector's pushes: how many are owed a detection, how many of those were missed, and the
+    delay / theory ratios and identification errors [N] of the fairly detected ones.
+
+    A residual of one number (:mod:`detector.evaluation.residual`) estimates no ``tau_ext,j``, so the
+    first-order theory owes it nothing: it is scored on its false alarms and arming only (0 owed, 0 missed,
+    no ratio, no identification)."""
+    m = trace.metrics
+    if not getattr(m, "per_joint", True):
+        return 0, 0, [], []
+    t = result.t  # the log's clock (tau_ext is on it)
+    thr = np.asarray(m.thresholds)
+    k = np.broadcast_to(np.asarray(trace.spec.config.k, dtype=float), thr.shape)
+    owed = missed = 0
+    ratios, errors = [], []
+    for push in m.pushes:
+        tau = result.tau_ext[int(np.searchsorted(t, push.onset_s))]
+        at = np.asarray(push.thresholds) if push.thresholds else thr  # T_j at the onset
+        theory = theory_delay_s(tau, at, k)
+        # Else the detection says nothing of this push: not armed, already in alarm, or an alarm on the
+        # onset sample itself (the push's torque reaches the sensors a step later: a noise hit).
+        fair = push.armed and not push.alarm_at_onset and (push.delay_ms is None or push.delay_ms > 1e-9)
+        if push.detected and fair:
+            if theory:
+                ratios.append(float(push.delay_ms / 1e3 / theory))
+            if push.force_estimate_error_isolated_N is not None:
+                errors.append(float(push.force_estimate_error_isolated_N))
+        if np.max(np.abs(tau) / at) <= OWED_RATIO:
+            continue
+        owed += 1
+        caught = (
+            push.detected
+            and fair
+            and theory is not None
+            and push.delay_ms / 1e3 <= DELAY_TOLERANCE * theory + step_s + 1e-9
+        )
+        missed += not caught
+    return owed, missed, ratios, errors
+
+
 def score(result: EpisodeResult) -> list[Score]:
     """A :class:`Score` per detector of the episode ``result``: one cell of the scoreboard per detector, for a
     sweep's point as for the scoreboard's own runs."""
-    t = result.t  # the log's clock (tau_ext is on it)
     scores = []
     for name, trace in result.detectors.items():
         m = trace.metrics
@@ -101,32 +143,7 @@ def score(result: EpisodeResult) -> list[Score]:
         end_s = float(td[-1]) + step_s if len(td) else 0.0
         armed_from = None if m.armed_at_s is None else float(td[0]) + m.armed_at_s
         hours = max(end_s - armed_from, 0.0) / 3600.0 if armed_from is not None else 0.0
-        thr = np.asarray(m.thresholds)
-        k = np.broadcast_to(np.asarray(trace.spec.config.k, dtype=float), thr.shape)
-        owed = missed = 0
-        ratios, errors = [], []
-        for push in m.pushes:
-            tau = result.tau_ext[int(np.searchsorted(t, push.onset_s))]
-            at = np.asarray(push.thresholds) if push.thresholds else thr  # T_j at the onset
-            theory = theory_delay_s(tau, at, k)
-            # Else the detection says nothing of this push: not armed, already in alarm, or an alarm on the
-            # onset sample itself (the push's torque reaches the sensors a step later: a noise hit).
-            fair = push.armed and not push.alarm_at_onset and (push.delay_ms is None or push.delay_ms > 1e-9)
-            if push.detected and fair:
-                if theory:
-                    ratios.append(float(push.delay_ms / 1e3 / theory))
-                if push.force_estimate_error_isolated_N is not None:
-                    errors.append(float(push.force_estimate_error_isolated_N))
-            if np.max(np.abs(tau) / at) <= OWED_RATIO:
-                continue
-            owed += 1
-            caught = (
-                push.detected
-                and fair
-                and theory is not None
-                and push.delay_ms / 1e3 <= DELAY_TOLERANCE * theory + step_s + 1e-9
-            )
-            missed += not caught
+        owed, missed, ratios, errors = _pushes(result, trace, step_s)
         count = m.false_alarms.count
         scores.append(
             Score(

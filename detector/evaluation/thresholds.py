@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from detector._validate import fail, non_negative, positive, show, vector
+from detector.evaluation.residual import refuse_state_thresholds
 
 if TYPE_CHECKING:  # only the annotations need the model
     from detector.model.dynamics import AnalyticModel
@@ -189,11 +190,20 @@ class StateThresholds:
         q: np.ndarray,
         qd: np.ndarray | None,
         velocity_noise_std: float,
+        detector: str = "detector",
     ) -> np.ndarray:
         """T_j(t) (N x n) [N m] at the samples q (N x n [rad]) and qd (N x n [rad/s]; None only without a
         velocity term), from the fixed ``thresholds`` (n) [N m] and observer gains ``k`` (n) [1/s];
-        ``velocity_noise_std`` [rad/s] is used where :attr:`velocity_noise_std` is None."""
+        ``velocity_noise_std`` [rad/s] is used where :attr:`velocity_noise_std` is None.
+
+        Raises:
+            InvalidParameterError: ``thresholds`` of a residual of one number (one threshold on an arm of
+                n > 1 joints), in one line naming ``detector``
+                (:func:`~detector.evaluation.residual.refuse_state_thresholds`).
+        """
         q = np.asarray(q, dtype=float)
+        if q.ndim == 2:
+            refuse_state_thresholds(detector, np.asarray(thresholds).size, q.shape[1])
         out = np.broadcast_to(np.asarray(thresholds, dtype=float), q.shape).copy()
         sigma_v = self.velocity_noise_std if self.velocity_noise_std is not None else velocity_noise_std
         if self.noise_sigmas > 0.0 and sigma_v > 0.0 and len(q):
