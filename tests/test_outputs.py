@@ -297,3 +297,28 @@ def test_recording_of_seven_joints(seven_joint_result: EpisodeResult, tmp_path) 
     assert {f"/world/arm/link{i}" for i in range(1, N + 1)} <= set(expected)
     for entity, n in expected.items():
         assert rows[entity] == n, entity
+
+
+def test_a_residual_of_one_number_takes_one_panel_of_the_grid(
+    seven_joint_result: EpisodeResult, model: AnalyticModel, tmp_path, monkeypatch
+) -> None:
+    """Seven joints: a column per detector, a row per joint; the scalar detector's column has one panel,
+    labelled r [W], and its other six are hidden."""
+    from dataclasses import replace
+
+    import detector.io.figures as figures
+
+    base = seven_joint_result.detectors["momentum"]
+    r = np.linalg.norm(base.residual, axis=1, keepdims=True)
+    metrics = evaluate(ResidualRecord(base.t, r, 3.0, base.q_sensed, model, "norm", "W"), EpisodeTruth(PUSHES, 0.2))
+    scalar = replace(base, residual=r, metrics=metrics)
+    scalar.unit = "W"
+    result = replace(seven_joint_result, detectors={"norm": scalar, **seven_joint_result.detectors})
+    figs = []
+    monkeypatch.setattr(figures, "_save", lambda fig, path: figs.append(fig) or path)
+    figures.residuals_figure(result, tmp_path / "r.png", "test")
+    grid = np.array(figs[0].axes[: 7 * 3]).reshape(7, 3)
+    assert [ax.get_visible() for ax in grid[:, 0]] == [True] + [False] * 6
+    assert grid[0, 0].get_ylabel() == "r [W]" and grid[0, 0].get_title() == "norm"
+    assert all(ax.get_visible() for ax in grid[:, 1:].ravel())
+    assert [ax.get_ylabel() for ax in grid[:, 1]] == [f"joint {k}\nr [N m]" for k in range(1, 8)]

@@ -22,6 +22,7 @@ that a 7-joint arm's figures stay readable.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import matplotlib
 
@@ -32,6 +33,7 @@ import numpy as np
 
 from detector.control.trajectory import sample_path
 from detector.episode.run import DetectorTrace, EpisodeResult
+from detector.evaluation.residual import is_per_joint, residual_unit
 from detector.robot.description import EE
 
 __all__ = ["write_figures", "residuals_figure", "COMPACT_JOINTS"]
@@ -80,18 +82,54 @@ _EE_ROWS = ((0, "position", "m"), (3, "velocity", "m/s"), (6, "acceleration", "m
 _JOINT_ROWS = (("position", "rad"), ("velocity", "rad/s"), ("acceleration", "rad/s$^2$"))
 
 
+class _Page(NamedTuple):
+    """What every figure of one episode shares."""
+
+    result: EpisodeResult
+    out_dir: Path
+    s: slice  # the plotted samples of the physics log
+    t: np.ndarray  # their times [s]
+    suffix: str  # `` - title`` or empty
+    collision: bool  # the episode has pushes: the collision figures' numbers
+    n_joints: int
+    compact: bool  # all joints in one panel (the paper's layout)
+
+    def number(self, contact_free: int, hit: int) -> int:
+        """The paper's figure number of a contact-free or a collision episode."""
+        return hit if self.collision else contact_free
+
+
 def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -> list[Path]:
     """Write the figures of ``result`` as PNGs into ``out_dir``; returns their paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    collision = bool(result.config.pushes)
-    num = lambda contact_free, hit: hit if collision else contact_free  # noqa: E731
     s = slice(None, None, _EVERY)
-    t = result.t[s]
-    written = []
-    suffix = f" - {title}" if title else ""
+    n_joints = _n_joints(result)
+    page = _Page(
+        result=result,
+        out_dir=out_dir,
+        s=s,
+        t=result.t[s],
+        suffix=f" - {title}" if title else "",
+        collision=bool(result.config.pushes),
+        n_joints=n_joints,
+        compact=n_joints <= COMPACT_JOINTS,
+    )
+    written = [_desired_figure(page)]
+    if page.collision:
+        written.append(_force_figure(page))
+    written.append(_positions_figure(page))
+    written.append(_velocities_figure(page))
+    written.extend(_parameters_figures(page))
+    # Figures 7/11: residuals with thresholds, push windows shaded, the true torque for reference.
+    n = page.number(7, 11)
+    written.append(residuals_figure(result, out_dir / f"fig{n:02d}_residuals.png", f"paper Fig. {n}{page.suffix}"))
+    return written
 
-    # Figure 1: the desired motion: the end-effector path (paper Fig. 1), or the joints' excitation.
+
+def _desired_figure(page: _Page) -> Path:
+    """Figure 1: the desired motion: the end-effector path (paper Fig. 1), or the joints' excitation."""
+    result, s, t = page.result, page.s, page.t
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     if hasattr(result.config.path, "sample"):
         path_rows = sample_path(result.config.path, result.t)[s]
@@ -110,33 +148,36 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
         ax.set_ylabel(f"{label} [{unit}]")
         ax.legend(loc="upper right", ncol=min(len(labels), 7), fontsize="small")
         ax.grid(alpha=0.3)
-    axes[0].set_title(f"{title}{suffix}")
+    axes[0].set_title(f"{title}{page.suffix}")
     axes[-1].set_xlabel("time [s]")
-    written.append(_save(fig, out_dir / name))
+    return _save(fig, page.out_dir / name)
 
-    n_joints = _n_joints(result)
-    compact = n_joints <= COMPACT_JOINTS
-    # Figure 2: the external force and the torque it causes.
-    if collision:
-        fig, axes = plt.subplots(2, 1, figsize=(8, 5.5 if compact else 6.5), sharex=True)
-        for k in range(3):
-            axes[0].plot(t, result.force[s, k], label=f"$F_{_AXES[k]}$")
-        for k in range(n_joints):
-            axes[1].plot(t, result.tau_ext[s, k], color=_joint_color(k, n_joints), label=f"joint {k + 1}")
-        axes[0].set_ylabel("force [N]")
-        axes[1].set_ylabel(r"$\tau_{ext} = J_c^T F$ [N m]" if not compact else r"$\tau_{ext} = J^T F$ [N m]")
-        axes[0].legend(loc="upper right", ncol=3)
-        axes[1].legend(loc="upper right", ncol=3 if compact else 4, fontsize=None if compact else 8)
-        for ax in axes:
-            ax.grid(alpha=0.3)
-        points = sorted({p.point for p in result.config.pushes})
-        where = "the end-effector" if points == [EE] else ", ".join(points)
-        axes[0].set_title(f"External force at {where} and joint torque (paper Fig. 2){suffix}")
-        axes[-1].set_xlabel("time [s]")
-        written.append(_save(fig, out_dir / "fig02_external_force.png"))
 
-    # Figures 4/8: joint and end-effector positions.
-    n = num(4, 8)
+def _force_figure(page: _Page) -> Path:
+    """Figure 2: the external force and the torque it causes."""
+    result, s, t, n_joints, compact = page.result, page.s, page.t, page.n_joints, page.compact
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5 if compact else 6.5), sharex=True)
+    for k in range(3):
+        axes[0].plot(t, result.force[s, k], label=f"$F_{_AXES[k]}$")
+    for k in range(n_joints):
+        axes[1].plot(t, result.tau_ext[s, k], color=_joint_color(k, n_joints), label=f"joint {k + 1}")
+    axes[0].set_ylabel("force [N]")
+    axes[1].set_ylabel(r"$\tau_{ext} = J_c^T F$ [N m]" if not compact else r"$\tau_{ext} = J^T F$ [N m]")
+    axes[0].legend(loc="upper right", ncol=3)
+    axes[1].legend(loc="upper right", ncol=3 if compact else 4, fontsize=None if compact else 8)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    points = sorted({p.point for p in result.config.pushes})
+    where = "the end-effector" if points == [EE] else ", ".join(points)
+    axes[0].set_title(f"External force at {where} and joint torque (paper Fig. 2){page.suffix}")
+    axes[-1].set_xlabel("time [s]")
+    return _save(fig, page.out_dir / "fig02_external_force.png")
+
+
+def _positions_figure(page: _Page) -> Path:
+    """Figures 4/8: joint and end-effector positions, actual (solid) and desired (dashed)."""
+    result, s, t, n_joints, compact = page.result, page.s, page.t, page.n_joints, page.compact
+    n = page.number(4, 8)
     if compact:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
         joint_axes, ee_ax = [axes[0]] * n_joints, axes[1]
@@ -165,12 +206,15 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
         if compact or ax is joint_axes[0] or ax is ee_ax:  # a panel per joint: its y label names it
             ax.legend(fontsize=7, ncol=2, loc="upper right")
         ax.grid(alpha=0.3)
-    fig.suptitle(f"Actual (solid) and desired (dashed) positions{suffix}")
-    written.append(_save(fig, out_dir / f"fig{n:02d}_positions.png"))
+    fig.suptitle(f"Actual (solid) and desired (dashed) positions{page.suffix}")
+    return _save(fig, page.out_dir / f"fig{n:02d}_positions.png")
 
-    # Figures 5/9: joint velocities and accelerations.
+
+def _velocities_figure(page: _Page) -> Path:
+    """Figures 5/9: joint velocities and accelerations, actual (solid) and desired (dashed)."""
+    result, s, t, n_joints, compact = page.result, page.s, page.t, page.n_joints, page.compact
     qdd = result.qdd
-    n = num(5, 9)
+    n = page.number(5, 9)
     if compact:
         fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
         vel_axes, acc_axes = [axes[0]] * n_joints, [axes[1]] * n_joints
@@ -199,11 +243,15 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
         ax.grid(alpha=0.3)
     for ax in (vel_axes[-1], acc_axes[-1]):
         ax.set_xlabel("time [s]")
-    fig.suptitle(f"Actual (solid) and desired (dashed){suffix}")
-    written.append(_save(fig, out_dir / f"fig{n:02d}_velocities_accelerations.png"))
+    fig.suptitle(f"Actual (solid) and desired (dashed){page.suffix}")
+    return _save(fig, page.out_dir / f"fig{n:02d}_velocities_accelerations.png")
 
-    # Figures 6/10: the adapted parameters of each adaptive detector.
-    n = num(6, 10)
+
+def _parameters_figures(page: _Page) -> list[Path]:
+    """Figures 6/10: the adapted parameters of each adaptive detector, a panel per link."""
+    result = page.result
+    n = page.number(6, 10)
+    written = []
     for name, trace in result.detectors.items():
         if trace.parameters is None:
             continue
@@ -226,12 +274,8 @@ def write_figures(result: EpisodeResult, out_dir: str | Path, title: str = "") -
             ax.legend(fontsize=8, ncol=1, loc="center left", bbox_to_anchor=(1.0, 0.5))
             ax.grid(alpha=0.3)
         axes[-1, 0].set_xlabel("time [s]")
-        axes[0, 0].set_title(f"Adapted base parameters, detector '{name}' (paper Fig. {n}){suffix}")
-        written.append(_save(fig, out_dir / f"fig{n:02d}_parameters_{name}.png"))
-
-    # Figures 7/11: residuals with thresholds, push windows shaded, the true torque for reference.
-    n = num(7, 11)
-    written.append(residuals_figure(result, out_dir / f"fig{n:02d}_residuals.png", f"paper Fig. {n}{suffix}"))
+        axes[0, 0].set_title(f"Adapted base parameters, detector '{name}' (paper Fig. {n}){page.suffix}")
+        written.append(_save(fig, page.out_dir / f"fig{n:02d}_parameters_{name}.png"))
     return written
 
 
@@ -244,59 +288,101 @@ def _shade_unarmed(ax: plt.Axes, trace: DetectorTrace) -> None:
     ax.axvspan(float(trace.t[0]), end, facecolor="none", edgecolor="0.6", hatch="//", lw=0, label="not armed")
 
 
+def _residual_panels(
+    names: list[str], widths: dict[str, int], n_joints: int, compact: bool
+) -> tuple[plt.Figure, np.ndarray, dict[tuple[str, int], plt.Axes]]:
+    """The figure, its axes and the panel of each (detector, residual entry): one panel per detector up to
+    :data:`COMPACT_JOINTS` joints; else a row per joint and a column per detector, where a residual of one
+    number (width 1) takes the column's first panel and the others are hidden."""
+    if compact:
+        fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.6 * max(1, len(names))), sharex=True, squeeze=False)
+        return fig, axes, {(name, k): axes[i, 0] for i, name in enumerate(names) for k in range(widths[name])}
+    cols = max(1, len(names))
+    fig, axes = plt.subplots(
+        n_joints, cols, figsize=(4.6 * cols + 1.0, 1.6 * n_joints + 1.0), sharex=True, squeeze=False
+    )
+    panels = {(name, k): axes[k, i] for i, name in enumerate(names) for k in range(widths[name])}
+    for i, name in enumerate(names):
+        if widths[name] == 1 and n_joints > 1:
+            for ax in axes[1:, i]:
+                ax.set_visible(False)
+            axes[0, i].tick_params(labelbottom=True)
+            axes[0, i].set_xlabel("time [s]")
+    return fig, axes, panels
+
+
+def _draw_residual(ax: plt.Axes, result: EpisodeResult, trace: DetectorTrace, k: int, per_joint: bool) -> None:
+    """Entry k of a detector's residual (solid) and its thresholds (dashed); for a residual per joint the
+    true tau_ext,k (dotted) too, which a residual of one number does not estimate."""
+    s = slice(None, None, _EVERY)
+    n_joints = _n_joints(result)
+    ds = slice(None, None, max(1, len(trace.t) // 4000))
+    width = trace.residual.shape[1]
+    thresholds = np.broadcast_to(np.asarray(trace.metrics.thresholds, dtype=float), (width,))
+    color = _joint_color(k, n_joints)
+    label = f"r{k + 1}" if per_joint else f"r [{residual_unit(trace)}]"
+    ax.plot(trace.t[ds], trace.residual[ds, k], color=color, label=label)
+    if result.config.pushes and per_joint:
+        ax.plot(result.t[s], result.tau_ext[s, k], color=color, ls=":", lw=1)
+    if trace.threshold_series is not None:  # thresholds that follow the state
+        ax.plot(trace.t[ds], trace.threshold_series[ds, k], color=color, ls="--", lw=0.8)
+        ax.plot(trace.t[ds], -trace.threshold_series[ds, k], color=color, ls="--", lw=0.8)
+    else:
+        ax.axhline(thresholds[k], color=color, ls="--", lw=0.8)
+        ax.axhline(-thresholds[k], color=color, ls="--", lw=0.8)
+
+
+def _mark_times(ax: plt.Axes, result: EpisodeResult, trace: DetectorTrace, marks: tuple[float, ...]) -> None:
+    """Push windows shaded, collision events, changes of the arm and a divergence as vertical lines, the
+    time before arming hatched."""
+    _shade_pushes(ax, result)
+    for event in trace.metrics.events:
+        ax.axvline(event.onset_s, color="k", lw=0.6, alpha=0.5)
+    for mark in marks:
+        ax.axvline(mark, color="tab:purple", lw=1.5, ls="-.", label="change" if mark == marks[0] else None)
+    if trace.diverged_at_s is not None:
+        ax.axvline(trace.diverged_at_s, color="tab:red", lw=1.5, label="diverged")
+    _shade_unarmed(ax, trace)
+    ax.grid(alpha=0.3)
+
+
 def residuals_figure(result: EpisodeResult, path: str | Path, caption: str, marks: tuple[float, ...] = ()) -> Path:
     """Each detector's residuals (solid) with thresholds (dashed), the true tau_ext (dotted), push windows
     shaded, collision events and the times in ``marks`` (changes of the arm) as vertical lines.
 
     Up to :data:`COMPACT_JOINTS` joints: one panel per detector (the paper's Figures 7 and 11); more: a grid
-    with a row per joint and a column per detector."""
-    s = slice(None, None, _EVERY)
-    t = result.t[s]
-    collision = bool(result.config.pushes)
+    with a row per joint and a column per detector. A residual of one number
+    (:mod:`detector.evaluation.residual`) is one curve, ``r`` in its unit, in one panel.
+
+    Raises:
+        InvalidParameterError: a residual neither n nor 1 wide, naming the detector.
+    """
     names = list(result.detectors)
     n_joints = _n_joints(result)
     compact = n_joints <= COMPACT_JOINTS
-    if compact:
-        fig, axes = plt.subplots(len(names), 1, figsize=(10, 2.6 * max(1, len(names))), sharex=True, squeeze=False)
-        panels = {(name, k): axes[i, 0] for i, name in enumerate(names) for k in range(n_joints)}
-    else:
-        cols = max(1, len(names))
-        fig, axes = plt.subplots(
-            n_joints, cols, figsize=(4.6 * cols + 1.0, 1.6 * n_joints + 1.0), sharex=True, squeeze=False
-        )
-        panels = {(name, k): axes[k, i] for i, name in enumerate(names) for k in range(n_joints)}
+    per_joint = {
+        name: is_per_joint(name, tr.residual.shape[1], n_joints, residual_unit(tr))
+        for name, tr in result.detectors.items()
+    }
+    widths = {name: n_joints if per_joint[name] else 1 for name in names}
+    fig, axes, panels = _residual_panels(names, widths, n_joints, compact)
+    first_per_joint = next((name for name in names if per_joint[name]), None)
     for name in names:
         trace = result.detectors[name]
-        ds = slice(None, None, max(1, len(trace.t) // 4000))
-        thresholds = np.broadcast_to(np.asarray(trace.metrics.thresholds, dtype=float), (n_joints,))
-        for k in range(n_joints):
-            ax, color = panels[name, k], _joint_color(k, n_joints)
-            ax.plot(trace.t[ds], trace.residual[ds, k], color=color, label=f"r{k + 1}")
-            if collision:
-                ax.plot(t, result.tau_ext[s, k], color=color, ls=":", lw=1)
-            if trace.threshold_series is not None:  # thresholds that follow the state
-                ax.plot(trace.t[ds], trace.threshold_series[ds, k], color=color, ls="--", lw=0.8)
-                ax.plot(trace.t[ds], -trace.threshold_series[ds, k], color=color, ls="--", lw=0.8)
-            else:
-                ax.axhline(thresholds[k], color=color, ls="--", lw=0.8)
-                ax.axhline(-thresholds[k], color=color, ls="--", lw=0.8)
-        for ax in dict.fromkeys(panels[name, k] for k in range(n_joints)):
-            _shade_pushes(ax, result)
-            for event in trace.metrics.events:
-                ax.axvline(event.onset_s, color="k", lw=0.6, alpha=0.5)
-            for mark in marks:
-                ax.axvline(mark, color="tab:purple", lw=1.5, ls="-.", label="change" if mark == marks[0] else None)
-            if trace.diverged_at_s is not None:
-                ax.axvline(trace.diverged_at_s, color="tab:red", lw=1.5, label="diverged")
-            _shade_unarmed(ax, trace)
-            ax.grid(alpha=0.3)
+        for k in range(widths[name]):
+            _draw_residual(panels[name, k], result, trace, k, per_joint[name])
+        for ax in dict.fromkeys(panels[name, k] for k in range(widths[name])):
+            _mark_times(ax, result, trace, marks)
+        unit = residual_unit(trace)
         if compact:
             ax = panels[name, 0]
-            ax.set_ylabel(f"{name}\nr [N m]")
+            ax.set_ylabel(f"{name}\nr [{unit}]")
             ax.legend(fontsize=8, ncol=5, loc="upper right")
         else:
             panels[name, 0].set_title(name, fontsize=10)
-            if name == names[0]:
+            if not per_joint[name]:
+                panels[name, 0].set_ylabel(f"r [{unit}]")
+            elif name == first_per_joint:
                 for k in range(n_joints):
                     panels[name, k].set_ylabel(f"joint {k + 1}\nr [N m]")
     title = f"Residuals (solid), thresholds (dashed), true tau_ext (dotted) ({caption})"

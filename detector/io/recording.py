@@ -13,7 +13,8 @@ What is in it (entity paths; ``time`` is the one timeline, in seconds):
 - ``plots/q/actual``, ``plots/q/desired``, ``plots/qd``, ``plots/tau_ext`` (the true J_c^T F),
   ``plots/residual/<detector>`` with ``plots/threshold/<detector>`` (+T and -T), and
   ``plots/x_hat/<detector>`` for the adaptive detectors: every physics (or detector) sample, one series
-  per joint (``r joint 3``) in each; ``plots/armed/<detector>``: 1 from the time the detector is armed
+  per joint (``r joint 3``) in each, one series (``r [W]``, in its unit) for a residual that is one number
+  (:mod:`detector.evaluation.residual`); ``plots/armed/<detector>``: 1 from the time the detector is armed
   (its alarms count, :mod:`detector.evaluation.arming`), 0 before, at the detector's samples.
 - ``events/<detector>``: a text entry at the onset of each collision event.
 
@@ -33,7 +34,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from detector.episode.run import EpisodeResult
+from detector.episode.run import DetectorTrace, EpisodeResult
+from detector.evaluation.residual import is_per_joint, residual_unit
 from detector.exceptions import TestbedError
 from detector.io._atomic import replaced
 from detector.model.dynamics import AnalyticModel, as_serial_arm
@@ -91,12 +93,12 @@ def blueprint(result: EpisodeResult) -> rrb.Blueprint:
         rrb.TimeSeriesView(origin="/plots/qd", name="qd [rad/s]"),
         rrb.TimeSeriesView(origin="/plots/tau_ext", name="true tau_ext = J_c^T F [N m]"),
     ]
-    for name in result.detectors:
+    for name, tr in result.detectors.items():
         plots.append(
             rrb.TimeSeriesView(
                 origin="/plots",
                 contents=[f"/plots/residual/{name}", f"/plots/threshold/{name}"],
-                name=f"residual {name} [N m]",
+                name=f"residual {name} [{residual_unit(tr)}]",
             )
         )
     plots.append(rrb.TimeSeriesView(origin="/plots/armed", name="armed (1: alarms count)"))
@@ -323,34 +325,46 @@ def _log(rec: rr.RecordingStream, result: EpisodeResult, scene_hz: float) -> Non
     _send(rec, "/plots/q/desired", t, result.q_des, [f"q_d {j}" for j in joints])
     _send(rec, "/plots/qd", t, result.qd, [f"qd {j}" for j in joints])
     _send(rec, "/plots/tau_ext", t, result.tau_ext, [f"tau_ext {j}" for j in joints])
+    n = len(joints)
     for name, trace in result.detectors.items():
-        _send(rec, f"/plots/residual/{name}", trace.t, trace.residual, [f"r {j}" for j in joints])
-        labels = [f"+T {j}" for j in joints] + [f"-T {j}" for j in joints]
-        if trace.threshold_series is not None:  # thresholds that follow the state, sample by sample
-            series = trace.threshold_series
-            _send(rec, f"/plots/threshold/{name}", trace.t, np.concatenate([series, -series], axis=1), labels)
-        else:
-            thr = np.asarray(trace.metrics.thresholds)  # n of them (the spec may give one for all)
-            ends = np.array([trace.t[0], trace.t[-1]])
-            _send(rec, f"/plots/threshold/{name}", ends, np.tile(np.concatenate([thr, -thr]), (2, 1)), labels)
-        # 1 once the detector is armed (its alarms count), 0 before; all 0 when it never is.
-        t_armed = trace.metrics.armed_at_s
-        armed = np.zeros(len(trace.t)) if t_armed is None else (trace.t - trace.t[0] >= t_armed - 1e-12).astype(float)
-        _send(rec, f"/plots/armed/{name}", trace.t, armed[:, None], ["armed"])
-        if trace.parameters is not None:
-            _send(rec, f"/plots/x_hat/{name}", trace.parameters_t, trace.parameters, list(trace.base_names))
-        for event in trace.metrics.events:
-            rec.set_time("time", duration=event.onset_s)
-            peaks = ", ".join(f"{v:+.2f}" for v in event.peak_residual)
-            rec.log(
-                f"/events/{name}",
-                rr.TextLog(
-                    f"{name}: collision at {event.onset_s:.3f} s, joints {list(event.joints)}, peaks [{peaks}] N m, "
-                    f"isolated to link {event.isolated_link}",
-                    level=rr.TextLogLevel.WARN,
-                ),
-            )
+        _log_detector(
+            rec, name, trace, joints if is_per_joint(name, trace.residual.shape[1], n, residual_unit(trace)) else None
+        )
     rec.reset_time()
+
+
+def _log_detector(rec: rr.RecordingStream, name: str, trace: DetectorTrace, joints: list[str] | None) -> None:
+    """One detector's residual, thresholds, arming, X_hat and collision events; ``joints`` names the
+    entries of a residual per joint, None for a residual of one number (one series, ``r [unit]``)."""
+    unit = residual_unit(trace)
+    entries = [f"r {j}" for j in joints] if joints is not None else [f"r [{unit}]"]
+    _send(rec, f"/plots/residual/{name}", trace.t, trace.residual, entries)
+    tags = joints if joints is not None else [f"[{unit}]"]
+    labels = [f"+T {j}" for j in tags] + [f"-T {j}" for j in tags]
+    if trace.threshold_series is not None:  # thresholds that follow the state, sample by sample
+        series = trace.threshold_series
+        _send(rec, f"/plots/threshold/{name}", trace.t, np.concatenate([series, -series], axis=1), labels)
+    else:
+        thr = np.asarray(trace.metrics.thresholds)  # one per entry (the spec may give one for all)
+        ends = np.array([trace.t[0], trace.t[-1]])
+        _send(rec, f"/plots/threshold/{name}", ends, np.tile(np.concatenate([thr, -thr]), (2, 1)), labels)
+    # 1 once the detector is armed (its alarms count), 0 before; all 0 when it never is.
+    t_armed = trace.metrics.armed_at_s
+    armed = np.zeros(len(trace.t)) if t_armed is None else (trace.t - trace.t[0] >= t_armed - 1e-12).astype(float)
+    _send(rec, f"/plots/armed/{name}", trace.t, armed[:, None], ["armed"])
+    if trace.parameters is not None:
+        _send(rec, f"/plots/x_hat/{name}", trace.parameters_t, trace.parameters, list(trace.base_names))
+    for event in trace.metrics.events:
+        rec.set_time("time", duration=event.onset_s)
+        peaks = ", ".join(f"{v:+.2f}" for v in event.peak_residual)
+        if joints is not None:
+            text = (
+                f"{name}: collision at {event.onset_s:.3f} s, joints {list(event.joints)}, peaks [{peaks}] N m, "
+                f"isolated to link {event.isolated_link}"
+            )
+        else:  # one number: no joints, no link
+            text = f"{name}: collision at {event.onset_s:.3f} s, peak {peaks} {unit}"
+        rec.log(f"/events/{name}", rr.TextLog(text, level=rr.TextLogLevel.WARN))
 
 
 def write_recording(

@@ -1,7 +1,11 @@
 """``summary.json`` of a run, and the short table printed to stdout.
 
 The document (fields may be added; these stay). ``[n]`` is a list with one entry per joint of the arm
-(``robot.joints`` of them: 3 for the paper's), ``[3]`` one per world axis::
+(``robot.joints`` of them: 3 for the paper's), ``[3]`` one per world axis, ``[w]`` one per entry of the
+detector's residual: ``[n]`` for a residual per joint, a list of one for a residual that is one number
+(``"per_joint": false``, :mod:`detector.evaluation.residual`), whose ``isolated_link``,
+``isolation_correct`` and identification errors are always null (one number cannot say which link or which
+force)::
 
     {"scenario": {"name", "description", "source"},
      "robot": {"name", "joints": n, "joint_names": [n], "points": ["link1", ..., "ee"], "source",
@@ -15,20 +19,22 @@ The document (fields may be added; these stay). ``[n]`` is a list with one entry
                   "bound_rad", "saturated_s": [n], "longest_saturation_s": [n], "saturation_bound_s",
                   "contact_s", "first_contact_s", "failure": null | "the failure the run went on past"},
      "detectors": {"<name>": {
-         "kind", "thresholds": [n],         # the fixed ones; with state_thresholds, each push's at its onset
+         "kind", "thresholds": [w],         # the fixed ones; with state_thresholds, each push's at its onset
+         "unit": "N m" | "W" | ...,         # the residual's
+         "per_joint": true | false,         # false: the residual is one number (w = 1)
          "state_thresholds": null | "what they add",
-         "contact_free_max_abs_residual": [n],
+         "contact_free_max_abs_residual": [w],
          "false_alarms": {"count", "times_s": [...], "total_time_s"},      # once armed
          "armed_at_s": t | null,            # time to arm since the start (null: never armed)
          "unarmed_alarms": {"count", "times_s": [...], "total_time_s"},   # before arming
          "unexpected_loads": {"count", "times_s": [...], "total_time_s"}, # at an unannounced load change
          "announced_loads": {"count", "times_s": [...], "total_time_s"},  # in an announced one's window
          "pushes": [{"onset_s", "duration_s", "force_N": [3], "point", "link", "detected",
-                     "delay_ms" (or null), "joints": [...], "peak_residual": [n],
+                     "delay_ms" (or null), "joints": [...], "peak_residual": [w],
                      "isolated_link" (or null), "isolation_correct" (or null),
-                     "force_estimate_error_N", "force_estimate_error_isolated_N" (or null),
-                     "alarm_at_onset", "armed", "thresholds": [n]}],
-         "events": [{"onset_s", "end_s", "joints", "peak_residual": [n], "isolated_link"}],
+                     "force_estimate_error_N" (or null), "force_estimate_error_isolated_N" (or null),
+                     "alarm_at_onset", "armed", "thresholds": [w]}],
+         "events": [{"onset_s", "end_s", "joints", "peak_residual": [w], "isolated_link" (or null)}],
          "diverged_at_s": null | t, "divergence": null | message,     # on_divergence = "record"
          "parameters": null | {"names": [...], "final": [...], "true": [...], "final_error_max_abs"}}}}
 """
@@ -44,6 +50,7 @@ import numpy as np
 
 from detector.episode.run import EpisodeResult
 from detector.evaluation.metrics import push_windows
+from detector.evaluation.residual import JOINT_UNIT, residual_unit
 from detector.io.scenario import Scenario
 from detector.model.dynamics import as_serial_arm
 from detector.robot.description import EE
@@ -92,6 +99,7 @@ def summarize(scenario: Scenario, result: EpisodeResult, engine: str) -> dict[st
         entry = {
             "kind": trace.spec.kind,
             **trace.metrics.to_dict(),
+            "unit": residual_unit(trace),
             "state_thresholds": rule.describe() if rule is not None and rule.active else None,
         }
         entry["diverged_at_s"] = trace.diverged_at_s
@@ -178,9 +186,11 @@ def validate_summary(summary: dict[str, Any]) -> list[str]:
         for key in SUMMARY_DETECTOR_FIELDS:
             if key not in det:
                 problems.append(f"detectors.{name}: missing '{key}'")
+        # A document written before residuals of one number is per joint throughout.
+        w, what = (n, "one per joint") if det.get("per_joint", True) else (1, "the residual is one number")
         for key in ("thresholds", "contact_free_max_abs_residual"):
-            if n is not None and key in det and (not isinstance(det[key], list) or len(det[key]) != n):
-                problems.append(f"detectors.{name}.{key}: not a list of {n} (one per joint)")
+            if w is not None and key in det and (not isinstance(det[key], list) or len(det[key]) != w):
+                problems.append(f"detectors.{name}.{key}: not a list of {w} ({what})")
         fa = det.get("false_alarms", {})
         if not {"count", "times_s"} <= set(fa):
             problems.append(f"detectors.{name}.false_alarms: needs count and times_s")
@@ -190,9 +200,11 @@ def validate_summary(summary: dict[str, Any]) -> list[str]:
                     problems.append(f"detectors.{name}.pushes[{i}]: missing '{key}'")
             if push.get("detected") is False and push.get("delay_ms") is not None:
                 problems.append(f"detectors.{name}.pushes[{i}]: undetected push with a delay")
+            if not det.get("per_joint", True) and push.get("isolated_link") is not None:
+                problems.append(f"detectors.{name}.pushes[{i}]: a residual of one number isolated to a link")
             peaks = push.get("peak_residual")
-            if n is not None and isinstance(peaks, list) and len(peaks) != n:
-                problems.append(f"detectors.{name}.pushes[{i}].peak_residual: not a list of {n} (one per joint)")
+            if w is not None and isinstance(peaks, list) and len(peaks) != w:
+                problems.append(f"detectors.{name}.pushes[{i}].peak_residual: not a list of {w} ({what})")
     return problems
 
 
@@ -219,6 +231,28 @@ def _tracking_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _push_row(i: int, name: str, det: dict[str, Any], width: int, isolation: bool) -> str:
+    """Push ``i`` of one detector as a row of :func:`push_table`. A residual of one number has no joints and
+    no isolation (``-``); a peak in another unit than N m carries it."""
+    p = det["pushes"][i]
+    per_joint = det.get("per_joint", True)
+    delay = "-" if p["delay_ms"] is None else f"{p['delay_ms']:.0f}"
+    if p.get("alarm_at_onset"):
+        delay += "*"
+    if p.get("armed") is False:
+        delay += "~"
+    joints = (",".join(map(str, p["joints"])) if per_joint else "") or "-"
+    peaks = " ".join(f"{v:+7.2f}" for v in p["peak_residual"])
+    unit = det.get("unit", JOINT_UNIT)
+    if unit != JOINT_UNIT:
+        peaks += f" {unit}"
+    row = f"{i + 1:<5} {name:<11} {'yes' if p['detected'] else 'no':<9} {delay:>10}  {joints:<{width}}  "
+    if isolation:
+        iso = "-" if p.get("isolated_link") is None else f"link {p['isolated_link']}"
+        row += f"{iso + ('!' if p.get('isolation_correct') is False else ''):<8}  "
+    return row + peaks
+
+
 def push_table(summary: dict[str, Any]) -> str:
     """Per push and detector: detected, delay, joints, peaks (the table ``run`` prints).
 
@@ -226,7 +260,9 @@ def push_table(summary: dict[str, Any]) -> str:
     which are not false alarms (:mod:`detector.evaluation.arming`).
 
     Pushes all at the end-effector (the paper's) give the paper's table; a push at another point adds a
-    column naming each detector's isolated link (``!`` where it is not the push's).
+    column naming each detector's isolated link (``!`` where it is not the push's). A detector whose
+    residual is one number shows ``-`` for its joints and isolation, and its peak with the residual's unit
+    when that is not N m.
     """
     dets = summary["detectors"]
     n_pushes = max((len(d["pushes"]) for d in dets.values()), default=0)
@@ -237,19 +273,7 @@ def push_table(summary: dict[str, Any]) -> str:
     lines = [head + ("isolated  " if isolation else "") + "peak residual [N m]"]
     for i in range(n_pushes):
         for name, det in dets.items():
-            p = det["pushes"][i]
-            delay = "-" if p["delay_ms"] is None else f"{p['delay_ms']:.0f}"
-            if p.get("alarm_at_onset"):
-                delay += "*"
-            if p.get("armed") is False:
-                delay += "~"
-            joints = ",".join(map(str, p["joints"])) or "-"
-            peaks = " ".join(f"{v:+7.2f}" for v in p["peak_residual"])
-            row = f"{i + 1:<5} {name:<11} {'yes' if p['detected'] else 'no':<9} {delay:>10}  {joints:<{width}}  "
-            if isolation:
-                iso = "-" if p.get("isolated_link") is None else f"link {p['isolated_link']}"
-                row += f"{iso + ('!' if p.get('isolation_correct') is False else ''):<8}  "
-            lines.append(row + peaks)
+            lines.append(_push_row(i, name, det, width, isolation))
     if n_pushes == 0:
         lines.append("(no pushes)")
     lines.extend(_tracking_lines(summary))
