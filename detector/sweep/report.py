@@ -244,7 +244,13 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
                 None,
             )
         )
-    # The smallest push caught everywhere, per direction and detector.
+    written.append(_minimal_figure(rows, summary, out_dir / "minimal_magnitude.png"))
+    written.append(_tradeoff_figure(summary, out_dir / "tradeoff.png"))
+    return written
+
+
+def _minimal_figure(rows: list[dict], summary: dict[str, Any], path: Path) -> Path:
+    """The smallest push caught everywhere, per direction and detector (hatched: not caught everywhere)."""
     names = list(summary["detectors"])
     directions = sorted(
         {d for det in summary["detectors"].values() for d in det["minimal_magnitude_caught_everywhere_n"]}
@@ -264,8 +270,12 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
     ax.set_ylabel("smallest push caught at every onset and duration [N]")
     ax.set_title("Smallest push caught everywhere, per direction\n(hatched: not caught everywhere up to the largest)")
     _legend(ax)
-    written.append(_save(fig, out_dir / "minimal_magnitude.png"))
-    # The trade-off: false alarms against the detector setting.
+    return _save(fig, path)
+
+
+def _tradeoff_figure(summary: dict[str, Any], path: Path) -> Path:
+    """The trade-off: detection rate against false alarms per episode, over each crossed setting (or one
+    point per detector when none is crossed)."""
     crossed = sorted({s for det in summary["detectors"].values() for s in det["by_setting"]})
     fig, axes = plt.subplots(1, max(1, len(crossed)), figsize=(6 * max(1, len(crossed)), 4.5), squeeze=False)
     if crossed:
@@ -292,5 +302,4 @@ def write_sweep_figures(table, summary: dict[str, Any], out_dir: str | Path) -> 
         ax.set_title("detection against false alarms (no detector setting crossed)")
         _legend(ax)
         ax.grid(alpha=0.3)
-    written.append(_save(fig, out_dir / "tradeoff.png"))
-    return written
+    return _save(fig, path)
