@@ -34,27 +34,23 @@ class ArmingConfig:
     The default (0.5 s at half the thresholds) is on: a start-up transient of a wrong model is not a false
     alarm of the running detector. ``ArmingConfig(window_s=0.0)`` (or ``arming=None`` in
     :func:`~detector.evaluation.metrics.evaluate`) arms every detector at the first sample, which is the
-    paper's counting (every alarm outside a push window is false) and this project's before arming existed.
+    paper's counting (every alarm outside a push window is false). Why these defaults, and what they do on
+    the built-in scenarios: ``docs/detectors.md``, "Arming".
 
     Attributes:
-        window_s: length [s] of the quiet window that arms; 0 = armed from the first sample. 0.5 s by
-            default: many residual time constants 1/K of the momentum observer and the adaptive residual
-            (K = 50 1/s: 20 ms, so 25 of them), so a residual inside the band that long is settled, not
-            passing through it; still short next to the paper's 40 s episode and its first push at 4 s.
-            The paper's own residual (K = 0.2 1/s, 1/K = 5 s) is not settled by its time constant within
-            0.5 s; it arms as soon as it has been quiet that long, which with an exact model is at 0.5 s.
-        fraction: the band, a fraction of each joint's threshold T_j, ``|r_j| < fraction * T_j``
-            (dimensionless, in (0, 1]). 0.5 by default: a residual parked just under T_j would alarm on
-            the next small disturbance, so "inside the thresholds" is not yet "settled"; half of them
-            leaves the margin a running detector has. (The adaptive residual's gate, eta = 0.8, is a
-            different band: where adaptation stops, not where alarms start to count.)
+        window_s: length [s] of the quiet window that arms; 0 = armed from the first sample. Default 0.5 s,
+            25 time constants 1/K of a residual of gain K = 50 1/s (the momentum observer's and the
+            adaptive residual's), so that a residual inside the band that long is settled, not passing
+            through it.
+        fraction: the band, a fraction of each entry's threshold T_j, ``|r_j| < fraction * T_j``
+            (dimensionless, in (0, 1]). Default 0.5: a residual parked just under T_j would alarm on the
+            next small disturbance, so "inside the thresholds" is not yet "settled". (The adaptive
+            residual's gate, eta = 0.8, is a different band: where adaptation stops, not where alarms start
+            to count.)
         smoothing_s: the residual is averaged over this trailing window [s] before the test (0: the raw
-            samples). Settling is about the residual's slow part (a model still wrong), not its sensor
-            noise: with the default noise and 0.3 N m Coulomb friction the raw adaptive residual has peaks
-            of 1.1 to 1.5 N m a few times a second however well it has adapted, so against the raw samples
-            the paper's arm under every unknown at once armed only at 18 s and the UR5 never. 20 ms, one
-            time constant 1/K at K = 50 1/s, averages white noise down by sqrt(20) = 4.5 and delays the
-            arming by about 10 ms.
+            samples), since settling is about the residual's slow part (a model still wrong), not its
+            sensor noise. Default 20 ms, one time constant 1/K at K = 50 1/s: over k samples the mean divides
+            white noise by sqrt(k) (4.5 at 1 kHz) and delays the arming by about half the window.
     """
 
     window_s: float = 0.5

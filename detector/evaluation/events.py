@@ -17,8 +17,9 @@ RANK_RTOL = 1e-9
 
 A contact on link k moves only joints 1..k, and on a proximal link J_c (3 x n) has rank 1 or 2: the force
 along the directions the link cannot move in leaves no trace in the residual and cannot be identified.
-Round-off puts those singular values at about 1e-17 of the largest; a physical near-singularity of a
-distal contact stays far above 1e-9 except within about 1e-9 rad of the singular configuration itself.
+Round-off puts those singular values at the order of machine epsilon (2.2e-16) times the largest, far
+below 1e-9; a physical near-singularity of a distal contact stays above it except within about 1e-9 rad
+of the singular configuration itself (a singular value vanishes linearly in the distance to it).
 """
 
 

@@ -189,7 +189,8 @@ def random_states(
     n: int, seed: int, q_max: float = np.pi, qd_max: float = 3.0, qdd_max: float = 10.0, joints: int = 3
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """``n`` seeded uniform random (q, qd, qdd) of a ``joints``-joint arm, |q| <= q_max [rad],
-    |qd| <= qd_max [rad/s], |qdd| <= qdd_max [rad/s^2] (for 3 joints the same draws as before)."""
+    |qd| <= qd_max [rad/s], |qdd| <= qdd_max [rad/s^2], drawn state by state as q, qd, qdd from
+    ``numpy.random.default_rng(seed)``."""
     rng = np.random.default_rng(seed)
     return [
         (

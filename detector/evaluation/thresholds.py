@@ -1,5 +1,10 @@
 """Collision thresholds: static ones, the paper's calibration formula (section 5), and thresholds that
-follow the arm's state (:class:`StateThresholds`, an option to compare, not in the paper)."""
+follow the arm's state (:class:`StateThresholds`, an option to compare, not in the paper).
+
+Thresholds are per entry of a residual: n per joint [N m], or one for a residual of one number (in its
+unit; :mod:`detector.evaluation.residual`), which the calibration (:func:`calibrate_thresholds`,
+:func:`residual_noise`, any width) gives one of. State-dependent thresholds are per joint only.
+"""
 
 from __future__ import annotations
 
@@ -37,9 +42,9 @@ THRESHOLD_FLOOR = 0.1
 """The smallest threshold a calibration gives [N m] (not in the paper).
 
 The paper's formula scales the largest contact-free residual m_r. Where a residual is near zero (an exact
-model without sensor noise gives m_r of 1e-15 N m, round-off) the formula gives a threshold that the next
-run crosses on round-off alone, or on anything the one calibration run did not contain. 0.1 N m, 5 % of
-the paper's +-2 N m, is of the order of a joint torque sensor's resolution: below it a real robot's
+model without sensor noise leaves round-off: ``docs/usage.md``, "Runs") the formula gives a threshold that
+the next run crosses on round-off alone, or on anything the one calibration run did not contain. 0.1 N m,
+5 % of the paper's +-2 N m, is of the order of a joint torque sensor's resolution: below it a real robot's
 residual cannot tell a contact from its sensor. ``calibrate --floor`` changes it.
 """
 
@@ -71,10 +76,10 @@ calibration run happened to contain. ``calibrate --noise-sigmas`` changes it (0:
 
 
 def residual_noise(residual: np.ndarray) -> np.ndarray:
-    """Each joint's residual noise, ``sigma_j = sqrt(mean((r_k - r_k-1)^2) / 2)`` [N m] over a record
-    (N x n): white noise of std sigma gives first differences of variance 2 sigma^2, while the motion's own
-    change per sample is negligible at 1 kHz (the adaptive residual's on-line estimate, as a batch);
-    NaN samples (a diverged detector) are left out."""
+    """Each entry's residual noise, ``sigma_j = sqrt(mean((r_k - r_k-1)^2) / 2)`` [the residual's unit]
+    over a record (N x w): white noise of std sigma gives first differences of variance 2 sigma^2, while
+    the motion's own change per sample is negligible at 1 kHz (the adaptive residual's on-line estimate,
+    as a batch); NaN samples (a diverged detector) are left out."""
     r = np.asarray(residual, dtype=float)
     if r.ndim != 2 or len(r) < 2:
         return np.zeros(r.shape[-1] if r.ndim == 2 else 0)
@@ -93,8 +98,9 @@ def calibrate_thresholds(
     ``floor`` and ``noise_sigmas`` standard deviations of the residual's noise.
 
     Args:
-        max_abs_residual: m_r, the largest |r_i| of each of the n joints in a contact-free run [N m]
-            (n numbers: one threshold per joint comes back).
+        max_abs_residual: m_r, the largest |r_i| of each of the w entries of the residual in a
+            contact-free run (w = n joints [N m]: one threshold per joint comes back; w = 1 for a residual
+            of one number, in its unit: one threshold).
         margin: the safety margin as a fraction of ``2 m_r``.
         floor: the smallest threshold returned [N m] (:data:`THRESHOLD_FLOOR`; not in the paper).
         noise_std: sigma_j of the same run (:func:`residual_noise`) [N m]; None: no noise floor.
@@ -141,12 +147,11 @@ class StateThresholds:
 
     - **Noise.** A first-order momentum residual of bandwidth K (all three built-in detectors: the
       paper's ``M(q) q̈`` by differences telescopes into the same momentum difference) passes white velocity
-      noise of std ``sigma_v`` into r as ``K M(q) n_qd``, so r_j's noise is ``K_j sigma_v ||row j of M(q)||``
-      (``tests/test_false_alarms.py`` holds the momentum observer's to it within 10 %). M is the detector's
-      nominal model: an adapting detector's estimate drifts from it, towards the arm's own (and above the
-      nominal one once a payload is learned), so for it this is an approximation; the state-threshold
-      table of ``experiments/scoreboard.py`` prints the measured noise over the prediction (0.89 to 1.52
-      under every unknown at once). Where kappa times the noise exceeds T_j the threshold follows it.
+      noise of std ``sigma_v`` into r as ``K M(q) n_qd``, so r_j's noise is ``K_j sigma_v ||row j of M(q)||``.
+      M is the detector's nominal model: an adapting detector's estimate drifts from it, towards the arm's
+      own (and above the nominal one once a payload is learned), so for it this is an approximation (how
+      close, measured: ``docs/scoreboard.md``, "State-dependent thresholds"; for the momentum observer
+      ``docs/detectors.md``). Where kappa times the noise exceeds T_j the threshold follows it.
     - **Velocity.** ``c |q̇_j|`` widens the threshold where the friction model is least sure: a viscous
       error ``delta f_v`` gives ``delta f_v |q̇|``, and a Coulomb level is learned only once the joint moves.
 
