@@ -24,7 +24,7 @@ from detector.detectors import DETECTOR_KINDS, AdaptiveResidual, Detector, Pytho
 from detector.episode import loop
 from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT, ChunkInputs, Logs, LoopState, MjViews, StepConfig
 from detector.evaluation.arming import ArmingConfig
-from detector.evaluation.metrics import DetectorMetrics, evaluate, push_windows
+from detector.evaluation.metrics import DetectorMetrics, EpisodeTruth, ResidualRecord, evaluate, push_windows
 from detector.evaluation.thresholds import PAPER_THRESHOLDS, StateThresholds, validate_thresholds
 from detector.exceptions import DivergenceError, InvalidParameterError, SensorError, TrackingError
 from detector.model.dynamics import AnalyticModel, as_serial_arm
@@ -795,19 +795,10 @@ def _assemble(plan: _Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
                 raw["qd_sensed"],
                 config.sensors.velocity_noise_std,
             )
-        metrics = evaluate(
-            t_det,
-            residual,
-            spec.thresholds,
-            config.pushes,
-            raw["q_sensed"],
-            model,
-            config.settle_s,
-            config.event_merge_s,
-            config.arming,
-            tuple((at, config.changes.announce_window_s, told) for at, told in config.changes.load_changes()),
-            series,
+        record = ResidualRecord(
+            t_det, residual, spec.thresholds, raw["q_sensed"], model, name=spec.name, threshold_series=series
         )
+        metrics = evaluate(record, EpisodeTruth.of(config))
         traces[spec.name] = DetectorTrace(
             spec=spec,
             t=t_det,
