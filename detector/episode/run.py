@@ -29,7 +29,7 @@ from detector.episode.spec import (
     detector_model,
     model_has_coulomb,
 )
-from detector.evaluation.metrics import evaluate
+from detector.evaluation.metrics import EpisodeTruth, ResidualRecord, evaluate
 from detector.exceptions import DivergenceError, SensorError, TrackingError
 from detector.robot.mjcf_file import INTEGRATORS
 from detector.sim.simulator import physics_error
@@ -281,20 +281,19 @@ def _assemble(plan: Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
                 raw["q_sensed"],
                 raw["qd_sensed"],
                 config.sensors.velocity_noise_std,
+                detector=spec.name,
             )
-        metrics = evaluate(
+        record = ResidualRecord(
             t_det,
             residual,
             tuple(plan.thresholds[j]),
-            config.pushes,
             raw["q_sensed"],
             model,
-            config.settle_s,
-            config.event_merge_s,
-            config.arming,
-            tuple((at, config.changes.announce_window_s, told) for at, told in config.changes.load_changes()),
-            series,
+            name=spec.name,
+            unit=plan.detectors[j].unit,
+            threshold_series=series,
         )
+        metrics = evaluate(record, EpisodeTruth.of(config))
         traces[spec.name] = DetectorTrace(
             spec=spec,
             t=t_det,
