@@ -15,6 +15,7 @@ The subpackages, in the direction data flows:
 
 from detector.exceptions import (
     ConfigError,
+    DetectorError,
     DivergenceError,
     InvalidParameterError,
     ModelFileError,
@@ -43,6 +44,7 @@ __all__ = [
     "ContactPoint",
     "Joint",
     "ConfigError",
+    "DetectorError",
     "DivergenceError",
     "InvalidParameterError",
     "LinkInertia",

@@ -16,6 +16,7 @@ __all__ = [
     "DivergenceError",
     "PhysicsError",
     "TrackingError",
+    "DetectorError",
 ]
 
 
@@ -69,3 +70,9 @@ class TrackingError(PhysicsError):
     """The arm did not do what the scenario asked, so what it measured is no result: its contact-free
     tracking error passed its bound, a joint's command sat on its effort limit for too long, or its own
     geometry touched (a contact the ground truth does not hold)."""
+
+
+class DetectorError(TestbedError):
+    """A user's detector misbehaved: it could not be imported or built, raised in its update, or returned
+    something that is no residual (not numbers, another size than it declared, NaN or inf). The message
+    names the detector and, during a run, the sample and its time; what it computed is no result."""

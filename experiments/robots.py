@@ -7,7 +7,7 @@ UR5, the Panda and the xArm7) it runs three episodes of its
 default task: the exact model, every detector's model +30 % (``model-error``), and a 2 kg payload at 15 s
 that no detector is told of (``payload``). Each has two pushes, the paper's onsets, durations and
 magnitudes, the first at the end-effector and the second at the middle link's contact point (each
-along the direction its link's joint feels most: :func:`detector.io.scenario.default_pushes`), so that
+along the direction its link's joint feels most: :func:`detector.io.scenario.task_pushes`), so that
 every arm is tried the same way, the paper's included.
 
 Per push and detector it prints whether the push was detected, its delay, the delay the first-order
@@ -32,7 +32,7 @@ import numpy as np
 from detector.cli.bench import replay_costs
 from detector.episode.run import EpisodeResult, run_episode
 from detector.evaluation.scoreboard import theory_delay_s
-from detector.io.scenario import builtin_scenarios, default_pushes
+from detector.io.scenario import builtin_scenarios, task_pushes
 from detector.robot.registry import DESCRIBED_ROBOTS, robots_directory
 
 CONDITIONS = (("exact", "paper-collision"), ("model +30 %", "model-error"), ("payload 2 kg", "payload"))
@@ -100,7 +100,7 @@ def report(robots: list[str]) -> tuple[str, str]:
         for label, name in CONDITIONS:
             scenario = scenarios[name]
             arm = scenario.episode.arm
-            episode = replace(scenario.episode, pushes=default_pushes(arm, scenario.episode.path))
+            episode = replace(scenario.episode, pushes=task_pushes(arm, scenario.episode.path))
             detectors = tuple(d for d in scenario.detectors if d.name in DETECTORS)
             detectors = tuple(replace(d, on_divergence="record") for d in detectors)
             result = run_episode(episode, detectors)

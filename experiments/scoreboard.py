@@ -6,7 +6,7 @@ For every robot (the paper's arm and, with example-robot-data installed, the UR5
 xArm7) it runs the built-in unknown-dynamics scenarios with pushes (``model-error``,
 ``model-error-random``, ``payload``, ``payload-announced``, ``friction-drift``, ``sensor-noise``,
 ``all-at-once``; the paper's
-pushes on the paper's arm, :func:`detector.io.scenario.default_pushes` on the others) and scores each
+pushes on the paper's arm, :func:`detector.io.scenario.task_pushes` on the others) and scores each
 detector with :func:`detector.evaluation.scoreboard.score`: false alarms per hour, the pushes owed a
 detection (true ``|tau_ext,j| > 2 T_j``) that were missed or caught later than 1.2 times the first-order
 theory's delay plus one step, the worst delay / theory ratio and the worst identification error. Next to the
@@ -37,7 +37,7 @@ from detector.evaluation.metrics import push_windows
 from detector.evaluation.scoreboard import Score, score
 from detector.evaluation.thresholds import NOISE_SIGMAS, StateThresholds, predicted_noise, residual_noise
 from detector.exceptions import TestbedError
-from detector.io.scenario import builtin_scenarios, default_pushes
+from detector.io.scenario import builtin_scenarios, task_pushes
 from detector.model.dynamics import as_serial_arm
 from detector.robot.registry import DESCRIBED_ROBOTS, load_robot, robots_directory
 from detector.sim.changes import ArmChanges
@@ -103,7 +103,7 @@ def _run(robot: str, name: str) -> EpisodeResult:
     scenario = builtin_scenarios(robot)[name]
     episode = scenario.episode
     if robot != "arm3r":  # the scenario files' pushes are the paper's, drawn for its arm
-        episode = replace(episode, pushes=default_pushes(episode.arm, episode.path))
+        episode = replace(episode, pushes=task_pushes(episode.arm, episode.path))
     return run_episode(episode, _detectors(scenario.detectors))
 
 

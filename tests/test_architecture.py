@@ -34,15 +34,7 @@ MAX_PARAMS = 8
 # Functions over MAX_LINES lines or MAX_PARAMS parameters, in files whose owners are rewriting them, with
 # the (lines, parameters) they had when the check was added. This list must only shrink: an entry may not
 # grow, and is removed when its function fits; a new function never joins it.
-KNOWN_LARGE_FUNCTIONS = {
-    "cli/commands.py::_parser": (152, 0),
-    "evaluation/metrics.py::evaluate": (158, 11),
-    "io/figures.py::write_figures": (153, 3),
-    "io/scenario.py::parse_scenario": (227, 5),
-    "sweep/report.py::write_sweep_figures": (87, 3),
-    "sweep/run.py::run_sweep": (69, 11),
-    "sweep/run.py::_run_points": (63, 9),
-}
+KNOWN_LARGE_FUNCTIONS: dict[str, tuple[int, int]] = {}
 
 
 def _sources() -> list[Path]:

@@ -22,7 +22,8 @@ from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.exceptions import PhysicsError, TrajectoryError
 from detector.sim.pushes import Push
 from detector.sweep.report import summarize_sweep, sweep_table
-from detector.sweep.run import SweepConfig, _schema, load_results, load_sweep_config, run_sweep
+from detector.sweep.run import SweepConfig, load_results, load_sweep_config, run_sweep
+from detector.sweep.store import _schema
 
 QUIET = ["--no-recording", "--no-figures"]
 BROKEN_PUSH = "0.5,0.2,1e9,0,0"  # MuJoCo: BADQACC, and it resets the state

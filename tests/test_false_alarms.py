@@ -14,7 +14,7 @@ from detector.detectors import AdaptiveConfig, MomentumConfig
 from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.evaluation.scoreboard import score
 from detector.evaluation.thresholds import StateThresholds, predicted_noise, residual_noise
-from detector.io.scenario import builtin_scenarios, default_pushes, parse_scenario, with_model_error
+from detector.io.scenario import builtin_scenarios, parse_scenario, task_pushes, with_model_error
 from detector.robot.registry import robots_directory
 from detector.sim.sensors import SensorConfig
 
@@ -77,13 +77,13 @@ def test_the_rising_edge_of_a_push_is_not_learned() -> None:
 @pytest.mark.skipif(robots_directory() is None, reason="example-robot-data is not installed")
 def test_a_push_does_not_widen_the_dead_zone_after_it() -> None:
     """The residual's noise is measured only while no collision is suspected. On the xArm7 the first push
-    (at its light flange, ``default_pushes``) moves r by up to 176 N m in a few steps; measured through it,
+    (at its light flange, ``task_pushes``) moves r by up to 176 N m in a few steps; measured through it,
     sigma rose so far that the dead zone kept the adaptation off for seconds after the push, r drifted
     to 1.9 T on joint 2 and a false alarm followed at 6.8 s. Now it adapts again half a second after the
     push, as the hold-off says, and has no false alarm. (Both runs had the smoothed gate: it is the
     freeze that this checks; without it no sample adapted between 1 and 2 s after the push.)"""
     s = builtin_scenarios("xarm7")["model-error"]
-    episode = replace(s.episode, pushes=default_pushes(s.episode.arm, s.episode.path))
+    episode = replace(s.episode, pushes=task_pushes(s.episode.arm, s.episode.path))
     result = run_episode(episode, [d for d in s.detectors if d.name == "adaptive"])
     trace = result.detectors["adaptive"]
     end = episode.pushes[0].end_s

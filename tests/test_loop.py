@@ -8,13 +8,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from detector import AnalyticModel, InvalidParameterError, SensorError
-from detector import _numba_cache
+from detector import AnalyticModel, InvalidParameterError, SensorError, _numba_cache
 from detector._numba_cache import REGISTERED, _PackageCacheLocator
 from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.evaluation.events import estimate_force, find_events
 from detector.evaluation.reference import MujocoReference
 from detector.evaluation.thresholds import THRESHOLD_FLOOR, calibrate_thresholds
+from detector.exceptions import DetectorError
 from detector.sim.changes import ArmChanges
 from detector.sim.pushes import PAPER_PUSHES, Push, force_rows
 from detector.sim.sensors import SensorConfig, Sensors
@@ -287,5 +287,5 @@ def test_a_users_plain_python_detector_runs_beside_the_built_in_ones(tmp_path, m
     mine, builtin = res.detectors["mine"], res.detectors["momentum"]
     np.testing.assert_allclose(mine.residual, builtin.residual, atol=1e-9)
     assert mine.metrics.pushes[0].detected and mine.metrics.pushes[0].delay_ms == builtin.metrics.pushes[0].delay_ms
-    with pytest.raises(InvalidParameterError, match="cannot import 'user_detector:Nothing'"):
+    with pytest.raises(DetectorError, match=r"module 'user_detector' .* has no class or function 'Nothing'"):
         run_episode(cfg, [DetectorSpec("python", PythonConfig("user_detector:Nothing"))])

@@ -220,9 +220,13 @@ def test_arm_changes_broadcast_and_expand_for_any_n() -> None:
     np.testing.assert_allclose(one.viscous_friction_at(chain, 10.0), np.array(chain.viscous_friction) + 0.5, atol=1e-15)
     three = ArmChanges(viscous_friction_rate=(0.05, 0.1, 0.0))
     assert three.viscous_friction_at(ArmParams(), 10.0) == pytest.approx((2.5, 3.0, 2.0))
-    with pytest.raises(InvalidParameterError, match=r"ArmChanges\.viscous_friction_rate must be one number or 7"):
+    with pytest.raises(
+        InvalidParameterError, match=r"ArmChanges\.viscous_friction_rate must have one entry per joint \(7\)"
+    ):
         three.viscous_friction_at(chain, 1.0)
-    with pytest.raises(InvalidParameterError, match=r"ArmChanges\.coulomb_friction must be one number or one"):
+    with pytest.raises(
+        InvalidParameterError, match=r"ArmChanges\.coulomb_friction must be a number or one per joint, got \[\]"
+    ):
         ArmChanges(coulomb_friction=())
 
 

@@ -352,7 +352,7 @@ def test_calibrated_thresholds_of_a_six_joint_robot_read_back(tmp_path) -> None:
     assert all(len(d.thresholds) == 6 for d in scenario.detectors)
     seven = parse_scenario({"robot": "panda", "thresholds": [1.0, 2, 3, 4, 5, 6, 7], "pushes": []})
     assert seven.detectors[0].thresholds == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
-    with pytest.raises(ConfigError, match=r"thresholds.*7 entries"):
+    with pytest.raises(ConfigError, match=r"key .thresholds.: must have one entry per joint \(7\)"):
         parse_scenario({"robot": "panda", "thresholds": [1.0, 2.0, 3.0], "pushes": []})
 
 

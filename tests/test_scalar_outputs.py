@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from detector.episode.run import DetectorSpec, EpisodeConfig, EpisodeResult, run_episode
-from detector.evaluation.metrics import EpisodeTruth, ResidualRecord, evaluate
+from detector.evaluation.metrics import ResidualRecord, evaluate
 from detector.evaluation.scoreboard import score
 from detector.exceptions import InvalidParameterError
 from detector.io.scenario import builtin_scenarios
@@ -35,7 +35,7 @@ def result() -> EpisodeResult:
     power = np.sum(out.tau_ext * out.qd, axis=1, keepdims=True)  # the detector samples are the log's here
     record = ResidualRecord(base.t, power, T_W, base.q_sensed, AnalyticModel(config.arm), name="energy", unit="W")
     trace = replace(base, spec=DetectorSpec("momentum", name="energy"), residual=power)
-    trace.metrics = evaluate(record, EpisodeTruth.of(config))
+    trace.metrics = evaluate(record, config.truth())
     trace.unit = "W"  # the attribute the episode's traces carry once they report a unit
     out.detectors["energy"] = trace
     return out

@@ -192,7 +192,8 @@ def test_recovery_time_and_event_merging() -> None:
     [
         ({"payload_mass_kg": -1.0}, r"ArmChanges\.payload_mass_kg must be >= 0"),
         ({"viscous_friction_rate": (0.0, -0.1, 0.0)}, r"ArmChanges\.viscous_friction_rate\[1\] must be >= 0"),
-        ({"coulomb_friction": float("nan")}, r"ArmChanges\.coulomb_friction\[0\] must be finite"),
+        ({"coulomb_friction": float("nan")}, r"ArmChanges\.coulomb_friction must be finite, got nan"),
+        ({"coulomb_friction": (0.1, float("nan"))}, r"ArmChanges\.coulomb_friction\[1\] must be finite, got nan"),
     ],
 )
 def test_bad_changes_are_rejected(kwargs: dict, message: str) -> None:

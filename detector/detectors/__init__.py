@@ -19,10 +19,10 @@ from collections.abc import Iterator, Mapping
 
 from detector.detectors.adaptive import AdaptiveConfig, AdaptiveResidual
 from detector.detectors.compiled import CompiledDetector
-from detector.detectors.detector import Detector, Divergence, PythonDetector
+from detector.detectors.detector import Detector, Divergence
 from detector.detectors.momentum import MomentumConfig, MomentumObserver
 from detector.detectors.paper import PaperAdaptiveResidual, PaperConfig
-from detector.detectors.python import PythonConfig, load_python_detector
+from detector.detectors.python import PythonConfig, PythonDetector, load_python_detector
 from detector.detectors.registry import KINDS, BuildContext, Kind, register
 
 __all__ = [

@@ -380,6 +380,7 @@ def adaptive_step(model, settings, state, g, q, qd, tau, r):
     """
     n = q.shape[0]
     cur = g % 2
+    tau0 = state.tau0
     kernels.momentum_regressor(model.chain, qd, state.y_p[cur])
     kernels.beta_regressor(model.chain, qd, state.y_beta[cur])
     adapt = False
@@ -388,7 +389,7 @@ def adaptive_step(model, settings, state, g, q, qd, tau, r):
         for j in range(n):
             r[j] = 0.0
     else:
-        suspect, lively = _filter(settings, state, model, g, state.tau0, r)
+        suspect, lively = _filter(settings, state, model, g, tau0, r)
         timers = state.timers
         fresh = math.isnan(timers[1])
         tg = (g + 1) * settings.dt
@@ -404,7 +405,7 @@ def adaptive_step(model, settings, state, g, q, qd, tau, r):
         elif adapt:
             bad = _adapt_all(settings, state, n)
     for j in range(n):
-        state.tau0[j] = tau[j]
+        tau0[j] = tau[j]
     if bad >= 0:
         return adapt, bad, state.x[bad]
     return adapt, -1, 0.0

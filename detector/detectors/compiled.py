@@ -17,10 +17,10 @@ A compiled detector is one module (:mod:`.momentum` is the shortest) holding
 - a :class:`CompiledDetector` subclass that builds ``Settings`` and ``State`` from the config and a model,
   and names them and its step in ``Settings``, ``State`` and ``step``.
 
-:func:`detector_step` dispatches on the type of ``settings`` to the step of its kind, at compile time, so
-the step loop (:mod:`detector.episode.loop`) and the block runner (:func:`run_block`, behind
-:meth:`Detector.run` and :meth:`Detector.update`) call every kind through one name and each step is
-inlined where it is called: one implementation of each detector, wherever it runs.
+:func:`detector_step` dispatches on the type of ``settings`` to the step of its kind, at compile time, for
+the block runner (:func:`run_block`, behind :meth:`Detector.run` and :meth:`Detector.update`); the step
+loop (:mod:`detector.episode.loop`) writes out one loop per kind with that kind's step inlined in it. One
+implementation of each detector, wherever it runs.
 
 The kinematics pass is not the step's: the runner computes it once per sample, and the step loop once
 per step and model geometry for the controller and every detector on that geometry
@@ -138,7 +138,7 @@ def detector_step(model, settings, state, g, q, qd, tau, r):
     raise NotImplementedError("detector_step runs in compiled code only")
 
 
-@overload(detector_step, inline="always", jit_options={"cache": True})
+@overload(detector_step, jit_options={"cache": True, "error_model": "numpy"})
 def _detector_step(model, settings, state, g, q, qd, tau, r):
     step = STEPS.get(getattr(settings, "instance_class", None))
     if step is None:
@@ -158,7 +158,7 @@ def estimate(state):
 _NONE = np.zeros(0)
 
 
-@overload(estimate, inline="always", jit_options={"cache": True})
+@overload(estimate, jit_options={"cache": True, "error_model": "numpy"})
 def _estimate(state):
     if "x" in getattr(state, "fields", ()):
         return lambda state: state.x

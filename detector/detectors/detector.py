@@ -17,17 +17,15 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from detector._validate import fail, finite, positive, show
-from detector.exceptions import DivergenceError, InvalidParameterError
+from detector._validate import fail, per_joint, per_joint_vector, positive, show
+from detector.exceptions import DivergenceError
 from detector.model.dynamics import AnalyticModel
 
 __all__ = [
     "Detector",
-    "PythonDetector",
     "Divergence",
     "gain_vector",
     "joint_vector",
@@ -38,42 +36,20 @@ __all__ = [
 
 # ---------------------------------------------------------------- validation helpers
 def _entries(owner: str, name: str, value: object) -> tuple[float, ...]:
-    """A number or a sequence of numbers, as a tuple; a number gives a 1-tuple."""
-    if isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool):
-        return (finite(owner, name, value),)
-    if isinstance(value, str | bytes):
-        raise fail(owner, name, f"must be a number or one per joint, got {show(value)}")
-    try:
-        items = tuple(value)  # type: ignore[arg-type]
-    except TypeError as exc:
-        raise fail(owner, name, f"must be a number or one per joint, got {show(value)}") from exc
-    if not items:
-        raise fail(owner, name, "must be a number or one per joint, got []")
-    return tuple(finite(owner, f"{name}[{i}]", v) for i, v in enumerate(items))
+    """A number or a sequence of numbers, as a tuple; a number gives a 1-tuple (:func:`per_joint`)."""
+    checked = per_joint(owner, name, value)
+    return (checked,) if isinstance(checked, float) else checked
 
 
 def gain_vector(owner: str, name: str, value: float | tuple[float, ...]) -> float | tuple[float, ...]:
     """A positive gain as the user wrote it: one number (every joint, K = k I) or one per joint (K = diag(k),
     eq. 3.6). The number of joints is the model's, checked by :func:`joint_vector` when a detector is built."""
-    entries = _entries(owner, name, value)
-    scalar = len(entries) == 1 and not isinstance(value, tuple | list | np.ndarray)
-    for i, g in enumerate(entries):
-        if g <= 0.0:
-            raise fail(owner, name if scalar else f"{name}[{i}]", f"must be > 0, got {show(g)}")
-    return entries[0] if scalar else entries
+    return per_joint(owner, name, value, minimum=0.0)
 
 
 def joint_vector(owner: str, name: str, value: float | tuple[float, ...], n: int) -> np.ndarray:
     """The n-vector of a per-joint setting given as one number or n numbers, each > 0."""
-    entries = _entries(owner, name, value)
-    if len(entries) == 1 and not isinstance(value, tuple | list | np.ndarray):
-        entries = entries * n
-    if len(entries) != n:
-        raise fail(owner, name, f"must have one entry per joint ({n}), got {show(value)}")
-    for i, v in enumerate(entries):
-        if v <= 0.0:
-            raise fail(owner, f"{name}[{i}]", f"must be > 0, got {show(v)}")
-    return np.array(entries, dtype=float)
+    return per_joint_vector(owner, name, value, n, minimum=0.0)
 
 
 def first_gain(value: float | tuple[float, ...]) -> float:
@@ -308,46 +284,3 @@ def _fill_stopped(
     adapting[sample:] = False
     if parameters is not None:
         parameters[row:] = np.nan
-
-
-class PythonDetector(Detector):
-    """Any object with ``update(q, qd, tau) -> r`` as a :class:`Detector`, run sample by sample in Python.
-
-    Its ``parameters`` and ``adapting`` are read from the object when it has them (None and False
-    otherwise). A :class:`DivergenceError` it raises stops it like a built-in detector.
-
-    Args:
-        detector: the object; its ``update`` gets 1-D arrays of n entries and returns n numbers [N m].
-        dt_s: its sample time [s].
-        model: its nominal model, if it has one (used by the evaluation to isolate and identify a contact).
-        name: the label in outputs (default the object's ``name`` attribute, else its class name).
-    """
-
-    def __init__(self, detector: Any, dt_s: float, model: AnalyticModel | None = None, name: str | None = None) -> None:
-        if not callable(getattr(detector, "update", None)):
-            raise InvalidParameterError(
-                f"PythonDetector needs an object with update(q, qd, tau), got {type(detector).__name__}"
-            )
-        super().__init__(model, dt_s)
-        self.detector = detector
-        self.name = name or str(getattr(detector, "name", type(detector).__name__))
-
-    def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        if self._divergence is not None:
-            raise DivergenceError(self._divergence.message)
-        r = np.asarray(self.detector.update(q, qd, tau), dtype=float)
-        if r.shape != np.shape(q):
-            raise InvalidParameterError(
-                f"{type(self.detector).__name__}.update returned shape {r.shape}, expected {np.shape(q)}"
-            )
-        self._advance()
-        return r
-
-    @property
-    def parameters(self) -> np.ndarray | None:
-        x = getattr(self.detector, "parameters", None)
-        return None if x is None else np.asarray(x, dtype=float)
-
-    @property
-    def adapting(self) -> bool:
-        return bool(getattr(self.detector, "adapting", False))

@@ -19,10 +19,10 @@ import numpy as np
 
 from detector.detectors.adaptive import AdaptiveConfig, AdaptiveResidual
 from detector.detectors.compiled import CompiledDetector
-from detector.detectors.detector import Detector, PythonDetector
+from detector.detectors.detector import Detector
 from detector.detectors.momentum import MomentumConfig, MomentumObserver
 from detector.detectors.paper import PaperAdaptiveResidual, PaperConfig
-from detector.detectors.python import PythonConfig, load_python_detector
+from detector.detectors.python import PythonConfig, PythonDetector, load_python_detector
 from detector.exceptions import InvalidParameterError
 from detector.model.dynamics import AnalyticModel
 

@@ -46,7 +46,7 @@ from numba import types
 from numba.extending import overload
 
 from detector.control.controller import ControlLaw, ControlWork, computed_torque
-from detector.detectors.compiled import detector_step, estimate
+from detector.detectors.compiled import STEPS
 from detector.model import kernels
 
 __all__ = [
@@ -380,73 +380,87 @@ def _sense_torque(mj, cfg, st, noise, row, n, k):
 
 
 @inline
-def _stop_slot(out, g, log_every):
+def _stopped(residual, adapting, parameters, g, log_every):
     """A stopped detector's sample g: NaN residual and X_hat row, not adapting."""
-    for j in range(out.residual.shape[1]):
-        out.residual[g, j] = math.nan
-    out.adapting[g] = False
-    if out.parameters.shape[0] > 0 and g % log_every == 0:
-        for b in range(out.parameters.shape[1]):
-            out.parameters[g // log_every, b] = math.nan
+    for j in range(residual.shape[1]):
+        residual[g, j] = math.nan
+    adapting[g] = False
+    if parameters.shape[0] > 0 and g % log_every == 0:
+        for b in range(parameters.shape[1]):
+            parameters[g // log_every, b] = math.nan
 
 
-def _step_slot(slot, st, g):
-    """Detector ``slot`` at sample g: its step on the sensed sample, then its alarm (some ``|r_j| > T_j``)
-    and its X_hat log; True if it diverged and stops the episode. Inlined per kind by :func:`step_slot`
-    (an overload, so each unrolled copy of :func:`_detect`'s loop is typed for its own kind)."""
-    out = slot.out
-    if out.stopped[0] >= 0:
-        _stop_slot(out, g, slot.log_every)
-        return False
-    r = out.residual[g]
-    adapt, bad, value = detector_step(slot.model, slot.settings, slot.state, g, st.q_s, st.qd_s, st.tau_s, r)
-    if bad >= 0:
-        out.stopped[0], out.stopped[1], out.value[0] = g, bad, value
-        _stop_slot(out, g, slot.log_every)
-        return slot.stop_episode
-    out.adapting[g] = adapt
-    alarm = False
+@inline
+def _alarm(alarm, thresholds, r, g):
+    """The loop's alarm at sample g: some ``|r_j| > T_j`` (``Output.alarm``)."""
+    ringing = False
     for j in range(r.shape[0]):
-        if abs(r[j]) > out.thresholds[j]:
-            alarm = True
-    out.alarm[0] = 1 if alarm else 0
-    if alarm:
-        out.alarm[2] += 1
-        if out.alarm[1] < 0:
-            out.alarm[1] = g
-    if out.parameters.shape[0] > 0 and g % slot.log_every == 0:
-        x = estimate(slot.state)
-        for b in range(x.shape[0]):
-            out.parameters[g // slot.log_every, b] = x[b]
-    return False
+        if abs(r[j]) > thresholds[j]:
+            ringing = True
+    alarm[0] = 1 if ringing else 0
+    if ringing:
+        alarm[2] += 1
+        if alarm[1] < 0:
+            alarm[1] = g
 
 
-def step_slot(slot, st, g):
-    """:func:`_step_slot`, in compiled code only."""
-    raise NotImplementedError("step_slot runs in compiled code only")
+# One kind's detectors at sample g, written out per kind by :func:`_overload_step_kinds` with that kind's
+# step (``step_{i}``) and, if its state has an estimate X_hat (``state.x``), its log. Each detector: its
+# step on the sensed sample (its residual into its row of ``Output.residual``), its alarm and its X_hat
+# log; a diverged one is stopped.
+_KIND_LOOP = """
+    for slot in kinds[{i}]:
+        out, every = slot.out, slot.log_every
+        residual, adapting, parameters = out.residual, out.adapting, out.parameters
+        stopped = out.stopped
+        if stopped[0] >= 0:
+            _stopped(residual, adapting, parameters, g, every)
+            continue
+        r = residual[g]
+        adapt, bad, value = step_{i}(slot.model, slot.settings, slot.state, g, q, qd, tau, r)
+        if bad >= 0:
+            worst = out.value
+            stopped[0], stopped[1], worst[0] = g, bad, value
+            _stopped(residual, adapting, parameters, g, every)
+            stop = stop or slot.stop_episode
+            continue
+        adapting[g] = adapt
+        _alarm(out.alarm, out.thresholds, r, g)
+{log}"""
+
+_LOG_ESTIMATE = """        if parameters.shape[0] > 0 and g % every == 0:
+            x = slot.state.x
+            for b in range(x.shape[0]):
+                parameters[g // every, b] = x[b]
+"""
 
 
-@overload(step_slot, inline="always", jit_options={"cache": True})
-def _overload_step_slot(slot, st, g):
-    return _step_slot
-
-
-def step_kinds(kinds, st, g):
-    """:func:`step_slot` for every slot of every kind's list; True if one stops the episode (compiled
-    code only)."""
+def step_kinds(kinds, q, qd, tau, g):
+    """Every compiled detector at sample g on the sensed (q, qd, tau), one typed list of slots per kind;
+    True if one's divergence stops the episode (compiled code only)."""
     raise NotImplementedError("step_kinds runs in compiled code only")
 
 
-@overload(step_kinds, inline="always")
-def _overload_step_kinds(kinds, st, g):
-    # One loop per kind, each over a list of one type, written out for the tuple's length: numba's
-    # literal_unroll would copy the whole tuple of lists at every sample (about 1 us for three).
-    lines = ["def impl(kinds, st, g):", "    stop = False"]
-    for i in range(len(kinds)):
-        lines += [f"    for slot in kinds[{i}]:", "        if step_slot(slot, st, g):", "            stop = True"]
+def _slot_field(list_type, name):
+    item = list_type.item_type
+    return item.types[item.fields.index(name)]
+
+
+@overload(step_kinds, jit_options={"error_model": "numpy"})
+def _overload_step_kinds(kinds, q, qd, tau, g):
+    # The kinds' loops written out for the tuple, each with its kind's step a global of the generated code,
+    # which numba inlines as it inlines any ``inline="always"`` function. Not an inlined overload, and no
+    # inlined overload inside it: numba's dead-code elimination after inlining an overload drops writes to
+    # arrays taken from a record's field (numba issue #10041), which lost the ``adapting`` flags here.
+    # Not numba's literal_unroll either, which copied the whole tuple of lists at every sample.
+    scope = {"_stopped": _stopped, "_alarm": _alarm}
+    lines = ["def impl(kinds, q, qd, tau, g):", "    stop = False"]
+    for i, kind in enumerate(kinds):
+        scope[f"step_{i}"] = STEPS[_slot_field(kind, "settings").instance_class]
+        estimates = "x" in _slot_field(kind, "state").fields
+        lines.append(_KIND_LOOP.format(i=i, log=_LOG_ESTIMATE if estimates else ""))
     lines.append("    return stop")
-    scope = {"step_slot": step_slot}
-    exec("\n".join(lines), scope)
+    exec("\n".join(lines), scope)  # the code above, nothing from outside
     return scope["impl"]
 
 
@@ -456,7 +470,7 @@ def _detect(dets, st, g, k):
     state: the controller's, computed this step by :func:`_control`, or one of ``dets.geometries``."""
     for geo in dets.geometries:
         kernels.chain(geo.kinematics, st.q_s, st.qd_s, geo.rot, geo.org, geo.chain)
-    if step_kinds(dets.kinds, st, g):
+    if step_kinds(dets.kinds, st.q_s, st.qd_s, st.tau_s, g):
         st.status[0], st.status[1], st.status[2], st.status[3] = DIVERGED, k, g, 0
         return True
     return False

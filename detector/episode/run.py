@@ -29,7 +29,7 @@ from detector.episode.spec import (
     detector_model,
     model_has_coulomb,
 )
-from detector.evaluation.metrics import EpisodeTruth, ResidualRecord, evaluate
+from detector.evaluation.metrics import ResidualRecord, evaluate
 from detector.exceptions import DivergenceError, SensorError, TrackingError
 from detector.robot.mjcf_file import INTEGRATORS
 from detector.sim.simulator import physics_error
@@ -293,7 +293,7 @@ def _assemble(plan: Plan, raw: dict, wall_time_s: float) -> EpisodeResult:
             unit=plan.detectors[j].unit,
             threshold_series=series,
         )
-        metrics = evaluate(record, EpisodeTruth.of(config))
+        metrics = evaluate(record, config.truth())
         traces[spec.name] = DetectorTrace(
             spec=spec,
             t=t_det,

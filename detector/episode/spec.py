@@ -18,6 +18,7 @@ from detector.detectors import KINDS, BuildContext, Detector
 from detector.detectors.registry import build
 from detector.episode.loop import LOG_CARTESIAN, LOG_JOINT
 from detector.evaluation.arming import ArmingConfig
+from detector.evaluation.metrics import EpisodeTruth
 from detector.evaluation.thresholds import PAPER_THRESHOLDS, StateThresholds, validate_thresholds
 from detector.exceptions import InvalidParameterError
 from detector.model.dynamics import AnalyticModel, as_serial_arm
@@ -203,6 +204,13 @@ class EpisodeConfig:
                 raise InvalidParameterError(f"EpisodeConfig.pushes[{i}] must be a Push, got {push!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise fail("EpisodeConfig", "seed", f"must be a whole number >= 0, got {show(self.seed)}")
+
+    def truth(self) -> EpisodeTruth:
+        """What the evaluation scores against: the pushes, settle and merge times, arming and load changes
+        (each announced one with the window of ``changes.announce_window_s``)."""
+        changes = self.changes
+        loads = tuple((at, changes.announce_window_s, told) for at, told in changes.load_changes())
+        return EpisodeTruth(self.pushes, self.settle_s, self.event_merge_s, self.arming, loads)
 
     def left_out_by(self, duration_s: float) -> list[str]:
         """What :meth:`shortened` would leave out of, or cut short in, a ``duration_s`` [s] episode."""

@@ -9,7 +9,7 @@ None for one number).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,9 +19,6 @@ from detector.evaluation.residual import JOINT_UNIT, is_per_joint, refuse_state_
 from detector.exceptions import InvalidParameterError
 from detector.model.dynamics import AnalyticModel
 from detector.sim.pushes import Push
-
-if TYPE_CHECKING:  # the episode imports the evaluation: only the annotation needs it
-    from detector.episode.run import EpisodeConfig
 
 __all__ = [
     "PushMetrics",
@@ -207,14 +204,6 @@ class EpisodeTruth:
     merge_gap_s: float = 0.0
     arming: ArmingConfig | None = None
     load_changes: tuple[tuple[float, float, bool], ...] = ()
-
-    @classmethod
-    def of(cls, config: EpisodeConfig) -> EpisodeTruth:
-        """An episode's pushes, settle and merge times, arming and load changes (each announced one with the
-        window of ``config.changes.announce_window_s``)."""
-        changes = config.changes
-        loads = tuple((at, changes.announce_window_s, told) for at, told in changes.load_changes())
-        return cls(config.pushes, config.settle_s, config.event_merge_s, config.arming, loads)
 
 
 def _span(t: np.ndarray, start_s: float, end_s: float) -> slice:

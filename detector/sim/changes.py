@@ -13,9 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-import numpy as np
-
-from detector._validate import fail, flag, non_negative, positive, show, vector
+from detector._validate import flag, non_negative, per_joint, positive
 from detector.exceptions import InvalidParameterError
 from detector.robot.arm import ArmParams
 from detector.robot.description import SerialArm
@@ -63,20 +61,8 @@ class ArmChanges:
         object.__setattr__(self, "payload_announced", flag(owner, "payload_announced", self.payload_announced))
         object.__setattr__(self, "announce_window_s", positive(owner, "announce_window_s", self.announce_window_s))
         for name in _PER_JOINT:
-            value = getattr(self, name)
-            if isinstance(value, int | float | np.number) and not isinstance(value, bool):
-                value = (value,)
-            try:
-                size = len(value)  # type: ignore[arg-type]
-            except TypeError:
-                size = 0
-            if isinstance(value, str | bytes) or size == 0:
-                raise fail(owner, name, f"must be one number or one per joint, got {show(value)}")
-            values = vector(owner, name, value, n=size)
-            for i, v in enumerate(values):
-                if v < 0.0:
-                    raise fail(owner, f"{name}[{i}]", f"must be >= 0, got {show(v)}")
-            object.__setattr__(self, name, values)
+            values = per_joint(owner, name, getattr(self, name), minimum=0.0, strict=False)
+            object.__setattr__(self, name, (values,) if isinstance(values, float) else values)
 
     @property
     def has_payload(self) -> bool:
@@ -99,14 +85,7 @@ class ArmChanges:
         expanded = {}
         for name in _PER_JOINT:
             values = getattr(self, name)
-            if len(values) == 1:
-                values = values * n
-            elif len(values) != n:
-                raise fail(
-                    "ArmChanges",
-                    name,
-                    f"must be one number or {n} (one per joint of the arm), got {len(values)}: {show(values)}",
-                )
+            values = values * n if len(values) == 1 else per_joint("ArmChanges", name, values, n)
             expanded[name] = values
         return replace(self, **expanded)
 
