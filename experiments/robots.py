@@ -29,7 +29,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from detector.cli.bench import replay_costs
+from detector.cli.bench_stages import stage_costs
 from detector.episode.run import EpisodeResult, run_episode
 from detector.evaluation.scoreboard import theory_delay_s
 from detector.io.scenario import builtin_scenarios, task_pushes
@@ -106,9 +106,9 @@ def report(robots: list[str]) -> tuple[str, str]:
             result = run_episode(episode, detectors)
             lines += _rows(robot, label, result)
             if name == "paper-collision":
-                cost = replay_costs(result, detectors, repeats=3)
+                cost = stage_costs(result, detectors, repeats=3)
                 n = result.q.shape[1]
-                costs.append(f"| {robot} | {n} | " + " | ".join(f"{cost[d]:.2f}" for d in DETECTORS) + " |")
+                costs.append(f"| {robot} | {n} | " + " | ".join("-" if cost[d] is None else f"{cost[d]:.2f}" for d in DETECTORS) + " |")
     return "\n".join(lines), "\n".join(costs)
 
 

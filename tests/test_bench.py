@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 
@@ -17,6 +19,12 @@ def test_bench_prints_every_figure_as_json(capsys) -> None:
     for key in ("mujoco_only_s", "episode_s", "ratio", "controller_us", "rerun_write_s", "first_episode_s"):
         assert figures[key] > 0, key
     assert set(figures["detector_update_us"]) == {"momentum", "paper", "adaptive"}
+    stages = figures["stage_us"]
+    assert list(stages) == ["sensing", "desired_motion", "kinematics", "controller", "momentum", "paper", "adaptive"]
+    # Timed alone, each costs something; the controller and the detectors are differences with the
+    # kinematics pass (timed apart), so only finite (the machine is shared).
+    assert all(stages[s] > 0 for s in ("sensing", "desired_motion", "kinematics")), stages
+    assert all(v is not None and math.isfinite(v) for v in stages.values()), stages
     assert set(figures["sweep_episodes_per_min"]) == {"1"} and figures["sweep_episodes_per_min"]["1"] > 0
     # One pair: the ratio is that pair's, its spread a single point, so trusted.
     assert figures["ratio"] == pytest.approx(figures["episode_s"] / figures["mujoco_only_s"], rel=1e-12)

@@ -278,6 +278,7 @@ NOT_RUN = {
     "make test": "it runs this test",
     "make test-fast": "it runs the suite this test belongs to",
     "make lock": "it rewrites the repository's constraints.txt from the environment installed now",
+    ".venv/bin/python -m pytest tests/test_in_loop.py": "it is a module of this suite, which runs it anyway",
     ".venv/bin/rerun runs/paper-collision-arm3r/recording.rrd": (
         "it opens a window; `rerun rrd verify` on the file runs"
     ),

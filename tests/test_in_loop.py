@@ -47,9 +47,8 @@ def _recorded(tmp_path: Path, robot: str, scenario: str):
     module = f"recorder_{uuid.uuid4().hex}"
     (tmp_path / f"{module}.py").write_text(RECORDER, encoding="utf-8")
     base = builtin_scenarios(robot)[scenario]
-    recorder = DetectorSpec(
-        kind="python", name="recorder", config=PythonConfig(target=f"{module}:Recorder", search_path=(str(tmp_path),))
-    )
+    config = PythonConfig(target=f"{module}:Recorder", search_path=(str(tmp_path),))
+    recorder = DetectorSpec(kind="python", name="recorder", config=config, arm=base.episode.arm)
     episode = replace(base.episode, log_every=1)
     result = run_episode(episode, [*base.detectors, recorder])
     samples = np.array(sys.modules.pop(module).SAMPLES)

@@ -77,10 +77,10 @@ def test_nan_from_a_sensor_is_an_error() -> None:
     one line. (MuJoCo's own readings are finite while its state is: the readings are replaced here.)"""
     from detector.episode import detect, loop
     from detector.episode.plan import Plan
-    from detector.episode.run import _loop_records, _raise_status
+    from detector.episode.run import _raise_status, loop_records
 
     plan = Plan(EpisodeConfig(duration_s=0.5, pushes=()), [DetectorSpec("momentum")])
-    mj, cfg, st = _loop_records(plan)
+    mj, cfg, st = loop_records(plan)
     readings = np.zeros(9)
     readings[4] = np.nan  # joint 2's velocity
     plan.reset()

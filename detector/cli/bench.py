@@ -13,10 +13,12 @@ default), what is timed:
     ...), so that a slow spell of a shared machine lands on both sides of a pair; ``ratio_spread`` is the
     smallest and largest pair ratio, and ``ratio_trusted`` false when they lie more than
     :data:`SPREAD_LIMIT` of the median apart;
-(d) ``detector_update_us`` and ``controller_us``: the median cost of one update, replaying the sensed
-    samples of that episode through each detector's own ``run`` (its compiled loop, with the kinematics
-    and regressors it needs), and through the controller's compiled eq. 4.1, plus the desired motion
-    (inverse kinematics and inverse differential kinematics, or the excitation) as ``trajectory_us``;
+(d) ``stage_us``: what each stage of a step costs [us per step], each replayed alone through the step
+    loop's own code on that episode's sensed samples (:mod:`detector.cli.bench_stages`): ``sensing``,
+    ``desired_motion`` (inverse kinematics and inverse differential kinematics, or the excitation;
+    also ``trajectory_us``), ``kinematics`` (the pass computed once per step), ``controller`` (eq. 4.1
+    without that pass; also ``controller_us``) and each compiled detector's update on that pass (also
+    ``detector_update_us``);
 (e) ``rerun_write_s`` and ``figures_s``: writing the Rerun recording and the figures of that episode;
 (f) ``sweep_episodes_per_min``: steady-state episodes per minute of a sweep on 1 and on all local
     workers (keyed by worker count).
@@ -32,18 +34,15 @@ import time
 from collections.abc import Callable
 
 import mujoco
-import numba
 import numpy as np
 
-from detector.control.controller import computed_torque, control_law, control_work
-from detector.control.motion import desired_motion
-from detector.episode.run import DetectorSpec, EpisodeResult, build_detector, run_episode
+from detector.cli.bench_stages import stage_costs
+from detector.episode.run import DetectorSpec, run_episode
 from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.sim.simulator import load_model
 
 __all__ = [
     "mujoco_only",
-    "replay_costs",
     "median_time",
     "paired_ratio",
     "SPREAD_LIMIT",
@@ -104,61 +103,6 @@ def mujoco_only(arm=None, steps: int | None = None) -> float:
     for _ in range(steps):
         step(model, data)
     return time.perf_counter() - start
-
-
-@numba.njit(cache=True)
-def _control_replay(law, work, q, qd, desired):
-    """Eq. 4.1 (the controller's one compiled implementation) at every replayed sample."""
-    tau = np.zeros(q.shape[1])
-    total = 0.0
-    for k in range(q.shape[0]):
-        computed_torque(law, work, q[k], qd[k], desired, k, tau)
-        total += tau[0]
-    return total
-
-
-def replay_costs(result: EpisodeResult, specs, repeats: int = 5) -> dict[str, float]:
-    """Median cost [us per sample] of each component alone, replaying ``result``'s sensed samples.
-
-    Returns ``{"trajectory", "controller", <each detector's name>}``; each detector is built afresh from
-    its spec and runs the whole record through its own ``run`` (a compiled loop that computes the
-    kinematics and regressors it needs by itself).
-    """
-    config = result.config
-    model = AnalyticModel(config.controller_arm)
-    q, qd, tau = (np.ascontiguousarray(a) for a in (result.q_sensed, result.qd_sensed, result.tau))
-    m = len(q)
-    dt = float(result.t[1] - result.t[0])
-    out = {}
-    motion = desired_motion(model, config.path, np.array(as_serial_arm(config.arm).q_home))
-
-    def trajectory() -> None:
-        motion.reset()
-        motion.rows(result.t)
-
-    trajectory()
-    out["trajectory"] = median_time(trajectory, repeats)[0] / m * 1e6
-    desired = np.column_stack([result.q_des, result.qd_des, result.qdd_des])
-    law, work = control_law(model, config.gains), control_work(model.n)
-
-    def control() -> None:
-        _control_replay(law, work, q, qd, desired)
-
-    control()
-    out["controller"] = median_time(control, repeats)[0] / m * 1e6
-    residual, adapting = np.zeros_like(q), np.zeros(m, dtype=bool)
-    for spec in specs:
-        times = []
-        for _ in range(repeats + 1):  # the first loads (or compiles) the detector's loop, outside the timing
-            det = build_detector(spec, dt)
-            params = None if det.parameters is None else np.zeros((m, det.parameters.size))
-            start = time.perf_counter()
-            diverged = det.run(q, qd, tau, residual, adapting, params, 1)
-            # A detector that diverged stopped there: its cost is per sample it took.
-            taken = m if diverged is None else diverged.sample + 1
-            times.append((time.perf_counter() - start) / taken)
-        out[spec.name] = statistics.median(times[1:]) * 1e6
-    return out
 
 
 def machine() -> dict[str, str | int]:
@@ -249,8 +193,9 @@ def run_bench(
             "machine was busy, do not trust this ratio"
         )
     )
-    costs = replay_costs(result, specs, repeats)
-    say("(d) per update, each alone: " + ", ".join(f"{k} {v:.2f} us" for k, v in costs.items()))
+    costs = stage_costs(result, specs, repeats)
+    shown = (f"{k} {v:.2f}" if v is not None else f"{k} - (its parameters diverged)" for k, v in costs.items())
+    say("(d) per step, each stage alone [us]: " + ", ".join(shown))
     with tempfile.TemporaryDirectory() as tmp:
         rerun_s, _ = median_time(lambda: write_recording(result, Path(tmp) / "r.rrd", "bench"), repeats)
         figures_s, _ = median_time(lambda: write_figures(result, Path(tmp) / "figures"), max(1, repeats // 2))
@@ -272,9 +217,12 @@ def run_bench(
         "ratio": paired["ratio"],
         "ratio_spread": list(paired["spread"]),
         "ratio_trusted": paired["trusted"],
-        "detector_update_us": {s.name: costs[s.name] for s in specs},
+        "stage_us": costs,
+        "detector_update_us": {s.name: costs[s.name] for s in specs if s.name in costs},
         "controller_us": costs["controller"],
-        "trajectory_us": costs["trajectory"],
+        "kinematics_us": costs["kinematics"],
+        "sensing_us": costs["sensing"],
+        "trajectory_us": costs["desired_motion"],
         "rerun_write_s": rerun_s,
         "figures_s": figures_s,
         "sweep_episodes_per_min": throughput,

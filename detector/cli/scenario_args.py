@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 from detector._validate import per_joint
+from detector.detectors import KINDS
 from detector.exceptions import ConfigError, InvalidParameterError
 from detector.io.scenario import (
     DEFAULT_SCENARIO,
@@ -65,6 +66,31 @@ def _parse_push(text: str) -> Push:
         part = {"onset_s": "ONSET", "duration_s": "DURATION"}.get(exc.field or "")
         part = part or {f"force_world[{i}]": f"F{axis}" for i, axis in enumerate("XYZ")}.get(exc.field or "", "")
         raise ConfigError(f"--push {text}: {part} {exc.problem}" if part else f"--push {text}: {exc}") from exc
+
+
+FLAG_NAMES = {"gate_ratio": "eta"}
+"""The flag of a detector setting where it is not the setting's own name (``--eta`` sets ``gate_ratio``)."""
+
+GAIN_HELP = {
+    "k": "residual gain k [1/s] for every detector: one number, or one per joint (20,30,40); or NAME=K,... "
+    "(defaults: paper 0.2, momentum and adaptive 50)",
+    "lambda1": "the paper's lambda1 (eq. 3.9; default 1.5), or NAME=L",
+    "lambda2": "the paper's lambda2 (eq. 3.9; default 1.1), or NAME=L",
+    "gamma": "adaptation rate of the adaptive residual [1/s] (default 30)",
+    "gate_ratio": "gate ratio of the adaptive residual: no adaptation while |r| > eta T (default 0.8)",
+}
+
+
+def gain_settings() -> dict[str, tuple[str, bool]]:
+    """The detector settings flags may set, from the registry (:attr:`detector.detectors.registry.Kind.parameters`):
+    setting -> (its flag, whether some kind takes it per joint: its config field is typed as a tuple)."""
+    out: dict[str, tuple[str, bool]] = {}
+    for kind in KINDS.values():
+        types = {f.name: str(f.type) for f in fields(kind.config)}
+        for name in kind.parameters:
+            flag, per = out.get(name, (FLAG_NAMES.get(name, name.replace("_", "-")), False))
+            out[name] = (flag, per or "tuple" in types[name])
+    return out
 
 
 def per_detector(
@@ -189,13 +215,12 @@ def apply_overrides(scenario: Scenario, args: argparse.Namespace) -> Scenario:
         if args.model_error is not None:
             with Flag("--model-error"):
                 detectors = [replace(d, arm=with_model_error(episode.arm, args.model_error)) for d in detectors]
-        flags = {"k": "k", "lambda1": "lambda1", "lambda2": "lambda2", "gamma": "gamma", "gate_ratio": "eta"}
         joints = as_serial_arm(episode.arm).n
-        gains = {
-            field_name: (flag, *per_detector(getattr(args, flag), names, f"--{flag}", joints if flag == "k" else None))
-            for field_name, flag in flags.items()
-            if getattr(args, flag)
-        }
+        gains = {}
+        for field_name, (flag, per) in gain_settings().items():
+            given = getattr(args, flag.replace("-", "_"), None)
+            if given:
+                gains[field_name] = (flag, *per_detector(given, names, f"--{flag}", joints if per else None))
         thresholds = {}
         given = getattr(args, "thresholds", None)
         if given:
@@ -271,20 +296,9 @@ def add_scenario_args(p: argparse.ArgumentParser, pushes: bool = True) -> None:
         help="error of every detector's model as a fraction: 0.3 scales each link's mass, centre-of-"
         "mass offset and inertia by 1.3 (default: the scenario's, 0)",
     )
-    p.add_argument(
-        "--k",
-        metavar="K",
-        help="residual gain k [1/s] for every detector: one number, or one per joint (20,30,40); or NAME=K,... "
-        "(defaults: paper 0.2, momentum and adaptive 50)",
-    )
-    p.add_argument("--lambda1", metavar="L", help="the paper's lambda1 (eq. 3.9; default 1.5), or NAME=L")
-    p.add_argument("--lambda2", metavar="L", help="the paper's lambda2 (eq. 3.9; default 1.1), or NAME=L")
-    p.add_argument("--gamma", metavar="G", help="adaptation rate of the adaptive residual [1/s] (default 30)")
-    p.add_argument(
-        "--eta",
-        metavar="ETA",
-        help="gate ratio of the adaptive residual: no adaptation while |r| > eta T (default 0.8)",
-    )
+    for field_name, (flag, per) in gain_settings().items():
+        generic = f"{field_name} of every detector that has it" + (", one number or one per joint" if per else "")
+        p.add_argument(f"--{flag}", metavar=flag.upper(), help=GAIN_HELP.get(field_name, generic + "; or NAME=V"))
     if pushes:
         p.add_argument(
             "--thresholds",

@@ -35,7 +35,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba.extending import overload
 
-from detector.detectors.detector import Detector, Divergence, _check_block, _fill_stopped, logged_rows
+from detector.detectors.detector import Detector, Divergence, _check_block, fill_stopped, logged_rows
 from detector.exceptions import DivergenceError, InvalidParameterError
 from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
@@ -271,7 +271,7 @@ class CompiledDetector(Detector):
                 self._adapting = bool(adapting[m - 1])
             return None
         divergence = self.stopped_at(sample, start, index, value)
-        _fill_stopped(residual, adapting, parameters, sample, logged_rows(start, sample, log_every))
+        fill_stopped(residual, adapting, parameters, sample, logged_rows(start, sample, log_every))
         return divergence
 
     def run(
@@ -286,7 +286,7 @@ class CompiledDetector(Detector):
     ) -> Divergence | None:
         _check_block(self, q, qd, tau, residual, adapting, parameters, log_every)
         if self._divergence is not None:
-            _fill_stopped(residual, adapting, parameters, 0)
+            fill_stopped(residual, adapting, parameters, 0)
             return self._divergence
         return self._block(q, qd, tau, residual, adapting, parameters, log_every)
 

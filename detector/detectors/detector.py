@@ -31,6 +31,7 @@ __all__ = [
     "joint_vector",
     "check_step",
     "logged_rows",
+    "fill_stopped",
 ]
 
 
@@ -194,7 +195,7 @@ class Detector(abc.ABC):
         """
         m, _ = _check_block(self, q, qd, tau, residual, adapting, parameters, log_every)
         if self._divergence is not None:
-            _fill_stopped(residual, adapting, parameters, 0)
+            fill_stopped(residual, adapting, parameters, 0)
             return self._divergence
         row = 0
         for i in range(m):
@@ -206,7 +207,7 @@ class Detector(abc.ABC):
                 if self.samples == before:
                     self._advance()
                 self._divergence = Divergence(i, index * self.dt_s, -1, "", float("nan"), str(exc))
-                _fill_stopped(residual, adapting, parameters, i, row)
+                fill_stopped(residual, adapting, parameters, i, row)
                 return self._divergence
             if self.samples == before:  # an update that does not count its samples itself
                 self._advance()
@@ -276,7 +277,7 @@ def _describe(a: object) -> str:
     return type(a).__name__
 
 
-def _fill_stopped(
+def fill_stopped(
     residual: np.ndarray, adapting: np.ndarray, parameters: np.ndarray | None, sample: int, row: int = 0
 ) -> None:
     """What a stopped detector writes from ``sample`` (and X_hat row ``row``) on: NaN and False."""

@@ -20,13 +20,23 @@ from numba import typed
 
 from detector.detectors import KINDS, BuildContext, CompiledDetector, Detector
 from detector.detectors.compiled import ModelArrays, Output, model_arrays
+from detector.detectors.detector import fill_stopped
 from detector.episode.loop import Detectors, Geometry, LoopState, Stream
 from detector.exceptions import DivergenceError, InvalidParameterError
 from detector.model import kernels
 from detector.model.dynamics import AnalyticModel
 from detector.robot.arm import ArmParams
 
-__all__ = ["Outputs", "PYTHON_BLOCK", "build_outputs", "collect_divergences", "run_python", "first_alarm"]
+__all__ = [
+    "Outputs",
+    "PYTHON_BLOCK",
+    "build_outputs",
+    "output",
+    "slot_type",
+    "collect_divergences",
+    "run_python",
+    "first_alarm",
+]
 
 PYTHON_BLOCK = 500
 """Samples a Python detector takes per call between progress reports."""
@@ -38,13 +48,13 @@ def _prototype_model() -> AnalyticModel:
 
 
 @cache
-def _slot_type(kind_name: str) -> numba.types.Type:
+def slot_type(kind_name: str) -> numba.types.Type:
     """The numba type of a slot of ``kind_name``: the type its typed list holds, from a detector of that
     kind at its default settings (the types of a kind's Settings and State do not depend on n)."""
     kind = KINDS[kind_name]
     model = _prototype_model()
     det = kind.detector.build(model, 0.001, kind.config(), BuildContext("prototype", np.full(3, 2.0)))
-    return numba.typeof(det.slot(_output(det.width, 1, 1, np.full(det.width, 2.0)), 1, False))
+    return numba.typeof(det.slot(output(det.width, 1, 1, np.full(det.width, 2.0)), 1, False))
 
 
 @cache
@@ -53,7 +63,7 @@ def _geometry_type() -> numba.types.Type:
     return numba.typeof(Geometry(a.kinematics, a.rot, a.org, a.chain))
 
 
-def _output(width: int, samples: int, parameters: int | tuple[int, int], thresholds: np.ndarray) -> Output:
+def output(width: int, samples: int, parameters: int | tuple[int, int], thresholds: np.ndarray) -> Output:
     rows, cols = parameters if isinstance(parameters, tuple) else (0, 1)
     return Output(
         residual=np.zeros((samples, width)),
@@ -94,12 +104,12 @@ def build_outputs(plan: object, st: LoopState) -> Outputs:
     controller's geometry read the controller's kinematics pass in ``st``."""
     geometries = typed.List.empty_list(_geometry_type())
     shared: list[ModelArrays] = []
-    lists = {name: typed.List.empty_list(_slot_type(name)) for name, kind in KINDS.items() if kind.compiled}
+    lists = {name: typed.List.empty_list(slot_type(name)) for name, kind in KINDS.items() if kind.compiled}
     out = Outputs([], [], [], Detectors(geometries, ()), [], [])
     controller = plan.controller_model.kinematics  # type: ignore[attr-defined]
     for spec, det, thresholds in zip(plan.specs, plan.detectors, plan.thresholds, strict=True):  # type: ignore[attr-defined]
         c = det.model.base.size if det.parameters is not None else 0
-        o = _output(det.width, plan.n_det, (plan.n_param_log, c) if c else 0, thresholds)  # type: ignore[attr-defined]
+        o = output(det.width, plan.n_det, (plan.n_param_log, c) if c else 0, thresholds)  # type: ignore[attr-defined]
         out.residuals.append(o.residual)
         out.adapting.append(o.adapting)
         out.parameters.append(o.parameters if c else None)
@@ -146,8 +156,12 @@ def collect_divergences(plan: object, out: Outputs, samples: int) -> None:
             det.samples = samples
             continue
         if out.diverged[j] is None:
-            d = det.stopped_at(int(o.stopped[0]), 0, int(o.stopped[1]), float(o.value[0]))
+            g = int(o.stopped[0])
+            d = det.stopped_at(g, 0, int(o.stopped[1]), float(o.value[0]))
             out.diverged[j] = (d.time_s, d.message)
+            # From its divergence on, the loop skips it: NaN residuals and X_hat rows, not adapting.
+            parameters = out.parameters[j]
+            fill_stopped(o.residual, o.adapting, parameters, g, -(-g // plan.log_every))  # type: ignore[attr-defined]
 
 
 def run_python(

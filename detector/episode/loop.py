@@ -9,14 +9,14 @@ the Python bindings own (``model._address``, ``data._address``); ``sensordata``,
 One physics step k, in the order of :class:`detector.sim.simulator.Simulator`:
 
 1. ``mj_step1`` (positions, velocities, their sensors), then a check of MuJoCo's warnings;
-2. :func:`_sense_state`: the sensed (q, qd) of this step (latency, encoder quantization, noise);
+2. :func:`sense_state`: the sensed (q, qd) of this step (latency, encoder quantization, noise);
 3. :func:`_track`: on contact-free steps, the tracking error |q - q_d| of the true state against its
    bound; :func:`_control`: the computed torque (eq. 4.1) on the controller's model at the precomputed
    desired motion of this step, clipped at each joint's effort limit (:func:`_clip`, which also times how
    long a joint's command stays there);
 4. :func:`_push`: every push acting now, at its contact point, into ``xfrc_applied``, and the ground truth
    ``tau_ext = sum J_c^T F`` from ``mj_jac`` at that point;
-5. ``mj_step2`` (actuation, acceleration, integration), checks, :func:`_sense_torque`, and the count of
+5. ``mj_step2`` (actuation, acceleration, integration), checks, :func:`sense_torque`, and the count of
    contacts MuJoCo found (a user's file keeps its collision geometry; the ground truth has no contact
    torque, so a contact stops the episode unless the scenario allows it);
 6. every ``decimation``-th step, the sample (q_s, qd_s, tau_s): :func:`_detect` steps every compiled
@@ -65,6 +65,9 @@ __all__ = [
     "Geometry",
     "Detectors",
     "run_chunk",
+    "sense_state",
+    "sense_torque",
+    "step_kinds",
     "is_compiled",
     "mujoco_library",
 ]
@@ -245,7 +248,7 @@ def _ring(cfg, taken):
 
 
 @inline
-def _sense_state(mj, cfg, st, noise, row, n, k):
+def sense_state(mj, cfg, st, noise, row, n, k):
     """The sensed (q, qd) of step k: the reading of ``latency`` steps before, the position quantized, the
     noise of :class:`detector.sim.sensors.Sensors` added; False on a non-finite reading (status set)."""
     for j in range(2 * n):
@@ -364,7 +367,7 @@ def _push(mj, cfg, st, force, row, n, logged):
 
 
 @inline
-def _sense_torque(mj, cfg, st, noise, row, n, k):
+def sense_torque(mj, cfg, st, noise, row, n, k):
     """The sensed applied torque of step k (latency and noise); False on a non-finite one."""
     for j in range(n):
         if not math.isfinite(mj.sensordata[2 * n + j]):
@@ -377,17 +380,6 @@ def _sense_torque(mj, cfg, st, noise, row, n, k):
         st.tau_s[j] = st.torque_ring[old, j] + noise[row, 2 * n + j]
     st.counters[0] += 1
     return True
-
-
-@inline
-def _stopped(residual, adapting, parameters, g, log_every):
-    """A stopped detector's sample g: NaN residual and X_hat row, not adapting."""
-    for j in range(residual.shape[1]):
-        residual[g, j] = math.nan
-    adapting[g] = False
-    if parameters.shape[0] > 0 and g % log_every == 0:
-        for b in range(parameters.shape[1]):
-            parameters[g // log_every, b] = math.nan
 
 
 @inline
@@ -404,34 +396,35 @@ def _alarm(alarm, thresholds, r, g):
             alarm[1] = g
 
 
-# One kind's detectors at sample g, written out per kind by :func:`_overload_step_kinds` with that kind's
-# step (``step_{i}``) and, if its state has an estimate X_hat (``state.x``), its log. Each detector: its
-# step on the sensed sample (its residual into its row of ``Output.residual``), its alarm and its X_hat
-# log; a diverged one is stopped.
-_KIND_LOOP = """
-    for slot in kinds[{i}]:
-        out, every = slot.out, slot.log_every
-        residual, adapting, parameters = out.residual, out.adapting, out.parameters
-        stopped = out.stopped
-        if stopped[0] >= 0:
-            _stopped(residual, adapting, parameters, g, every)
-            continue
-        r = residual[g]
-        adapt, bad, value = step_{i}(slot.model, slot.settings, slot.state, g, q, qd, tau, r)
-        if bad >= 0:
-            worst = out.value
-            stopped[0], stopped[1], worst[0] = g, bad, value
-            _stopped(residual, adapting, parameters, g, every)
-            stop = stop or slot.stop_episode
-            continue
-        adapting[g] = adapt
-        _alarm(out.alarm, out.thresholds, r, g)
-{log}"""
+# One detector of a kind at sample g, written out per kind by :func:`_overload_step_kinds` with that kind's
+# step (``step``) and, if its state has an estimate X_hat (``state.x``), its log: its step on the sensed
+# sample (its residual into its row of ``Output.residual``), its alarm and its X_hat log. True if its
+# divergence stops the episode. A diverged detector is skipped; what it then shows (NaN, not adapting)
+# is filled in once, after the chunk (:func:`detector.episode.detect.collect_divergences`).
+_SLOT_STEP = """
+def slot_step(slots, j, q, qd, tau, g):
+    slot = slots[j]
+    out = slot.out
+    stopped = out.stopped
+    if stopped[0] >= 0:
+        return False
+    r = out.residual[g]
+    adapt, bad, value = step(slot.model, slot.settings, slot.state, g, q, qd, tau, r)
+    if bad >= 0:
+        worst = out.value
+        stopped[0], stopped[1], worst[0] = g, bad, value
+        return slot.stop_episode
+    adapting = out.adapting
+    adapting[g] = adapt
+    _alarm(out.alarm, out.thresholds, r, g)
+{log}    return False
+"""
 
-_LOG_ESTIMATE = """        if parameters.shape[0] > 0 and g % every == 0:
-            x = slot.state.x
-            for b in range(x.shape[0]):
-                parameters[g // every, b] = x[b]
+_LOG_ESTIMATE = """    parameters, every = out.parameters, slot.log_every
+    if parameters.shape[0] > 0 and g % every == 0:
+        x = slot.state.x
+        for b in range(x.shape[0]):
+            parameters[g // every, b] = x[b]
 """
 
 
@@ -446,19 +439,30 @@ def _slot_field(list_type, name):
     return item.types[item.fields.index(name)]
 
 
+def _slot_step(kind):
+    """The compiled :data:`_SLOT_STEP` of the kind whose typed list of slots has numba type ``kind``."""
+    scope = {"_alarm": _alarm, "step": STEPS[_slot_field(kind, "settings").instance_class]}
+    estimates = "x" in _slot_field(kind, "state").fields
+    exec(_SLOT_STEP.format(log=_LOG_ESTIMATE if estimates else ""), scope)  # the code above, nothing from outside
+    return numba.njit(error_model="numpy")(scope["slot_step"])
+
+
 @overload(step_kinds, jit_options={"error_model": "numpy"})
 def _overload_step_kinds(kinds, q, qd, tau, g):
-    # The kinds' loops written out for the tuple, each with its kind's step a global of the generated code,
-    # which numba inlines as it inlines any ``inline="always"`` function. Not an inlined overload, and no
-    # inlined overload inside it: numba's dead-code elimination after inlining an overload drops writes to
-    # arrays taken from a record's field (numba issue #10041), which lost the ``adapting`` flags here.
-    # Not numba's literal_unroll either, which copied the whole tuple of lists at every sample.
-    scope = {"_stopped": _stopped, "_alarm": _alarm}
+    # Each detector is stepped by a call to its kind's compiled slot_step, its step inlined there as any
+    # ``inline="always"`` function, taking the slot by index: a slot taken from a typed list into a variable
+    # of the calling loop, or inlined into it, has every array of its records reference-counted at every
+    # sample (about 0.5 us a detector). Neither this overload nor anything in it is an inlined overload:
+    # numba's dead-code elimination after inlining an overload drops writes to arrays taken from a
+    # record's field (numba issue #10041), which lost the ``adapting`` flags.
+    scope = {f"slot_step_{i}": _slot_step(kind) for i, kind in enumerate(kinds)}
     lines = ["def impl(kinds, q, qd, tau, g):", "    stop = False"]
-    for i, kind in enumerate(kinds):
-        scope[f"step_{i}"] = STEPS[_slot_field(kind, "settings").instance_class]
-        estimates = "x" in _slot_field(kind, "state").fields
-        lines.append(_KIND_LOOP.format(i=i, log=_LOG_ESTIMATE if estimates else ""))
+    for i in range(len(kinds)):
+        lines += [
+            f"    for j in range(len(kinds[{i}])):",
+            f"        if slot_step_{i}(kinds[{i}], j, q, qd, tau, g):",
+            "            stop = True",
+        ]
     lines.append("    return stop")
     exec("\n".join(lines), scope)  # the code above, nothing from outside
     return scope["impl"]
@@ -493,7 +497,7 @@ def run_chunk(steps, mj, cfg, inputs, st, logs, stream, dets):
         _mj_step1(mj.model, mj.data)
         if _warned(mj, st, k, 1):
             break
-        if not _sense_state(mj, cfg, st, inputs.noise, row, n, k):
+        if not sense_state(mj, cfg, st, inputs.noise, row, n, k):
             break
         if _track(mj, cfg, st, inputs, row, n, k):
             break
@@ -521,7 +525,7 @@ def run_chunk(steps, mj, cfg, inputs, st, logs, stream, dets):
         if not finite:
             st.status[0], st.status[1], st.status[2], st.status[3] = PHYSICS, k, -1, 2
             break
-        if not _sense_torque(mj, cfg, st, inputs.noise, row, n, k):
+        if not sense_torque(mj, cfg, st, inputs.noise, row, n, k):
             break
         if _contact(mj, cfg, st, k):
             break

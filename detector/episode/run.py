@@ -80,7 +80,7 @@ def run_episode(
     return _assemble(plan, raw, time.perf_counter() - wall_start)
 
 
-def _loop_records(plan: Plan) -> tuple[MjViews, StepConfig, LoopState]:
+def loop_records(plan: Plan) -> tuple[MjViews, StepConfig, LoopState]:
     """The step loop's views of MuJoCo's memory, its configuration and its state, for ``plan``."""
     config, sim, dt, n = plan.config, plan.sim, plan.dt, plan.n
     model, data = sim.model, sim.data
@@ -151,7 +151,7 @@ def _simulate(plan: Plan, progress: Callable[[float], None] | None) -> dict:
     plan.trajectory.check(config.duration_s)
     plan.trajectory.reset()
     logs = Logs(np.zeros((len(LOG_JOINT), plan.n_log, n)), np.zeros((len(LOG_CARTESIAN), plan.n_log, 3)))
-    mj, cfg, st = _loop_records(plan)
+    mj, cfg, st = loop_records(plan)
     out = detect.build_outputs(plan, st)
     det_q = np.zeros((plan.n_det, n))
     det_qd = np.zeros((plan.n_det, n)) if plan.keeps_velocity else None

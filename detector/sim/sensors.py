@@ -57,7 +57,7 @@ encoder (24 urad a count) with 10 urad of noise, 2 mrad/s on the velocity, 0.02 
 class Sensors:
     """The sensor imperfections of one episode: its seeded noise and its encoder resolution.
 
-    The step loop's sensing stages (:func:`detector.episode.loop._sense_state` and ``_sense_torque``) apply
+    The step loop's sensing stages (:func:`detector.episode.loop.sense_state` and ``sense_torque``) apply
     them to MuJoCo's readings: latency, then quantization of the position, then this noise. The noise of
     each step is one row of 3n standard normals (position, velocity, torque, n each) times the configured
     standard deviations, drawn from one seeded generator chunk by chunk; numpy's stream does not depend on

@@ -1,0 +1,124 @@
+"""What each stage of one physics step costs: the step loop's own compiled code, replayed stage by stage.
+
+Each stage runs alone over the sensed samples of an episode, through the very functions the step loop
+calls (no copy of them): the sensing of :mod:`detector.episode.loop` on the episode's own MuJoCo views,
+the desired motion (sampled per chunk, vectorized, in Python), the kinematics pass
+(:func:`detector.model.kernels.chain`), the controller's eq. 4.1 without its kinematics pass, and each
+compiled detector's step on a kinematics pass already computed, through the generated per-kind loop of
+the step loop (:func:`detector.episode.loop.step_kinds`). A stage's cost is the median over repetitions of
+its replay time per sample [us]; the controller's and the detectors' have the kinematics replay
+subtracted, since the loop computes that pass once per step for all of them.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+
+import numba
+import numpy as np
+from numba import typed
+
+from detector.control.controller import computed_torque, control_law, control_work
+from detector.detectors import KINDS, CompiledDetector
+from detector.episode import detect, loop
+from detector.episode.plan import Plan
+from detector.episode.result import EpisodeResult
+from detector.episode.run import loop_records
+from detector.episode.spec import DetectorSpec, build_detector
+from detector.model import kernels
+
+__all__ = ["stage_costs"]
+
+
+@numba.njit(cache=True)
+def _sensing(mj, cfg, st, noise, m):
+    n = st.q_s.shape[0]
+    for k in range(m):
+        loop.sense_state(mj, cfg, st, noise, k % noise.shape[0], n, k)
+        loop.sense_torque(mj, cfg, st, noise, k % noise.shape[0], n, k)
+
+
+@numba.njit(cache=True)
+def _kinematics(kin, q, qd, rot, org, ch):
+    for k in range(q.shape[0]):
+        kernels.chain(kin, q[k], qd[k], rot, org, ch)
+
+
+@numba.njit(cache=True)
+def _controller(law, work, q, qd, desired, tau):
+    for k in range(q.shape[0]):
+        computed_torque(law, work, q[k], qd[k], desired, k, tau)
+
+
+@numba.njit(cache=True)
+def _detectors(kinds, kin, rot, org, ch, q, qd, tau):
+    for k in range(q.shape[0]):
+        kernels.chain(kin, q[k], qd[k], rot, org, ch)
+        loop.step_kinds(kinds, q[k], qd[k], tau[k], k)
+
+
+def _desired_motion(plan: Plan) -> None:
+    """The desired motion of every step, sampled chunk by chunk as the episode samples it."""
+    plan.trajectory.reset()
+    for k0 in range(0, plan.n_steps, loop.CHUNK_STEPS):
+        plan.trajectory.sample(np.arange(k0, min(k0 + loop.CHUNK_STEPS, plan.n_steps)) * plan.dt)
+
+
+def _per_sample(fn: Callable[[], object], m: int, repeats: int) -> float:
+    """Median time of ``fn`` [us per sample] over ``repeats`` calls, after one untimed call (loading)."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times) / m * 1e6
+
+
+def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics_us: float, repeats: int) -> float | None:
+    """One compiled detector's step per sample [us], on a kinematics pass it does not pay for; None if its
+    parameters diverged on these samples (it stopped, and what it costs then is no figure)."""
+    q, qd, tau = samples
+    m = q.shape[0]
+    index = plan.specs.index(spec)
+    det = plan.detectors[index]
+    out = detect.output(det.width, m, 0, plan.thresholds[index])
+    lists = {name: typed.List.empty_list(detect.slot_type(name)) for name, k in KINDS.items() if k.compiled}
+    fresh = build_detector(spec, det.dt_s, plan.config.changes.announcements())
+    lists[spec.kind].append(fresh.slot(out, m + 1, False))
+    kinds = tuple(lists.values())
+    a = fresh.arrays
+
+    def run() -> None:
+        _detectors(kinds, a.kinematics, a.rot, a.org, a.chain, q, qd, tau)
+
+    # Every call continues the same detector over the same samples, at the same cost per sample.
+    cost = _per_sample(run, m, repeats) - kinematics_us
+    return cost if out.stopped[0] < 0 else None
+
+
+def stage_costs(result: EpisodeResult, specs: tuple[DetectorSpec, ...], repeats: int = 5) -> dict[str, float | None]:
+    """The cost of each stage of a step [us per sample] on ``result``'s episode and its sensed samples:
+    ``sensing``, ``desired_motion``, ``kinematics``, ``controller`` and one entry per compiled detector
+    (None for one that diverged on them)."""
+    plan = Plan(result.config, specs)
+    q, qd = (np.ascontiguousarray(a) for a in (result.q_sensed, result.qd_sensed))
+    tau = np.ascontiguousarray(result.tau[:: plan.decimation][: q.shape[0]])
+    m = q.shape[0]
+    mj, cfg, st = loop_records(plan)
+    noise = plan.sensors.noise(loop.CHUNK_STEPS)
+    costs: dict[str, float | None] = {"sensing": _per_sample(lambda: _sensing(mj, cfg, st, noise, m), m, repeats)}
+    costs["desired_motion"] = _per_sample(lambda: _desired_motion(plan), plan.n_steps, repeats)
+    law, work = control_law(plan.controller_model, result.config.gains), control_work(plan.n)
+    kin = law.kin
+    kinematics = _per_sample(lambda: _kinematics(kin, q, qd, work.rot, work.org, work.chain), m, repeats)
+    costs["kinematics"] = kinematics
+    desired = np.ascontiguousarray(np.column_stack([result.q_des, result.qd_des, result.qdd_des])[:: plan.decimation])
+    control = _per_sample(lambda: _controller(law, work, q, qd, desired, np.zeros(plan.n)), m, repeats)
+    costs["controller"] = control - kinematics
+    for spec, det in zip(plan.specs, plan.detectors, strict=True):
+        if isinstance(det, CompiledDetector):
+            costs[spec.name] = _detector_cost(plan, spec, (q, qd, tau), kinematics, repeats)
+    return costs
