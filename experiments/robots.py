@@ -108,7 +108,8 @@ def report(robots: list[str]) -> tuple[str, str]:
             if name == "paper-collision":
                 cost = stage_costs(result, detectors, repeats=3)
                 n = result.q.shape[1]
-                costs.append(f"| {robot} | {n} | " + " | ".join("-" if cost[d] is None else f"{cost[d]:.2f}" for d in DETECTORS) + " |")
+                cells = ("-" if cost[d] is None else f"{cost[d]:.2f}" for d in DETECTORS)
+                costs.append(f"| {robot} | {n} | " + " | ".join(cells) + " |")
     return "\n".join(lines), "\n".join(costs)
 
 

@@ -98,6 +98,19 @@ def test_nan_from_a_sensor_is_an_error() -> None:
         _raise_status(plan, st, out)
 
 
+def test_a_slot_of_other_types_than_its_kinds_is_refused_in_one_line() -> None:
+    """A detector whose build made an int array where its kind's defaults make a float one cannot go into
+    its kind's typed list: one line naming it and the field, not numba's lowering error."""
+    from detector.episode import detect
+
+    good = detect._prototype("momentum")
+    detect.check_slot("mine", "momentum", good)
+    bad = good._replace(settings=good.settings._replace(dt=np.zeros(3, dtype=np.int32)))
+    with pytest.raises(InvalidParameterError, match=r"^detector 'mine': .*\(settings\.dt is array\(int32") as info:
+        detect.check_slot("mine", "momentum", bad)
+    assert "\n" not in str(info.value)
+
+
 def test_the_push_the_loop_writes_is_what_mujoco_applies() -> None:
     """The xfrc_applied rows the loop wrote, through MuJoCo's own dynamics, equal J_c^T F of the analytic
     contact Jacobian (so the moment about the centre of mass is right), for two pushes on two links."""

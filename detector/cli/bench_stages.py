@@ -18,7 +18,6 @@ from collections.abc import Callable
 
 import numba
 import numpy as np
-from numba import typed
 
 from detector.control.controller import computed_torque, control_law, control_work
 from detector.detectors import KINDS, CompiledDetector
@@ -85,9 +84,9 @@ def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics_us
     index = plan.specs.index(spec)
     det = plan.detectors[index]
     out = detect.output(det.width, m, 0, plan.thresholds[index])
-    lists = {name: typed.List.empty_list(detect.slot_type(name)) for name, k in KINDS.items() if k.compiled}
+    lists = {name: detect.empty_list(name) for name, k in KINDS.items() if k.compiled}
     fresh = build_detector(spec, det.dt_s, plan.config.changes.announcements())
-    lists[spec.kind].append(fresh.slot(out, m + 1, False))
+    detect.append(lists[spec.kind], fresh.slot(out, m + 1, False))
     kinds = tuple(lists.values())
     a = fresh.arrays
 

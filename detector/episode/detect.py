@@ -19,7 +19,7 @@ import numpy as np
 from numba import typed
 
 from detector.detectors import KINDS, BuildContext, CompiledDetector, Detector
-from detector.detectors.compiled import ModelArrays, Output, model_arrays
+from detector.detectors.compiled import ModelArrays, Output, Slot, model_arrays
 from detector.detectors.detector import fill_stopped
 from detector.episode.loop import Detectors, Geometry, LoopState, Stream
 from detector.exceptions import DivergenceError, InvalidParameterError
@@ -33,6 +33,9 @@ __all__ = [
     "build_outputs",
     "output",
     "slot_type",
+    "empty_list",
+    "check_slot",
+    "append",
     "collect_divergences",
     "run_python",
     "first_alarm",
@@ -48,19 +51,44 @@ def _prototype_model() -> AnalyticModel:
 
 
 @cache
-def slot_type(kind_name: str) -> numba.types.Type:
-    """The numba type of a slot of ``kind_name``: the type its typed list holds, from a detector of that
-    kind at its default settings (the types of a kind's Settings and State do not depend on n)."""
+def _prototype(kind_name: str) -> Slot:
+    """A slot of ``kind_name``, of a detector of that kind at its default settings: what fixes the type its
+    typed list holds (the types of a kind's Settings and State do not depend on n)."""
     kind = KINDS[kind_name]
     model = _prototype_model()
     det = kind.detector.build(model, 0.001, kind.config(), BuildContext("prototype", np.full(3, 2.0)))
-    return numba.typeof(det.slot(output(det.width, 1, 1, np.full(det.width, 2.0)), 1, False))
+    return det.slot(output(det.width, 1, 1, np.full(det.width, 2.0)), 1, False)
 
 
-@cache
-def _geometry_type() -> numba.types.Type:
+def slot_type(kind_name: str) -> numba.types.Type:
+    """The numba type of a slot of ``kind_name``."""
+    return numba.typeof(_prototype(kind_name))
+
+
+def empty_list(kind_name: str) -> typed.List:
+    """An empty typed list of slots of ``kind_name``."""
+    return _emptied(_prototype(kind_name))
+
+
+def _geometries() -> typed.List:
     a = model_arrays(_prototype_model())
-    return numba.typeof(Geometry(a.kinematics, a.rot, a.org, a.chain))
+    return _emptied(Geometry(a.kinematics, a.rot, a.org, a.chain))
+
+
+# The typed lists are made and grown in compiled code, which numba caches: from Python, every process
+# would compile a typed list's methods for the slots' types again (4 s).
+@kernels.jit
+def _emptied(prototype):
+    items = typed.List()
+    items.append(prototype)
+    items.pop()
+    return items
+
+
+@kernels.jit
+def append(items, item):
+    """``items.append(item)`` (compiled, cached)."""
+    items.append(item)
 
 
 def output(width: int, samples: int, parameters: int | tuple[int, int], thresholds: np.ndarray) -> Output:
@@ -102,9 +130,9 @@ class Outputs:
 def build_outputs(plan: object, st: LoopState) -> Outputs:
     """The outputs of ``plan``'s detectors and the loop's slots for its compiled ones; those on the
     controller's geometry read the controller's kinematics pass in ``st``."""
-    geometries = typed.List.empty_list(_geometry_type())
+    geometries = _geometries()
     shared: list[ModelArrays] = []
-    lists = {name: typed.List.empty_list(slot_type(name)) for name, kind in KINDS.items() if kind.compiled}
+    lists = {name: empty_list(name) for name, kind in KINDS.items() if kind.compiled}
     out = Outputs([], [], [], Detectors(geometries, ()), [], [])
     controller = plan.controller_model.kinematics  # type: ignore[attr-defined]
     for spec, det, thresholds in zip(plan.specs, plan.detectors, plan.thresholds, strict=True):  # type: ignore[attr-defined]
@@ -119,16 +147,37 @@ def build_outputs(plan: object, st: LoopState) -> Outputs:
             continue
         arrays = _arrays_on(det.arrays, controller, st, shared, geometries)
         slot = det.slot(o, plan.log_every, spec.on_divergence == "stop", arrays)  # type: ignore[attr-defined]
-        try:
-            lists[spec.kind].append(slot)
-        except (numba.core.errors.TypingError, TypeError) as exc:
-            raise InvalidParameterError(
-                f"detector {spec.name!r}: its settings or state are not of the types of its kind's defaults "
-                f"({type(exc).__name__}): build them with the same dtypes (float64 arrays, float, int, bool)"
-            ) from None
+        check_slot(spec.name, spec.kind, slot)
+        append(lists[spec.kind], slot)
         out.slots.append(o)
     out.loop = Detectors(geometries, tuple(lists.values()))
     return out
+
+
+def check_slot(name: str, kind_name: str, slot: Slot) -> None:
+    """Refuse, in one line naming detector ``name``, a slot whose types are not those of its kind's
+    typed list (a user's ``build`` that made, say, an int array where its defaults make a float one)."""
+    found, expected = numba.typeof(slot), slot_type(kind_name)
+    if found != expected:
+        raise InvalidParameterError(
+            f"detector {name!r}: its settings or state are not of the types of its kind's defaults "
+            f"({_first_difference(found, expected)}): build them with the same dtypes "
+            "(float64 arrays, float, int, bool)"
+        )
+
+
+def _first_difference(found: numba.types.Type, expected: numba.types.Type) -> str:
+    """The first field of a slot whose type differs from the kind's: ``settings.k is int32[:]``."""
+    for part in ("settings", "state", "arrays"):
+        have, want = getattr(found, "types", ()), getattr(expected, "types", ())
+        index = Slot._fields.index(part)
+        if index < len(have) and have[index] != want[index]:
+            fields = getattr(have[index], "fields", ())
+            for name, a, b in zip(fields, have[index].types, want[index].types, strict=False):
+                if a != b:
+                    return f"{part}.{name} is {a}, not {b}"
+            return f"{part} is {have[index]}"
+    return f"{found}"
 
 
 def _arrays_on(
@@ -142,7 +191,7 @@ def _arrays_on(
         if _same_geometry(arrays.kinematics, other.kinematics):
             return arrays._replace(rot=other.rot, org=other.org, chain=other.chain)
     shared.append(arrays)
-    geometries.append(Geometry(arrays.kinematics, arrays.rot, arrays.org, arrays.chain))
+    append(geometries, Geometry(arrays.kinematics, arrays.rot, arrays.org, arrays.chain))
     return arrays
 
 
