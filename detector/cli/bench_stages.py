@@ -87,7 +87,7 @@ def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics_us
     lists = {name: detect.empty_list(name) for name, k in KINDS.items() if k.compiled}
     fresh = build_detector(spec, det.dt_s, plan.config.changes.announcements())
     detect.append(lists[spec.kind], fresh.slot(out, m + 1, False))
-    kinds = tuple(lists.values())
+    kinds = detect.loop_detectors(detect.empty_geometries(), lists).kinds
     a = fresh.arrays
 
     def run() -> None:

@@ -34,6 +34,8 @@ __all__ = [
     "output",
     "slot_type",
     "empty_list",
+    "empty_geometries",
+    "loop_detectors",
     "check_slot",
     "append",
     "collect_divergences",
@@ -70,9 +72,24 @@ def empty_list(kind_name: str) -> typed.List:
     return _emptied(_prototype(kind_name))
 
 
-def _geometries() -> typed.List:
+@cache
+def _prototype_geometry() -> Geometry:
     a = model_arrays(_prototype_model())
-    return _emptied(Geometry(a.kinematics, a.rot, a.org, a.chain))
+    return Geometry(a.kinematics, a.rot, a.org, a.chain)
+
+
+def empty_geometries() -> typed.List:
+    """An empty typed list of :class:`Geometry`."""
+    return _emptied(_prototype_geometry())
+
+
+def loop_detectors(geometries: typed.List, lists: dict[str, typed.List]) -> Detectors:
+    """The loop's :class:`Detectors` of these geometries and typed lists of slots (one per compiled kind,
+    in the registry's order), each list ending with the pad the loop never steps (a prototype)."""
+    append(geometries, _prototype_geometry())
+    for name, items in lists.items():
+        append(items, _prototype(name))
+    return Detectors(geometries, tuple(lists.values()))
 
 
 # The typed lists are made and grown in compiled code, which numba caches: from Python, every process
@@ -130,7 +147,7 @@ class Outputs:
 def build_outputs(plan: object, st: LoopState) -> Outputs:
     """The outputs of ``plan``'s detectors and the loop's slots for its compiled ones; those on the
     controller's geometry read the controller's kinematics pass in ``st``."""
-    geometries = _geometries()
+    geometries = empty_geometries()
     shared: list[ModelArrays] = []
     lists = {name: empty_list(name) for name, kind in KINDS.items() if kind.compiled}
     out = Outputs([], [], [], Detectors(geometries, ()), [], [])
@@ -150,7 +167,7 @@ def build_outputs(plan: object, st: LoopState) -> Outputs:
         check_slot(spec.name, spec.kind, slot)
         append(lists[spec.kind], slot)
         out.slots.append(o)
-    out.loop = Detectors(geometries, tuple(lists.values()))
+    out.loop = loop_detectors(geometries, lists)
     return out
 
 

@@ -19,7 +19,7 @@ One physics step k, in the order of :class:`detector.sim.simulator.Simulator`:
 5. ``mj_step2`` (actuation, acceleration, integration), checks, :func:`sense_torque`, and the count of
    contacts MuJoCo found (a user's file keeps its collision geometry; the ground truth has no contact
    torque, so a contact stops the episode unless the scenario allows it);
-6. every ``decimation``-th step, the sample (q_s, qd_s, tau_s): :func:`_detect` steps every compiled
+6. every ``decimation``-th step, the sample (q_s, qd_s, tau_s): :func:`_steps` steps every compiled
    detector on it (:mod:`detector.detectors.compiled`), so each detector's residual, its alarm
    (``Output.alarm``) and a divergence are known to the loop at the step they happen. The kinematics pass
    is computed once per step and geometry: the controller's at the sensed state serves every detector on
@@ -43,7 +43,8 @@ import mujoco
 import numba
 import numpy as np
 from numba import types
-from numba.extending import overload
+from numba.core import cgutils
+from numba.extending import intrinsic, overload
 
 from detector.control.controller import ControlLaw, ControlWork, computed_torque
 from detector.detectors.compiled import STEPS
@@ -67,6 +68,7 @@ __all__ = [
     "run_chunk",
     "sense_state",
     "sense_torque",
+    "BOUND",
     "step_kinds",
     "is_compiled",
     "mujoco_library",
@@ -214,12 +216,21 @@ class Detectors(NamedTuple):
         geometries: typed list of :class:`Geometry`, the detector geometries other than the controller's
             (whose kinematics pass the controller leaves in ``LoopState.chain`` at the sensed state).
         kinds: tuple of typed lists of :class:`detector.detectors.compiled.Slot`, one list per registered
-            compiled kind (empty where the episode has none of that kind), so that one compiled loop
-            serves every set of detectors.
+            compiled kind, so that one compiled loop serves every set of detectors.
+
+    Every list ends with one pad entry of its type that is never stepped
+    (:func:`detector.episode.detect.loop_detectors` appends it), so that the loop can take :data:`BOUND`
+    entries out of each list whatever its length.
     """
 
     geometries: object
     kinds: tuple
+
+
+BOUND = 4
+"""Detectors of one kind (and detector geometries) the loop takes out of their typed lists once per
+chunk; any more are taken from them at every sample (slower: their records' arrays are then
+reference-counted at every sample)."""
 
 
 jit = numba.njit(cache=True, error_model="numpy")
@@ -402,8 +413,7 @@ def _alarm(alarm, thresholds, r, g):
 # divergence stops the episode. A diverged detector is skipped; what it then shows (NaN, not adapting)
 # is filled in once, after the chunk (:func:`detector.episode.detect.collect_divergences`).
 _SLOT_STEP = """
-def slot_step(slots, j, q, qd, tau, g):
-    slot = slots[j]
+def slot_step(slot, q, qd, tau, g):
     out = slot.out
     stopped = out.stopped
     if stopped[0] >= 0:
@@ -428,56 +438,250 @@ _LOG_ESTIMATE = """    parameters, every = out.parameters, slot.log_every
 """
 
 
+def borrowed(x):
+    """``x`` (an array, or a record or tuple of them, nested) with every array's reference count left out:
+    the same arrays, written and read as before, but no atomic count at each use. Only for what the
+    caller keeps alive for as long as the result is used (compiled code only)."""
+    raise NotImplementedError("borrowed runs in compiled code only")
+
+
+@intrinsic
+def _borrowed_array(typingctx, arr):
+    def codegen(context, builder, sig, args):
+        src = context.make_array(arr)(context, builder, args[0])
+        dst = context.make_array(arr)(context, builder)
+        for name in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(dst, name, getattr(src, name))
+        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
+        dst.parent = cgutils.get_null_value(dst.parent.type)
+        return dst._getvalue()
+
+    return arr(arr), codegen
+
+
+@overload(borrowed, jit_options={"error_model": "numpy"})
+def _overload_borrowed(x):
+    if isinstance(x, types.Array):
+        return lambda x: _borrowed_array(x)
+    if not isinstance(x, types.BaseTuple):
+        return lambda x: x  # a number, or a typed list (one count per chunk)
+    items = "".join(f"borrowed(x[{i}]), " for i in range(len(x)))
+    made = f"cls({items})" if isinstance(x, types.BaseNamedTuple) else f"({items})"
+    return _generated(
+        ["def impl(x):", f"    return {made}"], {"cls": getattr(x, "instance_class", None), "borrowed": borrowed}
+    )
+
+
 def step_kinds(kinds, q, qd, tau, g):
-    """Every compiled detector at sample g on the sensed (q, qd, tau), one typed list of slots per kind;
-    True if one's divergence stops the episode (compiled code only)."""
+    """Every compiled detector at sample g on the sensed (q, qd, tau), one typed list of slots per kind
+    (each ending with its pad); True if one's divergence stops the episode (compiled code only: the
+    replay of :mod:`detector.cli.bench_stages`; the step loop binds its slots once per chunk)."""
     raise NotImplementedError("step_kinds runs in compiled code only")
 
 
-def _slot_field(list_type, name):
-    item = list_type.item_type
-    return item.types[item.fields.index(name)]
+def _steps(steps, mj, cfg, inputs, st, logs, stream, dets):
+    """The loop of :func:`run_chunk`, written out for the types of ``dets`` (compiled code only)."""
+    raise NotImplementedError("_steps runs in compiled code only")
+
+
+def _field(record_type, name):
+    return record_type.types[record_type.fields.index(name)]
 
 
 def _slot_step(kind):
     """The compiled :data:`_SLOT_STEP` of the kind whose typed list of slots has numba type ``kind``."""
-    scope = {"_alarm": _alarm, "step": STEPS[_slot_field(kind, "settings").instance_class]}
-    estimates = "x" in _slot_field(kind, "state").fields
+    item = kind.item_type
+    scope = {"_alarm": _alarm, "step": STEPS[_field(item, "settings").instance_class]}
+    estimates = "x" in _field(item, "state").fields
     exec(_SLOT_STEP.format(log=_LOG_ESTIMATE if estimates else ""), scope)  # the code above, nothing from outside
     return numba.njit(error_model="numpy")(scope["slot_step"])
 
 
+def _generated(lines, scope):
+    exec("\n".join(lines), scope)  # code written here from the registry's kinds, nothing from outside
+    return scope["impl"]
+
+
+# Each detector is stepped by a call to its kind's slot_step, its step inlined there as any
+# ``inline="always"`` function. Every use of an array that numba counts references to is an atomic
+# increment and decrement, and a slot taken from a typed list counts every array of its records: at
+# every sample that cost more than the detectors' arithmetic. So the step loop takes the first BOUND
+# slots of each kind out of their lists once per chunk, into local variables (a pad where a list is
+# shorter), and it and they use the chunk's records borrowed (the caller holds them for the call).
+# These overloads are not inlined overloads: numba's dead-code elimination after inlining an overload
+# drops writes to arrays taken from a record's field (numba issue #10041), which lost the adapting flags.
 @overload(step_kinds, jit_options={"error_model": "numpy"})
 def _overload_step_kinds(kinds, q, qd, tau, g):
-    # Each detector is stepped by a call to its kind's compiled slot_step, its step inlined there as any
-    # ``inline="always"`` function, taking the slot by index: a slot taken from a typed list into a variable
-    # of the calling loop, or inlined into it, has every array of its records reference-counted at every
-    # sample (about 0.5 us a detector). Neither this overload nor anything in it is an inlined overload:
-    # numba's dead-code elimination after inlining an overload drops writes to arrays taken from a
-    # record's field (numba issue #10041), which lost the ``adapting`` flags.
     scope = {f"slot_step_{i}": _slot_step(kind) for i, kind in enumerate(kinds)}
     lines = ["def impl(kinds, q, qd, tau, g):", "    stop = False"]
     for i in range(len(kinds)):
         lines += [
-            f"    for j in range(len(kinds[{i}])):",
-            f"        if slot_step_{i}(kinds[{i}], j, q, qd, tau, g):",
+            f"    for j in range(len(kinds[{i}]) - 1):",
+            f"        if slot_step_{i}(kinds[{i}][j], q, qd, tau, g):",
             "            stop = True",
         ]
-    lines.append("    return stop")
-    exec("\n".join(lines), scope)  # the code above, nothing from outside
-    return scope["impl"]
+    return _generated([*lines, "    return stop"], scope)
+
+
+def _bind_lines(count, items, prefix):
+    # Locals prefix_m = items[m] for m < BOUND, the pad (the last entry) where the list is shorter.
+    lines = [f"    {count} = len({items}) - 1"]
+    return lines + [f"    {prefix}_{m} = borrowed({items}[min({m}, {count})])" for m in range(BOUND)]
+
+
+def _chain_lines():
+    call = "chain(geo.kinematics, q_s, qd_s, geo.rot, geo.org, geo.chain)"
+    lines = [
+        f"            if n_geo > {m}:\n                geo = geo_{m}\n                {call}" for m in range(BOUND)
+    ]
+    return [
+        *lines,
+        f"            for m in range({BOUND}, n_geo):",
+        "                geo = geos[m]",
+        f"                {call}",
+    ]
+
+
+def _slot_lines(kinds):
+    lines = []
+    for i in range(len(kinds)):
+        step = f"slot_step_{i}"
+        for m in range(BOUND):
+            lines += [
+                f"            if n_{i} > {m} and {step}(slot_{i}_{m}, q_s, qd_s, tau_s, g):",
+                "                stop = True",
+            ]
+        lines += [
+            f"            for j in range({BOUND}, n_{i}):",
+            f"                if {step}(kind_{i}[j], q_s, qd_s, tau_s, g):",
+            "                    stop = True",
+        ]
+    return lines
+
+
+@overload(_steps, jit_options={"error_model": "numpy"})
+def _overload_steps(steps, mj, cfg, inputs, st, logs, stream, dets):
+    kinds = _field(dets, "kinds")
+    scope = {"_step": _step, "chain": kernels.chain, "DIVERGED": DIVERGED, "borrowed": borrowed}
+    scope.update({f"slot_step_{i}": _slot_step(kind) for i, kind in enumerate(kinds)})
+    lines = [
+        "def impl(steps, mj, cfg, inputs, st, logs, stream, dets):",
+        "    geos, kinds = dets.geometries, dets.kinds",
+    ]
+    lines += _bind_lines("n_geo", "geos", "geo")
+    for i in range(len(kinds)):
+        lines += [f"    kind_{i} = kinds[{i}]", *_bind_lines(f"n_{i}", f"kind_{i}", f"slot_{i}")]
+    lines += [
+        "    sample0 = st.counters[1]",
+        "    k0, k1 = steps",
+        "    q_s, qd_s, tau_s = st.q_s, st.qd_s, st.tau_s",
+        "    for k in range(k0, k1):",
+        "        taken = _step(k, k0, mj, cfg, inputs, st, logs)",
+        "        if taken == STOPPED:",
+        "            break",
+        "        if taken == SAMPLED:",
+        "            g = _sample(st, stream, sample0)",
+        *_chain_lines(),
+        "            stop = False",
+        *_slot_lines(kinds),
+        "            if stop:",
+        "                st.status[0], st.status[1], st.status[2], st.status[3] = DIVERGED, k, g, 0",
+        "                break",
+        "    return st.counters[1] - sample0",
+    ]
+    scope.update({"STOPPED": _STOPPED, "SAMPLED": _SAMPLED, "_sample": _sample})
+    return _generated(lines, scope)
+
+
+_SAMPLED, _NO_SAMPLE, _STOPPED = 0, 1, 2
 
 
 @inline
-def _detect(dets, st, g, k):
-    """Every compiled detector at sample g (step k), on the kinematics pass of its geometry at the sensed
-    state: the controller's, computed this step by :func:`_control`, or one of ``dets.geometries``."""
-    for geo in dets.geometries:
-        kernels.chain(geo.kinematics, st.q_s, st.qd_s, geo.rot, geo.org, geo.chain)
-    if step_kinds(dets.kinds, st.q_s, st.qd_s, st.tau_s, g):
-        st.status[0], st.status[1], st.status[2], st.status[3] = DIVERGED, k, g, 0
-        return True
-    return False
+def _step(k, k0, mj, cfg, inputs, st, logs):
+    """Physics step k of the chunk beginning at k0, every stage but the detectors: ``_SAMPLED`` if it
+    took a sample for the detectors (its q_s, qd_s, tau_s in ``st``), ``_NO_SAMPLE`` if not, ``_STOPPED``
+    if the loop must stop (``st.status`` says why)."""
+    n = st.q_s.shape[0]
+    row = k - k0
+    if cfg.drift:
+        t = k * cfg.dt
+        for j in range(n):
+            mj.dof_damping[j] = cfg.viscous0[j] + cfg.viscous_rate[j] * t
+    _mj_step1(mj.model, mj.data)
+    if _warned(mj, st, k, 1):
+        return _STOPPED
+    if not sense_state(mj, cfg, st, inputs.noise, row, n, k):
+        return _STOPPED
+    if _track(mj, cfg, st, inputs, row, n, k):
+        return _STOPPED
+    _control(cfg, st, inputs.desired, row, n)
+    if _clip(cfg, st, n, k):
+        return _STOPPED
+    for j in range(n):
+        mj.ctrl[j] = st.tau[j]
+    logged = k % cfg.log_every == 0
+    _push(mj, cfg, st, inputs.force, row, n, logged)
+    if logged:
+        _log_true(mj, cfg, st, logs, k // cfg.log_every, n)
+    _mj_step2(mj.model, mj.data)
+    if _warned(mj, st, k, 2):
+        return _STOPPED
+    finite = True
+    for j in range(n):
+        finite = finite and math.isfinite(mj.qpos[j]) and math.isfinite(mj.qvel[j])
+    if not finite:
+        st.status[0], st.status[1], st.status[2], st.status[3] = PHYSICS, k, -1, 2
+        return _STOPPED
+    if not sense_torque(mj, cfg, st, inputs.noise, row, n, k):
+        return _STOPPED
+    if _contact(mj, cfg, st, k):
+        return _STOPPED
+    if logged:
+        _log_sensed(cfg, st, inputs, logs, row, k // cfg.log_every, n)
+    return _SAMPLED if k % cfg.decimation == 0 else _NO_SAMPLE
+
+
+@inline
+def _sample(st, stream, sample0):
+    """The sample just taken into its row of ``stream`` (row 0: the chunk's first, of global index
+    ``sample0``); its global index g."""
+    g = st.counters[1]
+    i = g - sample0
+    for j in range(st.q_s.shape[0]):
+        stream.q[i, j] = st.q_s[j]
+        stream.qd[i, j] = st.qd_s[j]
+        stream.tau[i, j] = st.tau_s[j]
+    st.counters[1] += 1
+    return g
+
+
+@inline
+def _log_true(mj, cfg, st, logs, li, n):
+    """The logged row li of the true state, the applied push's ground truth and the end effector."""
+    for j in range(n):
+        logs.joint[L_Q, li, j] = mj.qpos[j]
+        logs.joint[L_QD, li, j] = mj.qvel[j]
+        logs.joint[L_TAUEXT, li, j] = st.tau_ext[j]
+    for r in range(3):
+        logs.cartesian[L_EE, li, r] = mj.site_xpos[cfg.ee_site, r]
+
+
+@inline
+def _log_sensed(cfg, st, inputs, logs, row, li, n):
+    """The logged row li of the sensed state, the desired motion, the command and the push force."""
+    for j in range(n):
+        logs.joint[L_QS, li, j] = st.q_s[j]
+        logs.joint[L_QDS, li, j] = st.qd_s[j]
+        logs.joint[L_QDES, li, j] = inputs.desired[row, j]
+        logs.joint[L_QDDES, li, j] = inputs.desired[row, n + j]
+        logs.joint[L_QDDDES, li, j] = inputs.desired[row, 2 * n + j]
+        logs.joint[L_TAU, li, j] = st.tau[j]
+    for r in range(3):
+        total = 0.0
+        for c in range(inputs.force.shape[0]):
+            total += inputs.force[c, row, r]
+        logs.cartesian[L_FORCE, li, r] = total
+        logs.cartesian[L_EEDES, li, r] = inputs.ee_desired[row, r]
 
 
 @jit
@@ -485,75 +689,9 @@ def run_chunk(steps, mj, cfg, inputs, st, logs, stream, dets):
     """Physics steps ``[k0, k1) = steps``: the stages above in order; the detectors' samples go to ``stream`` (row 0 is
     the chunk's first sample) and to the compiled detectors ``dets``. Returns the number of samples
     taken; ``st.status[0]`` says why it stopped early (the codes above)."""
-    n = st.q_s.shape[0]
-    sample0 = st.counters[1]
-    k0, k1 = steps
-    for k in range(k0, k1):
-        row = k - k0
-        if cfg.drift:
-            t = k * cfg.dt
-            for j in range(n):
-                mj.dof_damping[j] = cfg.viscous0[j] + cfg.viscous_rate[j] * t
-        _mj_step1(mj.model, mj.data)
-        if _warned(mj, st, k, 1):
-            break
-        if not sense_state(mj, cfg, st, inputs.noise, row, n, k):
-            break
-        if _track(mj, cfg, st, inputs, row, n, k):
-            break
-        _control(cfg, st, inputs.desired, row, n)
-        if _clip(cfg, st, n, k):
-            break
-        for j in range(n):
-            mj.ctrl[j] = st.tau[j]
-        logged = k % cfg.log_every == 0
-        li = k // cfg.log_every
-        _push(mj, cfg, st, inputs.force, row, n, logged)
-        if logged:
-            for j in range(n):
-                logs.joint[L_Q, li, j] = mj.qpos[j]
-                logs.joint[L_QD, li, j] = mj.qvel[j]
-                logs.joint[L_TAUEXT, li, j] = st.tau_ext[j]
-            for r in range(3):
-                logs.cartesian[L_EE, li, r] = mj.site_xpos[cfg.ee_site, r]
-        _mj_step2(mj.model, mj.data)
-        if _warned(mj, st, k, 2):
-            break
-        finite = True
-        for j in range(n):
-            finite = finite and math.isfinite(mj.qpos[j]) and math.isfinite(mj.qvel[j])
-        if not finite:
-            st.status[0], st.status[1], st.status[2], st.status[3] = PHYSICS, k, -1, 2
-            break
-        if not sense_torque(mj, cfg, st, inputs.noise, row, n, k):
-            break
-        if _contact(mj, cfg, st, k):
-            break
-        if logged:
-            for j in range(n):
-                logs.joint[L_QS, li, j] = st.q_s[j]
-                logs.joint[L_QDS, li, j] = st.qd_s[j]
-                logs.joint[L_QDES, li, j] = inputs.desired[row, j]
-                logs.joint[L_QDDES, li, j] = inputs.desired[row, n + j]
-                logs.joint[L_QDDDES, li, j] = inputs.desired[row, 2 * n + j]
-                logs.joint[L_TAU, li, j] = st.tau[j]
-            for r in range(3):
-                total = 0.0
-                for c in range(inputs.force.shape[0]):
-                    total += inputs.force[c, row, r]
-                logs.cartesian[L_FORCE, li, r] = total
-                logs.cartesian[L_EEDES, li, r] = inputs.ee_desired[row, r]
-        if k % cfg.decimation == 0:
-            g = st.counters[1]
-            i = g - sample0
-            for j in range(n):
-                stream.q[i, j] = st.q_s[j]
-                stream.qd[i, j] = st.qd_s[j]
-                stream.tau[i, j] = st.tau_s[j]
-            st.counters[1] += 1
-            if _detect(dets, st, g, k):
-                break
-    return st.counters[1] - sample0
+    # The records are the caller's for the whole call: the loop uses them without reference counts.
+    mj, cfg, inputs, st, logs, stream = borrowed((mj, cfg, inputs, st, logs, stream))
+    return _steps(steps, mj, cfg, inputs, st, logs, stream, dets)
 
 
 def is_compiled() -> bool:
