@@ -85,3 +85,37 @@ def test_in_loop_residuals_equal_the_block_replay(tmp_path: Path, robot: str, sc
             np.testing.assert_allclose(trace.parameters, parameters, rtol=0, atol=1e-12, err_msg=spec.name)
     adaptive = result.detectors["adaptive"]
     assert adaptive.adapting.any() and not adaptive.adapting.all()  # the flags carry information
+
+
+def test_more_detectors_of_a_kind_than_the_loop_binds_and_other_geometries(tmp_path: Path) -> None:
+    """Six momentum observers (more than the loop binds per chunk: the rest are taken from their list at
+    every sample), two of them on a model whose link lengths are wrong (a geometry of their own, shared),
+    each equal to its block replay."""
+    from detector.detectors.momentum import MomentumConfig
+    from detector.episode import loop
+    from detector.robot.arm import ArmParams
+
+    wrong = ArmParams(dh_a=(0.0, 0.52, 0.39), dh_d=(0.49, 0.0, 0.0))
+    specs = [
+        DetectorSpec(
+            kind="momentum",
+            name=f"m{i}",
+            config=MomentumConfig(k=10.0 * (i + 1)),
+            arm=wrong if i in (2, 5) else ArmParams(),
+        )
+        for i in range(loop.BOUND + 2)
+    ]
+    module = f"recorder_{uuid.uuid4().hex}"
+    (tmp_path / f"{module}.py").write_text(RECORDER, encoding="utf-8")
+    config = PythonConfig(target=f"{module}:Recorder", search_path=(str(tmp_path),))
+    base = builtin_scenarios()["paper-collision"]
+    episode = replace(base.episode, duration_s=6.0, pushes=base.episode.pushes[:1], log_every=1)
+    result = run_episode(episode, [*specs, DetectorSpec(kind="python", name="recorder", config=config)])
+    samples = np.array(sys.modules.pop(module).SAMPLES)
+    for spec in specs:
+        residual, _, _ = _replayed(spec, episode, samples, 1)
+        np.testing.assert_allclose(
+            result.detectors[spec.name].residual, residual, rtol=0, atol=1e-12, err_msg=spec.name
+        )
+    # The wrong geometry matters: the same gain on the right one gives another residual.
+    assert np.abs(result.detectors["m2"].residual).max() > 0.1

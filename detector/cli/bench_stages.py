@@ -5,7 +5,7 @@ calls (no copy of them): the sensing of :mod:`detector.episode.loop` on the epis
 the desired motion (sampled per chunk, vectorized, in Python), the kinematics pass
 (:func:`detector.model.kernels.chain`), the controller's eq. 4.1 without its kinematics pass, and each
 compiled detector's step on a kinematics pass already computed, through the generated per-kind loop of
-the step loop (:func:`detector.episode.loop.step_kinds`). A stage's cost is the median over repetitions of
+the step loop (:func:`detector.episode.loop.replay`). A stage's cost is the median over repetitions of
 its replay time per sample [us]; the controller's and the detectors' have the kinematics replay
 subtracted, since the loop computes that pass once per step for all of them.
 """
@@ -22,6 +22,7 @@ import numpy as np
 from detector.control.controller import computed_torque, control_law, control_work
 from detector.detectors import KINDS, CompiledDetector
 from detector.episode import detect, loop
+from detector.episode.loop import Geometry
 from detector.episode.plan import Plan
 from detector.episode.result import EpisodeResult
 from detector.episode.run import loop_records
@@ -52,10 +53,8 @@ def _controller(law, work, q, qd, desired, tau):
 
 
 @numba.njit(cache=True)
-def _detectors(kinds, kin, rot, org, ch, q, qd, tau):
-    for k in range(q.shape[0]):
-        kernels.chain(kin, q[k], qd[k], rot, org, ch)
-        loop.step_kinds(kinds, q[k], qd[k], tau[k], k)
+def _detectors(dets, q, qd, tau):
+    loop.replay(dets, q, qd, tau)
 
 
 def _desired_motion(plan: Plan) -> None:
@@ -87,11 +86,13 @@ def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics_us
     lists = {name: detect.empty_list(name) for name, k in KINDS.items() if k.compiled}
     fresh = build_detector(spec, det.dt_s, plan.config.changes.announcements())
     detect.append(lists[spec.kind], fresh.slot(out, m + 1, False))
-    kinds = detect.loop_detectors(detect.empty_geometries(), lists).kinds
+    geometries = detect.empty_geometries()
     a = fresh.arrays
+    detect.append(geometries, Geometry(a.kinematics, a.rot, a.org, a.chain))
+    dets = detect.loop_detectors(geometries, lists)
 
     def run() -> None:
-        _detectors(kinds, a.kinematics, a.rot, a.org, a.chain, q, qd, tau)
+        _detectors(dets, q, qd, tau)
 
     # Every call continues the same detector over the same samples, at the same cost per sample.
     cost = _per_sample(run, m, repeats) - kinematics_us

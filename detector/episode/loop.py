@@ -69,7 +69,7 @@ __all__ = [
     "sense_state",
     "sense_torque",
     "BOUND",
-    "step_kinds",
+    "replay",
     "is_compiled",
     "mujoco_library",
 ]
@@ -407,7 +407,7 @@ def _alarm(alarm, thresholds, r, g):
             alarm[1] = g
 
 
-# One detector of a kind at sample g, written out per kind by :func:`_overload_step_kinds` with that kind's
+# One detector of a kind at sample g, written out per kind by :func:`_slot_step` with that kind's
 # step (``step``) and, if its state has an estimate X_hat (``state.x``), its log: its step on the sensed
 # sample (its residual into its row of ``Output.residual``), its alarm and its X_hat log. True if its
 # divergence stops the episode. A diverged detector is skipped; what it then shows (NaN, not adapting)
@@ -467,16 +467,17 @@ def _overload_borrowed(x):
         return lambda x: x  # a number, or a typed list (one count per chunk)
     items = "".join(f"borrowed(x[{i}]), " for i in range(len(x)))
     made = f"cls({items})" if isinstance(x, types.BaseNamedTuple) else f"({items})"
-    return _generated(
-        ["def impl(x):", f"    return {made}"], {"cls": getattr(x, "instance_class", None), "borrowed": borrowed}
-    )
+    scope = {"cls": getattr(x, "instance_class", None), "borrowed": borrowed}
+    exec(f"def impl(x):\n    return {made}", scope)  # code written here from x's type, nothing from outside
+    return scope["impl"]
 
 
-def step_kinds(kinds, q, qd, tau, g):
-    """Every compiled detector at sample g on the sensed (q, qd, tau), one typed list of slots per kind
-    (each ending with its pad); True if one's divergence stops the episode (compiled code only: the
-    replay of :mod:`detector.cli.bench_stages`; the step loop binds its slots once per chunk)."""
-    raise NotImplementedError("step_kinds runs in compiled code only")
+def replay(dets, q, qd, tau):
+    """Every compiled detector of ``dets`` over the samples of rows q, qd, tau (n each), as the step loop
+    steps them, each sample's kinematics pass computed for every geometry of ``dets.geometries`` first;
+    True if one's divergence stopped it (compiled code only: the stage costs of
+    :mod:`detector.cli.bench_stages`)."""
+    raise NotImplementedError("replay runs in compiled code only")
 
 
 def _steps(steps, mj, cfg, inputs, st, logs, stream, dets):
@@ -488,18 +489,14 @@ def _field(record_type, name):
     return record_type.types[record_type.fields.index(name)]
 
 
-def _slot_step(kind):
-    """The compiled :data:`_SLOT_STEP` of the kind whose typed list of slots has numba type ``kind``."""
+def _slot_step(kind, inline):
+    """The compiled :data:`_SLOT_STEP` of the kind whose typed list of slots has numba type ``kind``,
+    inlined where it is called or not (``inline``, numba's option)."""
     item = kind.item_type
     scope = {"_alarm": _alarm, "step": STEPS[_field(item, "settings").instance_class]}
     estimates = "x" in _field(item, "state").fields
     exec(_SLOT_STEP.format(log=_LOG_ESTIMATE if estimates else ""), scope)  # the code above, nothing from outside
-    return numba.njit(error_model="numpy")(scope["slot_step"])
-
-
-def _generated(lines, scope):
-    exec("\n".join(lines), scope)  # code written here from the registry's kinds, nothing from outside
-    return scope["impl"]
+    return numba.njit(error_model="numpy", inline=inline)(scope["slot_step"])
 
 
 # Each detector is stepped by a call to its kind's slot_step, its step inlined there as any
@@ -510,68 +507,54 @@ def _generated(lines, scope):
 # shorter), and it and they use the chunk's records borrowed (the caller holds them for the call).
 # These overloads are not inlined overloads: numba's dead-code elimination after inlining an overload
 # drops writes to arrays taken from a record's field (numba issue #10041), which lost the adapting flags.
-@overload(step_kinds, jit_options={"error_model": "numpy"})
-def _overload_step_kinds(kinds, q, qd, tau, g):
-    scope = {f"slot_step_{i}": _slot_step(kind) for i, kind in enumerate(kinds)}
-    lines = ["def impl(kinds, q, qd, tau, g):", "    stop = False"]
+def _generated(dets, head, loop, tail, names=None):
+    """The function ``head`` (its scope: ``names`` and what it calls here): the slots of ``dets`` bound,
+    then ``loop``, followed at the indentation of its last line by every detector at sample g on (q_s,
+    qd_s, tau_s), setting ``stop``, then ``tail``."""
+    kinds = _field(dets, "kinds")
+    scope = {"chain": kernels.chain, "borrowed": borrowed, **(names or {})}
+    scope.update({f"slot_step_{i}": _slot_step(kind, "always") for i, kind in enumerate(kinds)})
+    scope.update({f"slot_call_{i}": _slot_step(kind, "never") for i, kind in enumerate(kinds)})
+    lines = [head, "    geos, kinds = dets.geometries, dets.kinds", *_bound("n_geo", "geos", "geo")]
+    for i in range(len(kinds)):
+        lines += [f"    kind_{i} = kinds[{i}]", *_bound(f"n_{i}", f"kind_{i}", f"slot_{i}")]
+    pad = " " * (len(loop[-1]) - len(loop[-1].lstrip()))
+    chain = f"{pad}    chain(geo.kinematics, q_s, qd_s, geo.rot, geo.org, geo.chain)"
+    lines += [*loop, f"{pad}stop = False"]
+    for m in range(BOUND):
+        lines += [f"{pad}if n_geo > {m}:", f"{pad}    geo = geo_{m}", chain]
+    lines += [f"{pad}for m in range({BOUND}, n_geo):", f"{pad}    geo = geos[m]", chain]
+    chosen = "".join(f"slot_{{i}}_{m} if m == {m} else " for m in range(BOUND - 1)) + f"slot_{{i}}_{BOUND - 1}"
     for i in range(len(kinds)):
         lines += [
-            f"    for j in range(len(kinds[{i}]) - 1):",
-            f"        if slot_step_{i}(kinds[{i}][j], q, qd, tau, g):",
-            "            stop = True",
+            f"{pad}for m in range(min(n_{i}, {BOUND})):",
+            f"{pad}    slot = {chosen.format(i=i)}",
+            f"{pad}    if slot_step_{i}(slot, q_s, qd_s, tau_s, g):",
+            f"{pad}        stop = True",
+            f"{pad}for j in range({BOUND}, n_{i}):",
+            f"{pad}    if slot_call_{i}(kind_{i}[j], q_s, qd_s, tau_s, g):",
+            f"{pad}        stop = True",
         ]
-    return _generated([*lines, "    return stop"], scope)
+    exec("\n".join([*lines, *tail]), scope)  # code written here from the registry's kinds, nothing from outside
+    return scope
 
 
-def _bind_lines(count, items, prefix):
-    # Locals prefix_m = items[m] for m < BOUND, the pad (the last entry) where the list is shorter.
+def _bound(count, items, prefix):
+    # Locals prefix_m = items[m] for m < BOUND, borrowed, the pad (the last entry) where the list is shorter.
     lines = [f"    {count} = len({items}) - 1"]
     return lines + [f"    {prefix}_{m} = borrowed({items}[min({m}, {count})])" for m in range(BOUND)]
 
 
-def _chain_lines():
-    call = "chain(geo.kinematics, q_s, qd_s, geo.rot, geo.org, geo.chain)"
-    lines = [
-        f"            if n_geo > {m}:\n                geo = geo_{m}\n                {call}" for m in range(BOUND)
-    ]
-    return [
-        *lines,
-        f"            for m in range({BOUND}, n_geo):",
-        "                geo = geos[m]",
-        f"                {call}",
-    ]
-
-
-def _slot_lines(kinds):
-    lines = []
-    for i in range(len(kinds)):
-        step = f"slot_step_{i}"
-        for m in range(BOUND):
-            lines += [
-                f"            if n_{i} > {m} and {step}(slot_{i}_{m}, q_s, qd_s, tau_s, g):",
-                "                stop = True",
-            ]
-        lines += [
-            f"            for j in range({BOUND}, n_{i}):",
-            f"                if {step}(kind_{i}[j], q_s, qd_s, tau_s, g):",
-            "                    stop = True",
-        ]
-    return lines
+@overload(replay, jit_options={"error_model": "numpy"})
+def _overload_replay(dets, q, qd, tau):
+    loop = ["    for g in range(q.shape[0]):", "        q_s, qd_s, tau_s = q[g], qd[g], tau[g]"]
+    tail = ["        if stop:", "            return True", "    return False"]
+    return _generated(dets, "def impl(dets, q, qd, tau):", loop, tail)["impl"]
 
 
 @overload(_steps, jit_options={"error_model": "numpy"})
 def _overload_steps(steps, mj, cfg, inputs, st, logs, stream, dets):
-    kinds = _field(dets, "kinds")
-    scope = {"_step": _step, "chain": kernels.chain, "DIVERGED": DIVERGED, "borrowed": borrowed}
-    scope.update({f"slot_step_{i}": _slot_step(kind) for i, kind in enumerate(kinds)})
-    lines = [
-        "def impl(steps, mj, cfg, inputs, st, logs, stream, dets):",
-        "    geos, kinds = dets.geometries, dets.kinds",
-    ]
-    lines += _bind_lines("n_geo", "geos", "geo")
-    for i in range(len(kinds)):
-        lines += [f"    kind_{i} = kinds[{i}]", *_bind_lines(f"n_{i}", f"kind_{i}", f"slot_{i}")]
-    lines += [
+    loop = [
         "    sample0 = st.counters[1]",
         "    k0, k1 = steps",
         "    q_s, qd_s, tau_s = st.q_s, st.qd_s, st.tau_s",
@@ -581,16 +564,15 @@ def _overload_steps(steps, mj, cfg, inputs, st, logs, stream, dets):
         "            break",
         "        if taken == SAMPLED:",
         "            g = _sample(st, stream, sample0)",
-        *_chain_lines(),
-        "            stop = False",
-        *_slot_lines(kinds),
+    ]
+    tail = [
         "            if stop:",
         "                st.status[0], st.status[1], st.status[2], st.status[3] = DIVERGED, k, g, 0",
         "                break",
         "    return st.counters[1] - sample0",
     ]
-    scope.update({"STOPPED": _STOPPED, "SAMPLED": _SAMPLED, "_sample": _sample})
-    return _generated(lines, scope)
+    names = {"_step": _step, "_sample": _sample, "DIVERGED": DIVERGED, "STOPPED": _STOPPED, "SAMPLED": _SAMPLED}
+    return _generated(dets, "def impl(steps, mj, cfg, inputs, st, logs, stream, dets):", loop, tail, names)["impl"]
 
 
 _SAMPLED, _NO_SAMPLE, _STOPPED = 0, 1, 2
