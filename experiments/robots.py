@@ -19,7 +19,7 @@ theory gives and their ratio, whether isolation named the pushed link, the ident
 
 and the theory delay is the smallest t_j, on the first joint to cross (tau_ext at the push's onset, from
 the ground truth). A second table gives each detector's cost per update on each robot (the benchmark's
-replay, medians of 3; machine-dependent, so it is not compared by the doc test).
+replay, medians of 9; machine-dependent, so it is not compared by the doc test).
 """
 
 from __future__ import annotations
@@ -106,7 +106,7 @@ def report(robots: list[str]) -> tuple[str, str]:
             result = run_episode(episode, detectors)
             lines += _rows(robot, label, result)
             if name == "paper-collision":
-                cost = stage_costs(result, detectors, repeats=3)
+                cost = stage_costs(result, detectors, repeats=9)
                 n = result.q.shape[1]
                 cells = ("-" if cost[d] is None else f"{cost[d]:.2f}" for d in DETECTORS)
                 costs.append(f"| {robot} | {n} | " + " | ".join(cells) + " |")

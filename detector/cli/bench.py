@@ -170,10 +170,12 @@ def run_bench(
     config, specs = scenario.episode, scenario.detectors
     arm = config.arm
     n = as_serial_arm(arm).n
-    compiled_before = loop.is_compiled()
+    misses = sum(loop.run_chunk.stats.cache_misses.values())
     start = time.perf_counter()
     result = run_episode(config, specs)
     first = time.perf_counter() - start
+    # Whether this robot's step loop was in the cache: the cache may hold only another robot's types.
+    compiled_before = sum(loop.run_chunk.stats.cache_misses.values()) == misses
     say(f"robot {robot} ({n} joints)")
     say(f"first episode (loading{'' if compiled_before else ' and compiling'} the step loop): {first:.2f} s")
     mujoco_only(arm, 4000)  # warm up what the first timing would otherwise carry (model, caches)

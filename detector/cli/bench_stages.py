@@ -6,8 +6,9 @@ the desired motion (sampled per chunk, vectorized, in Python), the kinematics pa
 (:func:`detector.model.kernels.chain`), the controller's eq. 4.1 without its kinematics pass, and each
 compiled detector's step on a kinematics pass already computed, through the generated per-kind loop of
 the step loop (:func:`detector.episode.loop.replay`). A stage's cost is the median over repetitions of
-its replay time per sample [us]; the controller's and the detectors' have the kinematics replay
-subtracted, since the loop computes that pass once per step for all of them.
+its replay time per sample [us]; the controller's and the detectors' are what they cost beyond the
+kinematics replay, timed in pairs with it, since the loop computes that pass once per step for all of
+them. A cost below the machine's noise can come out near zero or, rarely, below it.
 """
 
 from __future__ import annotations
@@ -64,18 +65,26 @@ def _desired_motion(plan: Plan) -> None:
         plan.trajectory.sample(np.arange(k0, min(k0 + loop.CHUNK_STEPS, plan.n_steps)) * plan.dt)
 
 
+def _timed(fn: Callable[[], object]) -> float:
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
 def _per_sample(fn: Callable[[], object], m: int, repeats: int) -> float:
     """Median time of ``fn`` [us per sample] over ``repeats`` calls, after one untimed call (loading)."""
     fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times) / m * 1e6
+    return statistics.median(_timed(fn) for _ in range(repeats)) / m * 1e6
 
 
-def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics_us: float, repeats: int) -> float | None:
+def _beyond(fn: Callable[[], object], base: Callable[[], object], m: int, repeats: int) -> float:
+    """What ``fn`` costs beyond ``base`` [us per sample]: the median over ``repeats`` pairs, each timed back
+    to back, so that a slow spell of the machine lands on both sides of a pair."""
+    fn(), base()
+    return statistics.median(_timed(fn) - _timed(base) for _ in range(repeats)) / m * 1e6
+
+
+def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics: Callable, repeats: int) -> float | None:
     """One compiled detector's step per sample [us], on a kinematics pass it does not pay for; None if its
     parameters diverged on these samples (it stopped, and what it costs then is no figure)."""
     q, qd, tau = samples
@@ -95,7 +104,7 @@ def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics_us
         _detectors(dets, q, qd, tau)
 
     # Every call continues the same detector over the same samples, at the same cost per sample.
-    cost = _per_sample(run, m, repeats) - kinematics_us
+    cost = _beyond(run, kinematics, m, repeats)
     return cost if out.stopped[0] < 0 else None
 
 
@@ -113,11 +122,14 @@ def stage_costs(result: EpisodeResult, specs: tuple[DetectorSpec, ...], repeats:
     costs["desired_motion"] = _per_sample(lambda: _desired_motion(plan), plan.n_steps, repeats)
     law, work = control_law(plan.controller_model, result.config.gains), control_work(plan.n)
     kin = law.kin
-    kinematics = _per_sample(lambda: _kinematics(kin, q, qd, work.rot, work.org, work.chain), m, repeats)
-    costs["kinematics"] = kinematics
+
+    def kinematics() -> None:
+        _kinematics(kin, q, qd, work.rot, work.org, work.chain)
+
+    costs["kinematics"] = _per_sample(kinematics, m, repeats)
     desired = np.ascontiguousarray(np.column_stack([result.q_des, result.qd_des, result.qdd_des])[:: plan.decimation])
-    control = _per_sample(lambda: _controller(law, work, q, qd, desired, np.zeros(plan.n)), m, repeats)
-    costs["controller"] = control - kinematics
+    control = lambda: _controller(law, work, q, qd, desired, np.zeros(plan.n))  # noqa: E731
+    costs["controller"] = _beyond(control, kinematics, m, repeats)
     for spec, det in zip(plan.specs, plan.detectors, strict=True):
         if isinstance(det, CompiledDetector):
             costs[spec.name] = _detector_cost(plan, spec, (q, qd, tau), kinematics, repeats)

@@ -64,7 +64,7 @@ def compile_notice() -> None:
 
     if not loop.is_compiled():
         print(
-            "compiling the step loop (first run after installation, about a minute; later runs start at once)...",
+            "compiling the step loop (first run after installation, a few minutes; later runs start at once)...",
             file=sys.stderr,
         )
 

@@ -62,6 +62,7 @@ def _prototype(kind_name: str) -> Slot:
     return det.slot(output(det.width, 1, 1, np.full(det.width, 2.0)), 1, False)
 
 
+@cache
 def slot_type(kind_name: str) -> numba.types.Type:
     """The numba type of a slot of ``kind_name``."""
     return numba.typeof(_prototype(kind_name))

@@ -227,7 +227,7 @@ class Detectors(NamedTuple):
     kinds: tuple
 
 
-BOUND = 4
+BOUND = 2
 """Detectors of one kind (and detector geometries) the loop takes out of their typed lists once per
 chunk; any more are taken from them at every sample (slower: their records' arrays are then
 reference-counted at every sample)."""
@@ -489,14 +489,14 @@ def _field(record_type, name):
     return record_type.types[record_type.fields.index(name)]
 
 
-def _slot_step(kind, inline):
+def _slot_step(kind):
     """The compiled :data:`_SLOT_STEP` of the kind whose typed list of slots has numba type ``kind``,
-    inlined where it is called or not (``inline``, numba's option)."""
+    inlined where it is called."""
     item = kind.item_type
     scope = {"_alarm": _alarm, "step": STEPS[_field(item, "settings").instance_class]}
     estimates = "x" in _field(item, "state").fields
     exec(_SLOT_STEP.format(log=_LOG_ESTIMATE if estimates else ""), scope)  # the code above, nothing from outside
-    return numba.njit(error_model="numpy", inline=inline)(scope["slot_step"])
+    return numba.njit(error_model="numpy", inline="always")(scope["slot_step"])
 
 
 # Each detector is stepped by a call to its kind's slot_step, its step inlined there as any
@@ -505,6 +505,8 @@ def _slot_step(kind, inline):
 # every sample that cost more than the detectors' arithmetic. So the step loop takes the first BOUND
 # slots of each kind out of their lists once per chunk, into local variables (a pad where a list is
 # shorter), and it and they use the chunk's records borrowed (the caller holds them for the call).
+# The step is inlined once per kind, on a slot chosen among those locals (or taken from the list past
+# BOUND): each more inlined copy or bound slot costs the first run seconds of compiling.
 # These overloads are not inlined overloads: numba's dead-code elimination after inlining an overload
 # drops writes to arrays taken from a record's field (numba issue #10041), which lost the adapting flags.
 def _generated(dets, head, loop, tail, names=None):
@@ -513,8 +515,7 @@ def _generated(dets, head, loop, tail, names=None):
     qd_s, tau_s), setting ``stop``, then ``tail``."""
     kinds = _field(dets, "kinds")
     scope = {"chain": kernels.chain, "borrowed": borrowed, **(names or {})}
-    scope.update({f"slot_step_{i}": _slot_step(kind, "always") for i, kind in enumerate(kinds)})
-    scope.update({f"slot_call_{i}": _slot_step(kind, "never") for i, kind in enumerate(kinds)})
+    scope.update({f"slot_step_{i}": _slot_step(kind) for i, kind in enumerate(kinds)})
     lines = [head, "    geos, kinds = dets.geometries, dets.kinds", *_bound("n_geo", "geos", "geo")]
     for i in range(len(kinds)):
         lines += [f"    kind_{i} = kinds[{i}]", *_bound(f"n_{i}", f"kind_{i}", f"slot_{i}")]
@@ -524,15 +525,12 @@ def _generated(dets, head, loop, tail, names=None):
     for m in range(BOUND):
         lines += [f"{pad}if n_geo > {m}:", f"{pad}    geo = geo_{m}", chain]
     lines += [f"{pad}for m in range({BOUND}, n_geo):", f"{pad}    geo = geos[m]", chain]
-    chosen = "".join(f"slot_{{i}}_{m} if m == {m} else " for m in range(BOUND - 1)) + f"slot_{{i}}_{BOUND - 1}"
+    chosen = "".join(f"slot_{{i}}_{m} if m == {m} else " for m in range(BOUND)) + "borrowed(kind_{i}[m])"
     for i in range(len(kinds)):
         lines += [
-            f"{pad}for m in range(min(n_{i}, {BOUND})):",
+            f"{pad}for m in range(n_{i}):",
             f"{pad}    slot = {chosen.format(i=i)}",
             f"{pad}    if slot_step_{i}(slot, q_s, qd_s, tau_s, g):",
-            f"{pad}        stop = True",
-            f"{pad}for j in range({BOUND}, n_{i}):",
-            f"{pad}    if slot_call_{i}(kind_{i}[j], q_s, qd_s, tau_s, g):",
             f"{pad}        stop = True",
         ]
     exec("\n".join([*lines, *tail]), scope)  # code written here from the registry's kinds, nothing from outside
