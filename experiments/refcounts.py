@@ -26,6 +26,7 @@ from numba.core.runtime import nrt
 
 from detector.cli.process import handle_termination
 from detector.episode.run import run_episode
+from detector.exceptions import TestbedError
 from detector.io.scenario import builtin_scenarios
 
 FUNCTIONS = ("NRT_incref", "NRT_decref")
@@ -64,7 +65,11 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit("refcounts: Linux `perf` is not on the PATH")
     scenario = builtin_scenarios(args.robot)["paper-collision"]
     run_episode(replace(scenario.episode, duration_s=1.0, pushes=()), scenario.detectors)
-    episode = replace(scenario.episode, duration_s=args.duration)
+    if not args.duration > 0:
+        sys.exit(f"refcounts: --duration must be a positive number of seconds, got {args.duration}")
+    # The scenario's pushes that end within the episode, as the episode requires.
+    pushes = tuple(p for p in scenario.episode.pushes if p.onset_s + p.duration_s <= args.duration)
+    episode = replace(scenario.episode, duration_s=args.duration, pushes=pushes)
     addresses = _addresses()
     with tempfile.TemporaryDirectory() as tmp:
         data = os.path.join(tmp, "perf.data")
@@ -87,3 +92,5 @@ if __name__ == "__main__":
         main()
     except KeyboardInterrupt:
         sys.exit("refcounts: interrupted")
+    except TestbedError as error:  # what the user wrote, told in one line
+        sys.exit(f"refcounts: {error}")

@@ -270,7 +270,11 @@ SHORTENED = {
     ".venv/bin/collision-testbed run --robot chain7": "--no-figures",
     ".venv/bin/collision-testbed run --robot panda": "--no-figures",
     ".venv/bin/python experiments/robots.py": "--robots ur5",
+    ".venv/bin/python experiments/refcounts.py": "--duration 5",
 }
+
+# Commands that need a tool a machine may lack (or lack the right to use): skipped where it is missing.
+NEEDS = {".venv/bin/python experiments/refcounts.py": ("perf", "refcounts: perf recorded nothing")}
 
 # Commands this test cannot run, and why.
 NOT_RUN = {
@@ -358,6 +362,10 @@ def ran(tmp_path_factory) -> dict[str, tuple[int, str, float]]:
 @pytest.mark.parametrize("command", RUN)
 def test_doc_command_runs(command: str, ran: dict[str, tuple[int, str, float]]) -> None:
     code, output, took = ran[command]
+    if command in NEEDS:
+        tool, refused = NEEDS[command]
+        if shutil.which(tool) is None or refused in output:
+            pytest.skip(f"`{command}` needs {tool}, which this machine lacks or does not let it use")
     assert code == 0, f"`{command}` exited {code}:\n{output}"
     if command not in SHORTENED:
         assert took < AS_IS_LIMIT_S, f"`{command}` took {took:.0f} s: give it a shortened form in SHORTENED"
