@@ -36,7 +36,7 @@ from collections.abc import Callable
 import mujoco
 import numpy as np
 
-from detector.cli.bench_stages import stage_costs
+from detector.cli.bench_stages import median_time, stage_costs
 from detector.episode.run import DetectorSpec, run_episode
 from detector.model.dynamics import AnalyticModel, as_serial_arm
 from detector.sim.simulator import load_model
@@ -76,16 +76,6 @@ def paired_ratio(a: Callable[[], object], b: Callable[[], object], repeats: int)
         "spread": spread,
         "trusted": (spread[1] - spread[0]) <= SPREAD_LIMIT * ratio,
     }
-
-
-def median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[float]]:
-    """Median wall time of ``fn()`` over ``repeats`` calls [s], and all of them."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), times
 
 
 def mujoco_only(arm=None, steps: int | None = None) -> float:

@@ -30,7 +30,7 @@ from detector.episode.run import loop_records
 from detector.episode.spec import DetectorSpec, build_detector
 from detector.model import kernels
 
-__all__ = ["stage_costs"]
+__all__ = ["median_time", "stage_costs"]
 
 
 @numba.njit(cache=True)
@@ -65,23 +65,27 @@ def _desired_motion(plan: Plan) -> None:
         plan.trajectory.sample(np.arange(k0, min(k0 + loop.CHUNK_STEPS, plan.n_steps)) * plan.dt)
 
 
-def _timed(fn: Callable[[], object]) -> float:
-    start = time.perf_counter()
-    fn()
-    return time.perf_counter() - start
+def median_time(fn: Callable[[], object], repeats: int) -> tuple[float, list[float]]:
+    """Median wall time of ``fn()`` over ``repeats`` calls [s], and all of them."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), times
 
 
 def _per_sample(fn: Callable[[], object], m: int, repeats: int) -> float:
     """Median time of ``fn`` [us per sample] over ``repeats`` calls, after one untimed call (loading)."""
     fn()
-    return statistics.median(_timed(fn) for _ in range(repeats)) / m * 1e6
+    return median_time(fn, repeats)[0] / m * 1e6
 
 
 def _beyond(fn: Callable[[], object], base: Callable[[], object], m: int, repeats: int) -> float:
     """What ``fn`` costs beyond ``base`` [us per sample]: the median over ``repeats`` pairs, each timed back
     to back, so that a slow spell of the machine lands on both sides of a pair."""
     fn(), base()
-    return statistics.median(_timed(fn) - _timed(base) for _ in range(repeats)) / m * 1e6
+    return statistics.median(median_time(fn, 1)[0] - median_time(base, 1)[0] for _ in range(repeats)) / m * 1e6
 
 
 def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics: Callable, repeats: int) -> float | None:
@@ -128,7 +132,10 @@ def stage_costs(result: EpisodeResult, specs: tuple[DetectorSpec, ...], repeats:
 
     costs["kinematics"] = _per_sample(kinematics, m, repeats)
     desired = np.ascontiguousarray(np.column_stack([result.q_des, result.qd_des, result.qdd_des])[:: plan.decimation])
-    control = lambda: _controller(law, work, q, qd, desired, np.zeros(plan.n))  # noqa: E731
+
+    def control() -> None:
+        _controller(law, work, q, qd, desired, np.zeros(plan.n))
+
     costs["controller"] = _beyond(control, kinematics, m, repeats)
     for spec, det in zip(plan.specs, plan.detectors, strict=True):
         if isinstance(det, CompiledDetector):
