@@ -17,12 +17,17 @@ $(STAMP): pyproject.toml constraints.txt
 run: $(STAMP)
 	$(BIN)/collision-testbed run
 
+# The tests run on two workers (pytest-xdist; a module's tests stay on one: tests/conftest.py).
+# `make test WORKERS=0` runs them in this process; a single test runs faster with `.venv/bin/python -m pytest`.
+WORKERS ?= 2
+XDIST := $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadgroup)
+
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(XDIST)
 
 # Everyday work: the tests but the slow ones (the docs' commands, the wheel, killed processes); CI runs `make test`.
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -m "not slow"
+	$(BIN)/python -m pytest $(XDIST) -m "not slow"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

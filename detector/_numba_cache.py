@@ -1,13 +1,24 @@
-"""numba's on-disk cache, invalidated when *any* of this package's sources changes.
+"""numba's on-disk cache, invalidated when *any* of this package's sources changes, and keyed by the
+sources of the detectors registered from outside it that a compiled function's types come from.
 
 numba stamps a cached function with the hash of its own source file only, so ``loop.run_chunk`` would keep
 the old kernels of ``kernels.py`` (or an old detector's step, inlined into it) compiled in after an edit
 there, or a ``git pull`` that changes only that file. This locator stamps every compiled function of the
-package with the hash of all the package's Python files and of every compiled detector registered from
-outside it (:func:`add_source`, which :func:`detector.detectors.registry.register` calls): the sources
-are derived, not listed. It is registered before anything compiles (``kernels`` imports this module
-first). It relies on numba's ``CacheImpl._locator_classes``; where a numba release lacks it, the default
-per-file caching applies.
+package with the hash of all the package's Python files (:func:`sources`: derived, not listed), so that a
+wheel installed from the same sources loads what the source tree compiled.
+
+A compiled detector registered from outside the package (:func:`add_source`, which
+:func:`detector.detectors.registry.register` calls) is inlined into the package's step loop and block
+runner, whose signatures then carry its ``Settings`` and ``State`` types. Such a signature's cache entry is
+keyed, besides numba's own key, by the hash of every registered outside detector's source (its module's
+name and text, not its path), so that editing one recompiles what inlines it, and the package-only entry
+of the same function stays beside it in the same index: a run with a user's detector and one without do
+not evict each other's compiled loop. The stamp itself never depends on outside files, so the order in
+which modules are imported does not change it.
+
+Both rely on numba internals: ``CacheImpl._locator_classes`` (where a release lacks it, the default
+per-file caching applies) and ``Cache._index_key`` (where a release lacks it, outside detectors are not
+part of the key: their edits then need the package's cache cleared).
 """
 
 from __future__ import annotations
@@ -16,24 +27,57 @@ import hashlib
 import os
 from pathlib import Path
 
-from numba.core import caching, config
+from numba.core import caching, config, types
 
-__all__ = ["PACKAGE", "sources", "add_source", "REGISTERED", "register"]
+__all__ = ["PACKAGE", "sources", "add_source", "outside_key", "REGISTERED", "register"]
 
 PACKAGE = Path(__file__).resolve().parent
-_EXTRA: set[Path] = set()
+_EXTRA: dict[Path, str] = {}  # an outside detector's file -> its module's name
 
 
 def sources() -> tuple[Path, ...]:
-    """Every file the stamp covers: the package's ``*.py`` and the registered outside detectors."""
-    return tuple(sorted({*PACKAGE.rglob("*.py"), *_EXTRA}))
+    """Every file the stamp covers: the package's ``*.py`` but those of ``resources/``, which holds data
+    and no compiled code (and, installed, ``__init__.py`` files that the source tree keeps elsewhere)."""
+    data = PACKAGE / "resources"
+    return tuple(sorted(p for p in PACKAGE.rglob("*.py") if data not in p.parents))
 
 
-def add_source(path: Path) -> None:
-    """Cover ``path`` (a compiled detector's module outside the package) by the stamp from now on."""
+def add_source(path: Path, module: str) -> None:
+    """Key the compiled functions whose types come from ``module`` (a compiled detector's module outside
+    the package, defined in ``path``) by that file's text from now on."""
     path = Path(path).resolve()
     if PACKAGE not in path.parents:
-        _EXTRA.add(path)
+        _EXTRA[path] = module
+
+
+def _outside_classes(ty: types.Type, seen: set[int]) -> set[str]:
+    """The modules outside the package of the record classes that numba type ``ty`` is made of."""
+    if id(ty) in seen:
+        return set()
+    seen.add(id(ty))
+    found = set()
+    cls = getattr(ty, "instance_class", None)
+    module = getattr(cls, "__module__", None)
+    if isinstance(ty, types.BaseNamedTuple) and module and module.split(".")[0] != PACKAGE.name:
+        found.add(module)
+    parts = list(getattr(ty, "types", ()) if isinstance(ty, types.BaseTuple) else ())
+    parts += [getattr(ty, name) for name in ("item_type", "dtype") if isinstance(getattr(ty, name, None), types.Type)]
+    for part in parts:
+        found |= _outside_classes(part, seen)
+    return found
+
+
+def outside_key(sig: tuple) -> str:
+    """The hash of every registered outside detector's module name and source if a type of ``sig`` comes
+    from a module outside the package, else '' (the key of the package's own signatures is numba's)."""
+    seen: set[int] = set()
+    if not any(_outside_classes(ty, seen) for ty in sig if isinstance(ty, types.Type)):
+        return ""
+    digest = hashlib.sha256()
+    for path, module in sorted(_EXTRA.items(), key=lambda item: item[1]):
+        digest.update(module.encode())
+        digest.update(path.read_bytes() if path.is_file() else b"")
+    return digest.hexdigest()
 
 
 class _PackageCacheLocator(caching.InTreeCacheLocator):
@@ -58,19 +102,34 @@ class _PackageCacheLocator(caching.InTreeCacheLocator):
 
     @classmethod
     def from_function(cls, py_func, py_file):  # numba's signature
-        path = Path(py_file).resolve()
-        if PACKAGE not in path.parents and path not in _EXTRA:
+        if PACKAGE not in Path(py_file).resolve().parents:
             return None
         return super().from_function(py_func, py_file)
 
 
+def _keyed(index_key):
+    def key(self, sig, codegen):
+        found = index_key(self, sig, codegen)
+        if not isinstance(getattr(self._impl, "locator", None), _PackageCacheLocator):
+            return found
+        outside = outside_key(sig)
+        return (*found, outside) if outside else found
+
+    key.numba_key = index_key  # numba's own, which this one extends
+    return key
+
+
 def register() -> bool:
-    """Put the locator first in numba's list (once); False where numba has no such list."""
+    """Put the locator first in numba's list and the outside detectors into the key (once); False where
+    numba has no such list."""
     classes = getattr(getattr(caching, "CacheImpl", None), "_locator_classes", None)
     if not isinstance(classes, list):
         return False
     if _PackageCacheLocator not in classes:
         classes.insert(0, _PackageCacheLocator)
+    index_key = getattr(caching.Cache, "_index_key", None)
+    if callable(index_key) and not hasattr(index_key, "numba_key"):
+        caching.Cache._index_key = _keyed(index_key)
     return True
 
 

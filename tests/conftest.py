@@ -1,9 +1,13 @@
-"""Shared fixtures: the arms every dynamics test runs on."""
+"""Shared fixtures (the arms every dynamics test runs on, a seeded numba cache) and how the tests are
+shared between pytest-xdist's workers."""
 
 from __future__ import annotations
 
 import math
+import shutil
+from pathlib import Path
 
+import numba
 import pytest
 
 from detector import ArmParams
@@ -36,3 +40,40 @@ ARMS = {
 @pytest.fixture(params=list(ARMS), ids=list(ARMS))
 def arm(request: pytest.FixtureRequest) -> ArmParams:
     return ARMS[request.param]
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist's own, which reads the groups
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Under pytest-xdist's ``--dist loadgroup`` (``make test``), a module's tests share a worker, so that
+    its module-scoped fixtures run once; a test that names an ``xdist_group`` of its own goes wherever
+    there is room."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
+@pytest.fixture
+def seeded_numba_cache(tmp_path: Path) -> Path:
+    """A fresh ``NUMBA_CACHE_DIR`` holding a copy of what this checkout's package has compiled so far.
+
+    A short episode runs here first (loading the step loop, or compiling it if no test has yet), so that
+    a subprocess pointed at the copy loads the package's step loop and what else this suite has compiled
+    so far, and compiles only the rest (a user's detector). It is copied, not shared, so that what the
+    subprocess compiles never lands in the checkout's cache.
+    """
+    from detector import _numba_cache
+    from detector.episode.run import EpisodeConfig, run_episode
+    from detector.episode.spec import DetectorSpec
+
+    run_episode(EpisodeConfig(duration_s=0.1, pushes=()), [DetectorSpec("momentum")])
+
+    cache = tmp_path / "numba-cache"
+    dest = cache / "collision-testbed"
+    dest.mkdir(parents=True)
+    if numba.config.CACHE_DIR:
+        compiled = sorted((Path(numba.config.CACHE_DIR) / "collision-testbed").glob("*.nb[ic]"))
+    else:
+        compiled = sorted(_numba_cache.PACKAGE.rglob("__pycache__/*.nb[ic]"))
+    for path in compiled:
+        shutil.copy2(path, dest / path.name)
+    return cache

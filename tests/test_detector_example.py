@@ -1,10 +1,14 @@
 """The complete detector of docs/detectors.md ("Adding a detector") registers and runs, as written.
 
 The block is saved as the module it names and run in a fresh interpreter with a cache directory of its
-own (so a user's first run, compiling it, is what is tested): registered from outside the package, it
-runs inside the step loop beside the built-in detectors on the paper's episode, and its scalar residual
-follows its theory, ``sigma_dot = K_E (qd^T tau_ext - sigma)``, the power of the true external torque
-filtered at K_E.
+own, seeded with what the package has compiled so far (so a user's first run, compiling the loop with
+their detector in it, is what is tested): registered from outside the package, it runs inside the step
+loop beside the built-in detectors on the paper's episode, and its scalar residual follows its theory,
+``sigma_dot = K_E (qd^T tau_ext - sigma)``, the power of the true external torque filtered at K_E.
+
+Runs with and without it then load their compiled loops from the same cache (neither evicts the other,
+whichever order the modules are imported in); that an edit of the detector recompiles the loop is held
+by test_loop's test of the cache key (here it would cost another compile of the loop).
 """
 
 from __future__ import annotations
@@ -52,20 +56,57 @@ json.dump({
 """
 
 
-def test_the_documented_energy_residual_runs_in_the_loop_and_follows_its_theory(tmp_path: Path) -> None:
+# A short paper-collision episode, with the example detector if asked to (imported after the package's
+# step loop, the other order from CHECK's); prints the step loop's numba cache misses and its peak residual.
+SHORT = """
+import json, sys
+from detector.episode import loop
+from detector.episode.run import run_episode
+from detector.episode.spec import DetectorSpec
+from detector.io.scenario.builtin import builtin_scenarios
+
+scenario = builtin_scenarios("arm3r")["paper-collision"]
+extra = []
+if sys.argv[1:] == ["energy"]:
+    import energy_example  # noqa: F401
+    extra = [DetectorSpec(kind="energy-example", thresholds=(1.0,))]
+result = run_episode(scenario.episode.shortened(5.0), [*scenario.detectors, *extra])
+peak = float(abs(result.detectors["energy-example"].residual).max()) if extra else 0.0
+json.dump({"misses": sum(loop.run_chunk.stats.cache_misses.values()), "peak": peak}, sys.stdout)
+"""
+
+
+def _python(code: str, cwd: Path, cache: Path, *args: str) -> dict:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(cwd)}
+    done = subprocess.run(
+        [sys.executable, "-c", code, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=900
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(done.stdout)
+
+
+def _example(tmp_path: Path) -> None:
     found = BLOCK.findall((REPO / "docs" / "detectors.md").read_text(encoding="utf-8"))
     assert [name for name, _ in found] == ["energy_example.py"]
     name, source = found[0]
     (tmp_path / name).write_text(source, encoding="utf-8")
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "PYTHONPATH": str(tmp_path)}
-    done = subprocess.run(
-        [sys.executable, "-c", CHECK], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=900
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    out = json.loads(done.stdout)
+
+
+def test_the_documented_energy_residual_runs_in_the_loop_and_follows_its_theory(
+    tmp_path: Path, seeded_numba_cache: Path
+) -> None:
+    _example(tmp_path)
+    _python(SHORT, tmp_path, seeded_numba_cache)  # the package's own loop (compiled if not seeded)
+    out = _python(CHECK, tmp_path, seeded_numba_cache)
     assert out["shape"][1] == 1 and out["unit"] == "W"
     assert out["peak"] > 5.0  # the pushes do work: a theory worth comparing with
     assert out["error"] < 0.02 * out["peak"], out
     assert all(out["detected"]), out
     # The alarm reached the loop at its step, during the first push.
     assert out["onset_s"][0] <= out["first_alarm_s"] < out["onset_s"][0] + 0.2, out
+
+    # Neither loop evicted the other, and the import order does not matter.
+    assert _python(SHORT, tmp_path, seeded_numba_cache)["misses"] == 0, "the run without it recompiled"
+    again = _python(SHORT, tmp_path, seeded_numba_cache, "energy")
+    assert again["misses"] == 0, "the run with it recompiled"
+    assert again["peak"] > 5.0

@@ -17,6 +17,7 @@ an inline code span that starts with ``.venv/bin/`` or ``make `` and has an argu
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import shlex
@@ -128,6 +129,12 @@ def _script(name: str) -> dict:
     return runpy.run_path(str(REPO / "experiments" / f"{name}.py"), run_name=name)
 
 
+@functools.cache
+def _scoreboard() -> dict:
+    """The scoreboard script, loaded once: its two tables share the ``all-at-once`` episodes."""
+    return _script("scoreboard")
+
+
 # ---------------------------------------------------------------- tables against the scripts
 def test_base_parameter_table_is_the_params_output(capsys) -> None:
     assert main(["params"]) == 0
@@ -158,11 +165,13 @@ def test_paper_gains_shows_progress_only_on_a_terminal(terminal: bool, capsys, m
         assert err == ""
 
 
+@pytest.mark.xdist_group("docs-unknown-dynamics")  # a minute or more: free to run beside the rest of this module
 def test_unknown_dynamics_tables_are_the_scripts_output() -> None:
     printed = _script("unknown_dynamics")["report"]().splitlines()
     assert _compare_text(_marked(REPO / "docs" / "unknown-dynamics.md", "unknown-dynamics"), printed) == []
 
 
+@pytest.mark.xdist_group("docs-robots")  # a minute or more: free to run beside the rest of this module
 def test_robots_table_is_the_scripts_output() -> None:
     pytest.importorskip("detector.robot.urdf")
     module = _script("robots")
@@ -173,9 +182,10 @@ def test_robots_table_is_the_scripts_output() -> None:
     assert _compare_text(_marked(REPO / "docs" / "robots.md", "robots"), printed) == []
 
 
+@pytest.mark.xdist_group("docs-scoreboard")  # a minute or more: free to run beside the rest of this module
 def test_scoreboard_table_is_the_scripts_output() -> None:
     """The scenarios' scoreboard (the soak below it takes minutes and is quoted, not compared)."""
-    module = _script("scoreboard")
+    module = _scoreboard()
     robots = module["default_robots"]()  # without the robots extra: the paper's arm's rows only
     printed = module["scenario_table"](robots).splitlines()
     quoted = _marked(REPO / "docs" / "scoreboard.md", "scoreboard")
@@ -183,9 +193,10 @@ def test_scoreboard_table_is_the_scripts_output() -> None:
     assert _compare_text(quoted, printed) == []
 
 
+@pytest.mark.xdist_group("docs-scoreboard")
 def test_state_threshold_table_is_the_scripts_output() -> None:
     """The scoreboard's table of how high the state-dependent thresholds go (the rows of the robots here)."""
-    module = _script("scoreboard")
+    module = _scoreboard()
     robots = module["default_robots"]()
     printed = module["state_threshold_table"](robots).splitlines()
     quoted = _marked(REPO / "docs" / "scoreboard.md", "state-thresholds")

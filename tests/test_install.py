@@ -6,6 +6,9 @@ Nothing is downloaded: the wheel is built without build isolation (setuptools co
 and the fresh environment borrows this environment's already-installed dependencies through a ``.pth``
 line, which puts them on ``sys.path`` without running their ``.pth`` files (so this environment's editable
 install of the package is not picked up: the test checks that the package imported is the wheel's).
+Its numba cache is a copy of what the suite has compiled so far (``seeded_numba_cache``): the wheel's
+package has the same sources, so its runs load the step loop rather than compile it a second time (a
+first compile from the wheel differs from the source tree's only in where numba keeps the result).
 """
 
 from __future__ import annotations
@@ -107,9 +110,9 @@ def _borrowed_site_lines() -> list[str]:
     return lines
 
 
-def _run(command: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
+def _run(command: list[str], cwd: Path, cache: Path) -> subprocess.CompletedProcess[str]:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    env["NUMBA_CACHE_DIR"] = str(cwd / "numba-cache")
+    env["NUMBA_CACHE_DIR"] = str(cache)
     return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
 
 
@@ -132,19 +135,22 @@ def test_wheel_holds_every_subpackage_the_data_and_the_licence(wheel: Path) -> N
     assert shipped_plain == {canonicalize_name(Requirement(d).name): Requirement(d).specifier for d in declared}
 
 
-def test_installed_wheel_runs_every_subcommand_from_outside(installed: Path, tmp_path: Path) -> None:
+def test_installed_wheel_runs_every_subcommand_from_outside(
+    installed: Path, tmp_path: Path, seeded_numba_cache: Path
+) -> None:
     work = tmp_path / "elsewhere"
     work.mkdir()
-    where = _run([str(installed / "python"), "-c", "import detector; print(detector.__file__)"], work)
+    cache = seeded_numba_cache
+    where = _run([str(installed / "python"), "-c", "import detector; print(detector.__file__)"], work, cache)
     assert where.returncode == 0, where.stderr
     assert Path(where.stdout.strip()).is_relative_to(installed.parent), "imported the source tree, not the wheel"
 
     cli = str(installed / "collision-testbed")
-    helped = _run([cli, "--help"], work)
+    helped = _run([cli, "--help"], work, cache)
     assert helped.returncode == 0, helped.stderr
     assert "run" in helped.stdout and "sweep" in helped.stdout
 
-    listed = _run([cli, "scenarios"], work)
+    listed = _run([cli, "scenarios"], work, cache)
     assert listed.returncode == 0, listed.stderr
     expected = {p.stem for p in scenario_dir().glob("*.toml")}
     assert {line.split()[0] for line in listed.stdout.splitlines() if line.strip()} >= expected
@@ -162,11 +168,13 @@ def test_installed_wheel_runs_every_subcommand_from_outside(installed: Path, tmp
             "out",
         ],
         work,
+        cache,
     )
     assert ran.returncode == 0, ran.stderr
     assert (work / "out" / "summary.json").is_file()
+    assert "compiling the step loop" not in ran.stderr, "the wheel's sources are stamped otherwise than the tree's"
 
-    checked = _run([cli, "check", "--states", "5"], work)
+    checked = _run([cli, "check", "--states", "5"], work, cache)
     assert checked.returncode == 0, checked.stderr
     assert "pinocchio" in checked.stdout.lower()
 

@@ -5,11 +5,13 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numba
 import numpy as np
 import pytest
 
-from detector import AnalyticModel, InvalidParameterError, SensorError, _numba_cache
+from detector import AnalyticModel, ArmParams, InvalidParameterError, SensorError, _numba_cache
 from detector._numba_cache import REGISTERED, _PackageCacheLocator
+from detector.episode import loop
 from detector.episode.run import DetectorSpec, EpisodeConfig, run_episode
 from detector.evaluation.events import estimate_force, find_events
 from detector.evaluation.reference import MujocoReference
@@ -254,18 +256,60 @@ def test_cache_is_invalidated_by_any_compiled_source(tmp_path, monkeypatch) -> N
     assert locator.get_source_stamp() != before
 
 
-def test_the_stamp_covers_every_source_and_outside_detectors(tmp_path, monkeypatch) -> None:
-    """The sources are derived: every module of the package, and a compiled detector registered from
-    outside it once it is registered (none is listed by hand)."""
-    package = {p.resolve() for p in _numba_cache.PACKAGE.rglob("*.py")}
+def test_the_stamp_covers_every_source_of_the_package_and_nothing_outside_it(tmp_path, monkeypatch) -> None:
+    """The sources are derived: every module of the package (none is listed by hand) but its data's; an
+    outside detector's file is not in the stamp (which it would change with the import order) but in the
+    key."""
+    data = _numba_cache.PACKAGE / "resources"
+    package = {p for p in _numba_cache.PACKAGE.rglob("*.py") if data not in p.parents}
     for module in ("model/kernels.py", "detectors/momentum.py", "detectors/adaptive.py", "episode/loop.py"):
-        assert (_numba_cache.PACKAGE / module).resolve() in package
-    assert package <= set(_numba_cache.sources())
+        assert _numba_cache.PACKAGE / module in package
+    assert package == set(_numba_cache.sources())
+    monkeypatch.setattr(_numba_cache, "_EXTRA", {})
+    locator = _PackageCacheLocator.__new__(_PackageCacheLocator)
+    before = locator.get_source_stamp()
     outside = tmp_path / "mine.py"
     outside.write_text("x = 1\n")
-    monkeypatch.setattr(_numba_cache, "_EXTRA", set())
-    _numba_cache.add_source(outside)
-    assert outside.resolve() in _numba_cache.sources()
+    _numba_cache.add_source(outside, "mine")
+    assert locator.get_source_stamp() == before
+
+
+OUTSIDE_RECORDS = """
+from typing import NamedTuple
+
+
+class MineSettings(NamedTuple):
+    k: float
+"""
+
+
+def test_a_signature_carrying_an_outside_detectors_types_is_keyed_by_its_source(tmp_path, monkeypatch) -> None:
+    """The step loop's cache key: numba's own for the package's types; with a type of a module outside the
+    package, also that module's name and text (an edit recompiles, a copy elsewhere does not), so the
+    entries with and without it stand side by side in one index."""
+    import importlib
+
+    (tmp_path / "mine_records.py").write_text(OUTSIDE_RECORDS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(_numba_cache, "_EXTRA", {})
+    mine = importlib.import_module("mine_records")
+    _numba_cache.add_source(tmp_path / "mine_records.py", "mine_records")
+    kin = numba.typeof(AnalyticModel(ArmParams()).kinematics)
+    own = (kin, numba.typeof(np.zeros(3)))
+    theirs = (kin, numba.types.Tuple((numba.types.ListType(numba.typeof(mine.MineSettings(1.0))),)))
+    cache, codegen = loop.run_chunk._cache, loop.run_chunk.targetctx.codegen()
+    numba_key = type(cache)._index_key.numba_key
+    assert _numba_cache.outside_key(own) == ""
+    assert cache._index_key(own, codegen) == numba_key(cache, own, codegen)
+    keyed = cache._index_key(theirs, codegen)
+    assert keyed[:-1] == numba_key(cache, theirs, codegen) and len(keyed[-1]) == 64
+    (tmp_path / "mine_records.py").write_text(OUTSIDE_RECORDS + "# edited\n")
+    assert cache._index_key(theirs, codegen) != keyed
+    (tmp_path / "elsewhere").mkdir()
+    (tmp_path / "elsewhere" / "mine_records.py").write_text(OUTSIDE_RECORDS)
+    monkeypatch.setattr(_numba_cache, "_EXTRA", {})
+    _numba_cache.add_source(tmp_path / "elsewhere" / "mine_records.py", "mine_records")
+    assert cache._index_key(theirs, codegen) == keyed
 
 
 USER_DETECTOR = '''

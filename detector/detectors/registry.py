@@ -1,9 +1,10 @@
 """The detectors by the name users see: one entry per kind.
 
 An entry names the detector's class, its config class and the config fields that command-line flags and
-sweeps may set (a scenario file's ``[detectors.NAME]`` table may set every field of the config). The
-compiled sources numba's cache is stamped with follow from the entries (:func:`sources`), so adding a
-compiled detector is its module and one :func:`register` call: in this package, one line in
+sweeps may set (a scenario file's ``[detectors.NAME]`` table may set every field of the config). What
+numba's cache is keyed by follows from the entries (:func:`register` hands an outside detector's files to
+:mod:`detector._numba_cache`), so adding a compiled detector is its module and one :func:`register` call:
+in this package, one line in
 :data:`KINDS` below; outside it, ``register(Kind(...))`` in the module that defines it (docs/detectors.md).
 """
 
@@ -26,7 +27,7 @@ from detector.detectors.python import PythonConfig, PythonDetector, load_python_
 from detector.exceptions import InvalidParameterError
 from detector.model.dynamics import AnalyticModel
 
-__all__ = ["Kind", "BuildContext", "KINDS", "register", "sources", "build"]
+__all__ = ["Kind", "BuildContext", "KINDS", "register", "build"]
 
 
 class BuildContext(NamedTuple):
@@ -77,11 +78,6 @@ class Kind:
         """Whether its step is compiled (and runs inside the step loop)."""
         return isinstance(self.detector, type) and issubclass(self.detector, CompiledDetector)
 
-    @property
-    def source(self) -> Path:
-        """The file that defines its class."""
-        return Path(inspect.getsourcefile(self.detector) or "").resolve()
-
 
 def _python_build(model: AnalyticModel, dt_s: float, config: PythonConfig, context: BuildContext) -> Detector:
     return load_python_detector(config, model, dt_s, context.name)
@@ -92,15 +88,31 @@ KINDS: dict[str, Kind] = {}
 
 
 def register(kind: Kind) -> Kind:
-    """Add a kind (or replace the one of that name); its source joins what numba's cache is stamped with."""
+    """Add a kind (or replace the one of that name); a compiled one from outside the package joins what
+    numba's cache keys the compiled functions carrying its types by (:mod:`detector._numba_cache`)."""
     if not isinstance(kind, Kind):
         raise InvalidParameterError(f"register needs a Kind, got {type(kind).__name__}")
     KINDS[kind.name] = kind
     if kind.compiled:
         from detector import _numba_cache
 
-        _numba_cache.add_source(kind.source)
+        for path, module in _compiled_sources(kind.detector):
+            _numba_cache.add_source(path, module)
     return kind
+
+
+def _compiled_sources(detector: type) -> set[tuple[Path, str]]:
+    """The files (and module names) of a compiled detector's class, records and step."""
+    step = getattr(detector.step, "py_func", detector.step)
+    found = set()
+    for part in (detector, detector.Settings, detector.State, step):
+        try:
+            path = inspect.getsourcefile(part)
+        except TypeError:  # defined where there is no file (an interactive session)
+            path = None
+        if path:
+            found.add((Path(path).resolve(), part.__module__))
+    return found
 
 
 def build(kind: str, model: AnalyticModel, dt_s: float, config: object, context: BuildContext) -> Detector:
@@ -108,11 +120,6 @@ def build(kind: str, model: AnalyticModel, dt_s: float, config: object, context:
     entry = KINDS[kind]
     make = entry.builder or entry.detector.build
     return make(model, dt_s, config, context)
-
-
-def sources() -> tuple[Path, ...]:
-    """The files of every registered compiled kind."""
-    return tuple(sorted({k.source for k in KINDS.values() if k.compiled}))
 
 
 register(Kind("momentum", MomentumObserver, MomentumConfig, ("k",)))
