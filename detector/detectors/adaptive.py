@@ -336,7 +336,8 @@ def _adapt_all(settings, state, n):
             gram[a2, a] = gram[a, a2]
         s[a] = r_f[a]
     if not kernels.solve_spd(gram, s, state.factor):
-        s[:] = math.nan  # only a non-finite Phi makes the Gram matrix indefinite: diverge
+        for a in range(s.shape[0]):  # only a non-finite Phi makes the Gram matrix indefinite: diverge
+            s[a] = math.nan
     dt, gamma, leak, limit = settings.dt, settings.gamma, settings.leakage, settings.limit
     bad = -1
     for b in range(c):

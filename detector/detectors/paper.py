@@ -133,7 +133,11 @@ def paper_step(model, settings, state, g, q, qd, tau, r):
     for j in range(n):
         q0[j], qd0[j], tau0[j] = q[j], qd[j], tau[j]
         r[j] = -r_hat[j]
-    chain0[:, :, :] = model.chain
+    chain = model.chain
+    for a in range(chain.shape[0]):
+        for b in range(chain.shape[1]):
+            for c in range(chain.shape[2]):
+                chain0[a, b, c] = chain[a, b, c]
     if bad >= 0:
         return adapted, bad, x[bad]
     return adapted, -1, 0.0

@@ -229,12 +229,11 @@ class Detectors(NamedTuple):
 
 BOUND = 2
 """Detectors of one kind (and detector geometries) the loop takes out of their typed lists once per
-chunk; any more are taken from them at every sample (slower: their records' arrays are then
-reference-counted at every sample)."""
+chunk; any more are taken from them at every sample (slower: a call that counts a reference)."""
 
 
-jit = numba.njit(cache=True, error_model="numpy")
-inline = numba.njit(cache=True, error_model="numpy", inline="always")
+jit = kernels.jit
+inline = kernels.inline
 
 
 @inline
@@ -500,21 +499,26 @@ def _slot_step(kind):
 
 
 # Each detector is stepped by a call to its kind's slot_step, its step inlined there as any
-# ``inline="always"`` function. Every use of an array that numba counts references to is an atomic
-# increment and decrement, and a slot taken from a typed list counts every array of its records: at
-# every sample that cost more than the detectors' arithmetic. So the step loop takes the first BOUND
-# slots of each kind out of their lists once per chunk, into local variables (a pad where a list is
-# shorter), and it and they use the chunk's records borrowed (the caller holds them for the call).
+# ``inline="always"`` function. The generated loop is compiled without numba's reference counting
+# (``_NO_COUNTS``): no use of an array or record in it is an atomic increment and decrement (at every
+# sample those had cost more than the detectors' arithmetic, and they made the code far larger to
+# compile), and the compiler refuses anything in it that would allocate. The caller (run_chunk, bench's stage
+# replay) holds every record for the call. Typed lists need the counts, so their entries are taken by
+# ``_item``, which counts, as borrowed copies: the first BOUND slots of each kind once per chunk, into
+# local variables (a pad where a list is shorter), any more at each sample.
 # The step is inlined once per kind, on a slot chosen among those locals (or taken from the list past
 # BOUND): each more inlined copy or bound slot costs the first run seconds of compiling.
 # These overloads are not inlined overloads: numba's dead-code elimination after inlining an overload
 # drops writes to arrays taken from a record's field (numba issue #10041), which lost the adapting flags.
+_NO_COUNTS = {"error_model": "numpy", "_nrt": False}
+
+
 def _generated(dets, head, loop, tail, names=None):
     """The function ``head`` (its scope: ``names`` and what it calls here): the slots of ``dets`` bound,
     then ``loop``, followed at the indentation of its last line by every detector at sample g on (q_s,
     qd_s, tau_s), setting ``stop``, then ``tail``."""
     kinds = _field(dets, "kinds")
-    scope = {"chain": kernels.chain, "borrowed": borrowed, **(names or {})}
+    scope = {"chain": kernels.chain, "_item": _item, **(names or {})}
     scope.update({f"slot_step_{i}": _slot_step(kind) for i, kind in enumerate(kinds)})
     lines = [head, "    geos, kinds = dets.geometries, dets.kinds", *_bound("n_geo", "geos", "geo")]
     for i in range(len(kinds)):
@@ -524,8 +528,8 @@ def _generated(dets, head, loop, tail, names=None):
     lines += [*loop, f"{pad}stop = False"]
     for m in range(BOUND):
         lines += [f"{pad}if n_geo > {m}:", f"{pad}    geo = geo_{m}", chain]
-    lines += [f"{pad}for m in range({BOUND}, n_geo):", f"{pad}    geo = geos[m]", chain]
-    chosen = "".join(f"slot_{{i}}_{m} if m == {m} else " for m in range(BOUND)) + "borrowed(kind_{i}[m])"
+    lines += [f"{pad}for m in range({BOUND}, n_geo):", f"{pad}    geo = _item(geos, m)", chain]
+    chosen = "".join(f"slot_{{i}}_{m} if m == {m} else " for m in range(BOUND)) + "_item(kind_{i}, m)"
     for i in range(len(kinds)):
         lines += [
             f"{pad}for m in range(n_{i}):",
@@ -537,20 +541,26 @@ def _generated(dets, head, loop, tail, names=None):
     return scope
 
 
+@jit
+def _item(items, m):
+    """Entry m of a typed list, borrowed (for the loop, which counts no references)."""
+    return borrowed(items[m])
+
+
 def _bound(count, items, prefix):
-    # Locals prefix_m = items[m] for m < BOUND, borrowed, the pad (the last entry) where the list is shorter.
+    # Locals prefix_m = items[m] for m < BOUND, the pad (the last entry) where the list is shorter.
     lines = [f"    {count} = len({items}) - 1"]
-    return lines + [f"    {prefix}_{m} = borrowed({items}[min({m}, {count})])" for m in range(BOUND)]
+    return lines + [f"    {prefix}_{m} = _item({items}, min({m}, {count}))" for m in range(BOUND)]
 
 
-@overload(replay, jit_options={"error_model": "numpy"})
+@overload(replay, jit_options=_NO_COUNTS)
 def _overload_replay(dets, q, qd, tau):
     loop = ["    for g in range(q.shape[0]):", "        q_s, qd_s, tau_s = q[g], qd[g], tau[g]"]
     tail = ["        if stop:", "            return True", "    return False"]
     return _generated(dets, "def impl(dets, q, qd, tau):", loop, tail)["impl"]
 
 
-@overload(_steps, jit_options={"error_model": "numpy"})
+@overload(_steps, jit_options=_NO_COUNTS)
 def _overload_steps(steps, mj, cfg, inputs, st, logs, stream, dets):
     loop = [
         "    sample0 = st.counters[1]",
@@ -669,8 +679,6 @@ def run_chunk(steps, mj, cfg, inputs, st, logs, stream, dets):
     """Physics steps ``[k0, k1) = steps``: the stages above in order; the detectors' samples go to ``stream`` (row 0 is
     the chunk's first sample) and to the compiled detectors ``dets``. Returns the number of samples
     taken; ``st.status[0]`` says why it stopped early (the codes above)."""
-    # The records are the caller's for the whole call: the loop uses them without reference counts.
-    mj, cfg, inputs, st, logs, stream = borrowed((mj, cfg, inputs, st, logs, stream))
     return _steps(steps, mj, cfg, inputs, st, logs, stream, dets)
 
 

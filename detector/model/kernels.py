@@ -97,7 +97,9 @@ whose sign changes over a few 0.01 rad/s (the Panda's identified sigmoids, Gaz e
 a sensed velocity near 0 moves the term by about 0.1 f_c per standard deviation, not by 2 f_c as a hard
 sign would."""
 
-jit = numba.njit(cache=True, error_model="numpy")
+# ``_nrt=True`` said outright: a function numba compiles for a caller without reference counting (the
+# step loop, :mod:`detector.episode.loop`) otherwise inherits the caller's setting.
+jit = numba.njit(cache=True, error_model="numpy", _nrt=True)
 inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 
