@@ -17,10 +17,10 @@ $(STAMP): pyproject.toml constraints.txt
 run: $(STAMP)
 	$(BIN)/collision-testbed run
 
-# The tests run on two workers (pytest-xdist; a module's tests stay on one: tests/conftest.py).
+# The tests run on two workers (pytest-xdist; a module's tests stay on one, so its fixtures run once).
 # `make test WORKERS=0` runs them in this process; a single test runs faster with `.venv/bin/python -m pytest`.
 WORKERS ?= 2
-XDIST := $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadgroup)
+XDIST := $(if $(filter 0,$(WORKERS)),,-n $(WORKERS) --dist loadscope)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest $(XDIST)

@@ -1,5 +1,4 @@
-"""Shared fixtures (the arms every dynamics test runs on, a seeded numba cache) and how the tests are
-shared between pytest-xdist's workers."""
+"""Shared fixtures: the arms every dynamics test runs on, a seeded numba cache."""
 
 from __future__ import annotations
 
@@ -40,16 +39,6 @@ ARMS = {
 @pytest.fixture(params=list(ARMS), ids=list(ARMS))
 def arm(request: pytest.FixtureRequest) -> ArmParams:
     return ARMS[request.param]
-
-
-@pytest.hookimpl(tryfirst=True)  # before pytest-xdist's own, which reads the groups
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Under pytest-xdist's ``--dist loadgroup`` (``make test``), a module's tests share a worker, so that
-    its module-scoped fixtures run once; a test that names an ``xdist_group`` of its own goes wherever
-    there is room."""
-    for item in items:
-        if item.get_closest_marker("xdist_group") is None:
-            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
 
 
 @pytest.fixture

@@ -165,13 +165,11 @@ def test_paper_gains_shows_progress_only_on_a_terminal(terminal: bool, capsys, m
         assert err == ""
 
 
-@pytest.mark.xdist_group("docs-unknown-dynamics")  # a minute or more: free to run beside the rest of this module
 def test_unknown_dynamics_tables_are_the_scripts_output() -> None:
     printed = _script("unknown_dynamics")["report"]().splitlines()
     assert _compare_text(_marked(REPO / "docs" / "unknown-dynamics.md", "unknown-dynamics"), printed) == []
 
 
-@pytest.mark.xdist_group("docs-robots")  # a minute or more: free to run beside the rest of this module
 def test_robots_table_is_the_scripts_output() -> None:
     pytest.importorskip("detector.robot.urdf")
     module = _script("robots")
@@ -182,7 +180,6 @@ def test_robots_table_is_the_scripts_output() -> None:
     assert _compare_text(_marked(REPO / "docs" / "robots.md", "robots"), printed) == []
 
 
-@pytest.mark.xdist_group("docs-scoreboard")  # a minute or more: free to run beside the rest of this module
 def test_scoreboard_table_is_the_scripts_output() -> None:
     """The scenarios' scoreboard (the soak below it takes minutes and is quoted, not compared)."""
     module = _scoreboard()
@@ -193,7 +190,6 @@ def test_scoreboard_table_is_the_scripts_output() -> None:
     assert _compare_text(quoted, printed) == []
 
 
-@pytest.mark.xdist_group("docs-scoreboard")
 def test_state_threshold_table_is_the_scripts_output() -> None:
     """The scoreboard's table of how high the state-dependent thresholds go (the rows of the robots here)."""
     module = _scoreboard()
