@@ -50,28 +50,24 @@ def add_source(path: Path, module: str) -> None:
         _EXTRA[path] = module
 
 
-def _outside_classes(ty: types.Type, seen: set[int]) -> set[str]:
-    """The modules outside the package of the record classes that numba type ``ty`` is made of."""
+def _from_outside(ty: types.Type, seen: set[int]) -> bool:
+    """Whether numba type ``ty`` is made of a record class of a module outside the package."""
     if id(ty) in seen:
-        return set()
+        return False
     seen.add(id(ty))
-    found = set()
-    cls = getattr(ty, "instance_class", None)
-    module = getattr(cls, "__module__", None)
+    module = getattr(getattr(ty, "instance_class", None), "__module__", None)
     if isinstance(ty, types.BaseNamedTuple) and module and module.split(".")[0] != PACKAGE.name:
-        found.add(module)
+        return True
     parts = list(getattr(ty, "types", ()) if isinstance(ty, types.BaseTuple) else ())
     parts += [getattr(ty, name) for name in ("item_type", "dtype") if isinstance(getattr(ty, name, None), types.Type)]
-    for part in parts:
-        found |= _outside_classes(part, seen)
-    return found
+    return any(_from_outside(part, seen) for part in parts)
 
 
 def outside_key(sig: tuple) -> str:
     """The hash of every registered outside detector's module name and source if a type of ``sig`` comes
     from a module outside the package, else '' (the key of the package's own signatures is numba's)."""
     seen: set[int] = set()
-    if not any(_outside_classes(ty, seen) for ty in sig if isinstance(ty, types.Type)):
+    if not any(_from_outside(ty, seen) for ty in sig if isinstance(ty, types.Type)):
         return ""
     digest = hashlib.sha256()
     for path, module in sorted(_EXTRA.items(), key=lambda item: item[1]):
