@@ -213,6 +213,37 @@ def test_base_columns_match_pinocchio_regressor(setup, states) -> None:
         )
 
 
+def test_regressor_support_holds_every_nonzero_entry(setup, states) -> None:
+    """The support the detectors sum over (kernels.regressor_support) holds every entry of the standard
+    regressors that can be non-zero: Pinocchio's torque regressor is zero off it (a link's parameters
+    act on the joints up to it only), our three regressors exactly zero, and the support is not empty
+    where they are not."""
+    from detector.model import kernels
+
+    model, _, pn = setup
+    n, cols = model.n, np.arange(13 * model.n)
+    support, count, rows = kernels.regressor_support(n, cols)
+    inside = np.zeros((n, cols.size), dtype=bool)
+    for j in range(n):
+        inside[j, support[j, : count[j]]] = True
+        assert np.all(np.diff(support[j, : count[j]]) > 0) and np.all(support[j, count[j] :] == -1)
+    for b in range(cols.size):
+        assert np.array_equal(np.flatnonzero(inside[:, b]), np.arange(rows[b, 0], rows[b, 1] + 1))
+    seen = np.zeros_like(inside)
+    for q, qd, qdd in states:
+        assert np.all(np.abs(pn.torque_regressor(q, qd, qdd)[~inside[:, : 10 * n]]) < 1e-12)
+        for y in (
+            model.standard_regressor(q, qd, qdd),
+            model.standard_momentum_regressor(q, qd),
+            model.standard_beta_regressor(q, qd),
+        ):
+            assert np.all(y[~inside] == 0.0)
+            seen |= y != 0.0
+    # friction and armature columns: joint j's own row, the only one the support gives them
+    assert np.array_equal(inside[:, 10 * n :], np.tile(np.eye(n, dtype=bool), 3))
+    assert np.array_equal(seen[:, 10 * n :], inside[:, 10 * n :])
+
+
 def test_base_regressor_has_full_column_rank(arm: ArmParams) -> None:
     model = AnalyticModel(arm)
     sample = random_states(max(30, 4 * arm.n), seed=3, joints=arm.n)

@@ -8,7 +8,9 @@ compiled detector's step on a kinematics pass already computed, through the gene
 the step loop (:func:`detector.episode.loop.replay`). A stage's cost is the median over repetitions of
 its replay time per sample [us]; the controller's and the detectors' are what they cost beyond the
 kinematics replay, timed in pairs with it, since the loop computes that pass once per step for all of
-them. A cost below the machine's noise can come out near zero or, rarely, below it.
+them. The replays are compiled as the loop is, without numba's reference counts, so that a stage costs
+here what it costs in the loop. A cost below the machine's noise can come out near zero or, rarely,
+below it.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ import statistics
 import time
 from collections.abc import Callable
 
-import numba
 import numpy as np
 
 from detector.control.controller import computed_torque, control_law, control_work
@@ -33,7 +34,7 @@ from detector.model import kernels
 __all__ = ["median_time", "stage_costs"]
 
 
-@numba.njit(cache=True)
+@kernels.jit
 def _sensing(mj, cfg, st, noise, m):
     n = st.q_s.shape[0]
     for k in range(m):
@@ -41,19 +42,19 @@ def _sensing(mj, cfg, st, noise, m):
         loop.sense_torque(mj, cfg, st, noise, k % noise.shape[0], n, k)
 
 
-@numba.njit(cache=True)
+@kernels.jit
 def _kinematics(kin, q, qd, rot, org, ch):
     for k in range(q.shape[0]):
         kernels.chain(kin, q[k], qd[k], rot, org, ch)
 
 
-@numba.njit(cache=True)
+@kernels.jit
 def _controller(law, work, q, qd, desired, tau):
     for k in range(q.shape[0]):
         computed_torque(law, work, q[k], qd[k], desired, k, tau)
 
 
-@numba.njit(cache=True)
+@kernels.counted  # it takes typed lists, which need the counts; replay itself is compiled without them
 def _detectors(dets, q, qd, tau):
     loop.replay(dets, q, qd, tau)
 

@@ -237,21 +237,25 @@ def _filter(settings, state, model, g, tau0, r):
     dt, k, thr, cols = settings.dt, settings.k, settings.thresholds, model.columns
     phi, z, x, s, r_f, r_last = state.phi, state.z, state.x, state.s, state.r_f, state.r_last
     y_p, y_beta, noise_var = state.y_p, state.y_beta, state.noise_var
-    n, c = r.shape[0], cols.shape[0]
+    support, count = model.support, model.count
+    n = r.shape[0]
     cur, prev = g % 2, (g + 1) % 2
     sm = settings.smoothing
     suspect = False
     for j in range(n):
         kj = k[j]
         acc = 0.0
-        for b in range(c):
+        # Phi's entries off the regressors' support start at 0 and stay 0: they are left out.
+        for t in range(count[j]):
+            b = support[j, t]
             col = cols[b]
             v = phi[j, b] + kj * ((y_p[cur, j, col] - y_p[prev, j, col]) + dt * (y_beta[prev, j, col] - phi[j, b]))
             if abs(v) < _DENORMAL_FLUSH:
                 v = 0.0
             phi[j, b] = v
         z[j] += kj * dt * (tau0[j] - z[j])
-        for b in range(c):
+        for t in range(count[j]):
+            b = support[j, t]
             acc += phi[j, b] * x[b]
         rj = acc - z[j]
         r[j] = rj
@@ -299,15 +303,17 @@ def _rollback(settings, state, g, fresh, told):
 
 
 @kernels.inline
-def _adapt_load(settings, state, n):
+def _adapt_load(settings, state, model, n):
     """Step 4 along the load's direction d: ``X_hat += alpha d`` (and X0), returns the first entry beyond
     the limit or -1."""
     phi, r_f, x, x0, d = state.phi, state.r_f, state.x, state.x0, settings.load_direction
+    support, count = model.support, model.count
     c = x.shape[0]
     num, den = 0.0, settings.lambda0
     for j in range(n):
         acc = 0.0
-        for b in range(c):
+        for t in range(count[j]):
+            b = support[j, t]
             acc += phi[j, b] * d[b]
         num += acc * r_f[j]
         den += acc * acc
@@ -322,15 +328,18 @@ def _adapt_load(settings, state, n):
 
 
 @kernels.inline
-def _adapt_all(settings, state, n):
+def _adapt_all(settings, state, model, n):
     """Step 4 in every direction: the normalized gradient step, leakage and projection; returns the first
     entry beyond the limit or -1."""
     phi, r_f, x, x0, s, gram = state.phi, state.r_f, state.x, state.x0, state.s, state.gram
+    support, count, rows = model.support, model.count, model.rows
     c = x.shape[0]
     for a in range(n):
         for a2 in range(a, n):  # symmetric: the upper triangle, mirrored
             acc = 0.0
-            for b in range(c):
+            # where row a2 can be non-zero holds every b where both can (a <= a2)
+            for t in range(count[a2]):
+                b = support[a2, t]
                 acc += phi[a, b] * phi[a2, b]
             gram[a, a2] = acc + (settings.lambda0 if a == a2 else 0.0)
             gram[a2, a] = gram[a, a2]
@@ -342,7 +351,7 @@ def _adapt_all(settings, state, n):
     bad = -1
     for b in range(c):
         step = 0.0
-        for j in range(n):
+        for j in range(rows[b, 0], rows[b, 1] + 1):
             step += phi[j, b] * s[j]
         x[b] -= dt * (gamma * step + leak * (x[b] - x0[b]))
         if x[b] < settings.lower[b]:  # projection: a Coulomb level or an armature is >= 0
@@ -402,9 +411,9 @@ def adaptive_step(model, settings, state, g, q, qd, tau, r):
         held = tg - timers[1]
         as_load = settings.rearm_as_load and settings.rearm_after_s <= held < 2.0 * settings.rearm_after_s
         if adapt and (as_load or told):
-            bad = _adapt_load(settings, state, n)
+            bad = _adapt_load(settings, state, model, n)
         elif adapt:
-            bad = _adapt_all(settings, state, n)
+            bad = _adapt_all(settings, state, model, n)
     for j in range(n):
         tau0[j] = tau[j]
     if bad >= 0:

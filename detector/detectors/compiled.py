@@ -61,6 +61,9 @@ class ModelArrays(NamedTuple):
         kinematics: the chain's geometry (:class:`detector.model.kernels.Kinematics`).
         standard: the 13 n standard parameters pi (``AnalyticModel.standard_parameters()``).
         columns: the base parameters' columns of the standard regressors (int64), in the order of X.
+        support, count, rows: where the regressors can be non-zero at those columns
+            (:func:`detector.model.kernels.regressor_support`): row j at ``columns[support[j, :count[j]]]``,
+            column b in rows ``rows[b, 0] .. rows[b, 1]``.
         rot, org, chain: the kinematics pass at the current sample (n x 3 x 3, n x 3, n x (2n+2) x 6),
             written by whoever runs the step (shared, in the step loop, by every user of the geometry).
     """
@@ -68,6 +71,9 @@ class ModelArrays(NamedTuple):
     kinematics: kernels.Kinematics
     standard: np.ndarray
     columns: np.ndarray
+    support: np.ndarray
+    count: np.ndarray
+    rows: np.ndarray
     rot: np.ndarray
     org: np.ndarray
     chain: np.ndarray
@@ -77,10 +83,15 @@ def model_arrays(model: AnalyticModel) -> ModelArrays:
     """The :class:`ModelArrays` of a model (copies: the detector's model cannot change under it)."""
     n = model.n
     kin = model.kinematics
+    columns = np.array(model.base.columns, dtype=np.int64)
+    support, count, rows = kernels.regressor_support(n, columns)
     return ModelArrays(
         kinematics=kernels.Kinematics(*(np.ascontiguousarray(a, dtype=float).copy() for a in kin)),
         standard=np.ascontiguousarray(model.standard_parameters(), dtype=float),
-        columns=np.array(model.base.columns, dtype=np.int64),
+        columns=columns,
+        support=support,
+        count=count,
+        rows=rows,
         rot=np.zeros((n, 3, 3)),
         org=np.zeros((n, 3)),
         chain=np.zeros((n, kernels.chain_rows(n), 6)),
@@ -174,7 +185,7 @@ def _log_row(start, i, log_every):
     return g // log_every - (start + log_every - 1) // log_every
 
 
-@kernels.jit
+@kernels.counted
 def run_block(slot, start, q, qd, tau, residual, adapting, parameters):
     """The detector of ``slot`` over a block of samples (global indices ``start ..``): for each, the
     kinematics pass at (q, qd) into ``slot.model``, then its step. Returns ``(sample, parameter, value)``

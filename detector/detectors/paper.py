@@ -101,6 +101,7 @@ def paper_step(model, settings, state, g, q, qd, tau, r):
     dt, k, l1, l2, limit = settings.dt, settings.k, settings.lambda1, settings.lambda2, settings.limit
     x, r_hat, q0, qd0, tau0 = state.x, state.r_hat, state.q0, state.qd0, state.tau0
     qdd, r_dot, y, cols, chain0 = state.qdd, state.r_dot, state.y, model.columns, state.chain0
+    support, count, rows = model.support, model.count, model.rows
     n, c = q.shape[0], cols.shape[0]
     adapted = g > 0
     bad = -1
@@ -108,16 +109,18 @@ def paper_step(model, settings, state, g, q, qd, tau, r):
         for j in range(n):
             qdd[j] = (qd[j] - qd0[j]) / dt
         kernels.id_regressor(chain0, qd0, qdd, y)
+        # Y's products over its support only (the entries off it are exact zeros)
         for j in range(n):
             acc = 0.0
-            for b in range(c):
+            for t in range(count[j]):
+                b = support[j, t]
                 acc += y[j, cols[b]] * x[b]
             r_dot[j] = k[j] * (tau0[j] - acc - r_hat[j])
         for b in range(c):
             col = cols[b]
             g1 = 0.0
             g2 = 0.0
-            for j in range(n):
+            for j in range(rows[b, 0], rows[b, 1] + 1):
                 g1 += y[j, col] * r_hat[j]
                 g2 += y[j, col] * r_dot[j]
             x[b] = x[b] + dt * (g1 / l1 + g2 / l2)

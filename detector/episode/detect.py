@@ -95,7 +95,7 @@ def loop_detectors(geometries: typed.List, lists: dict[str, typed.List]) -> Dete
 
 # The typed lists are made and grown in compiled code, which numba caches: from Python, every process
 # would compile a typed list's methods for the slots' types again (4 s).
-@kernels.jit
+@kernels.counted
 def _emptied(prototype):
     items = typed.List()
     items.append(prototype)
@@ -103,7 +103,7 @@ def _emptied(prototype):
     return items
 
 
-@kernels.jit
+@kernels.counted
 def append(items, item):
     """``items.append(item)`` (compiled, cached)."""
     items.append(item)

@@ -66,6 +66,7 @@ __all__ = [
     "Geometry",
     "Detectors",
     "run_chunk",
+    "ChunkRunner",
     "sense_state",
     "sense_torque",
     "BOUND",
@@ -541,7 +542,7 @@ def _generated(dets, head, loop, tail, names=None):
     return scope
 
 
-@jit
+@kernels.counted
 def _item(items, m):
     """Entry m of a typed list, borrowed (for the loop, which counts no references)."""
     return borrowed(items[m])
@@ -674,12 +675,38 @@ def _log_sensed(cfg, st, inputs, logs, row, li, n):
         logs.cartesian[L_EEDES, li, r] = inputs.ee_desired[row, r]
 
 
-@jit
+@kernels.counted
 def run_chunk(steps, mj, cfg, inputs, st, logs, stream, dets):
     """Physics steps ``[k0, k1) = steps``: the stages above in order; the detectors' samples go to ``stream`` (row 0 is
     the chunk's first sample) and to the compiled detectors ``dets``. Returns the number of samples
     taken; ``st.status[0]`` says why it stopped early (the codes above)."""
     return _steps(steps, mj, cfg, inputs, st, logs, stream, dets)
+
+
+class ChunkRunner:
+    """:func:`run_chunk` for one episode's records ``mj, cfg, st, logs, stream, dets`` (the same objects
+    at every chunk), whose numba types are taken once.
+
+    numba's dispatcher types every argument of every call, and typing these records (nested tuples of
+    arrays and typed lists) takes about as long as 300 physics steps of the paper's arm. What changes from
+    chunk to chunk, ``steps`` and the :class:`ChunkInputs`, is typed at each call, and the compiled entry
+    is chosen by the full signature as the dispatcher would choose it (compiled or loaded on first use).
+    """
+
+    def __init__(self, mj: MjViews, cfg: StepConfig, st: LoopState, logs: Logs, stream: Stream, dets: Detectors):
+        self._records = (mj, cfg, st, logs, stream, dets)
+        self._types = tuple(numba.typeof(r) for r in self._records)
+        self._entries: dict = {}
+
+    def __call__(self, steps: tuple[int, int], inputs: ChunkInputs) -> int:
+        """Physics steps ``[k0, k1) = steps`` (:func:`run_chunk`): the number of samples taken."""
+        key = (numba.typeof(steps), numba.typeof(inputs))
+        entry = self._entries.get(key)
+        if entry is None:
+            tm, tc, ts, tl, tst, td = self._types
+            entry = self._entries[key] = run_chunk.compile((key[0], tm, tc, key[1], ts, tl, tst, td))
+        mj, cfg, st, logs, stream, dets = self._records
+        return entry(steps, mj, cfg, inputs, st, logs, stream, dets)
 
 
 def is_compiled() -> bool:

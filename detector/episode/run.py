@@ -157,6 +157,7 @@ def _simulate(plan: Plan, progress: Callable[[float], None] | None) -> dict:
     det_qd = np.zeros((plan.n_det, n)) if plan.keeps_velocity else None
     per_chunk = -(-loop.CHUNK_STEPS // plan.decimation) + 1
     stream = loop.Stream(np.zeros((per_chunk, n)), np.zeros((per_chunk, n)), np.zeros((per_chunk, n)))
+    chunk = loop.ChunkRunner(mj, cfg, st, logs, stream, out.loop)
     plan.reset()
     splits = [plan.payload_step] if plan.payload_step is not None and plan.payload_step < plan.n_steps else []
     bounds = sorted({*range(0, plan.n_steps, loop.CHUNK_STEPS), plan.n_steps, *splits})
@@ -171,7 +172,7 @@ def _simulate(plan: Plan, progress: Callable[[float], None] | None) -> dict:
             noise=plan.sensors.noise(k1 - k0),
             free=plan.contact_free(k0, k1),
         )
-        m = int(loop.run_chunk((k0, k1), mj, cfg, inputs, st, logs, stream, out.loop))
+        m = int(chunk((k0, k1), inputs))
         i0 = int(st.counters[1]) - m
         det_q[i0 : i0 + m] = stream.q[:m]
         if det_qd is not None:

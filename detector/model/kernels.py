@@ -26,7 +26,7 @@ The last line follows from ``p_dot_j = S_dot_j . H_j + S_j . H_dot_j`` with ``H_
 subtree from body j and ``S_dot_j = v_j x S_j``.
 
 Each sum is linear in ``pi_i`` through ``I u = K(u) pi``; the 10-vector ``s^T K(u)`` written out
-(:func:`_sk`) gives the regressors over the *standard* parameters (``i >= j``, body i coordinates):
+(:func:`_k10`) gives the regressors over the *standard* parameters (``i >= j``, body i coordinates):
 
 - ``Y_p[j, i]    = s_ij^T K(v_i)`` (eq. 3.2)
 - ``Y[j, i]      = s_ij^T K(a_i - a_g) - (v_i x s_ij)^T K(v_i)`` (eq. 2.3, since ``s^T v x* = -(v x s)^T``)
@@ -82,8 +82,10 @@ __all__ = [
     "point_positions",
     "point_jacobians",
     "poses_many",
+    "regressor_support",
     "solve_spd",
     "jit",
+    "counted",
     "inline",
 ]
 
@@ -97,9 +99,13 @@ whose sign changes over a few 0.01 rad/s (the Panda's identified sigmoids, Gaz e
 a sensed velocity near 0 moves the term by about 0.1 f_c per standard deviation, not by 2 f_c as a hard
 sign would."""
 
-# ``_nrt=True`` said outright: a function numba compiles for a caller without reference counting (the
-# step loop, :mod:`detector.episode.loop`) otherwise inherits the caller's setting.
-jit = numba.njit(cache=True, error_model="numpy", _nrt=True)
+# The kernels allocate nothing, so they are compiled without numba's reference counting (``_nrt=False``):
+# every use of an array or of a record of arrays would otherwise be an atomic increment and decrement,
+# which cost about as much as the arithmetic of a small arm. The caller (Python, or compiled code) holds
+# the arrays for the call. What needs the counts (typed lists) is compiled with ``counted``; both say
+# their setting outright, since a function numba compiles for a caller otherwise inherits the caller's.
+jit = numba.njit(cache=True, error_model="numpy", _nrt=False)
+counted = numba.njit(cache=True, error_model="numpy", _nrt=True)
 inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 
@@ -156,21 +162,52 @@ def _dot6(a, b):
 
 
 @inline
-def _sk(y, row, col, sign, s, u):
-    """``y[row, col:col+10] += sign * s^T K(u)`` for ``s = [s_w; s_v]`` and ``u = [w; v]``."""
+def _k10(s, u):
+    """The ten coefficients of body i's standard parameters (m, h, I_O) in ``s^T I_i u``, for ``s = [s_w;
+    s_v]`` and ``u = [w; v]``: ``s^T K(u)``, a row block of the regressors."""
     sw0, sw1, sw2, sv0, sv1, sv2 = s
     w0, w1, w2, v0, v1, v2 = u
-    y[row, col] += sign * (sv0 * v0 + sv1 * v1 + sv2 * v2)
-    # h: v x s_w + s_v x w
-    y[row, col + 1] += sign * ((v1 * sw2 - v2 * sw1) + (sv1 * w2 - sv2 * w1))
-    y[row, col + 2] += sign * ((v2 * sw0 - v0 * sw2) + (sv2 * w0 - sv0 * w2))
-    y[row, col + 3] += sign * ((v0 * sw1 - v1 * sw0) + (sv0 * w1 - sv1 * w0))
-    y[row, col + 4] += sign * (sw0 * w0)
-    y[row, col + 5] += sign * (sw0 * w1 + sw1 * w0)
-    y[row, col + 6] += sign * (sw1 * w1)
-    y[row, col + 7] += sign * (sw0 * w2 + sw2 * w0)
-    y[row, col + 8] += sign * (sw1 * w2 + sw2 * w1)
-    y[row, col + 9] += sign * (sw2 * w2)
+    return (
+        sv0 * v0 + sv1 * v1 + sv2 * v2,
+        # h: v x s_w + s_v x w
+        (v1 * sw2 - v2 * sw1) + (sv1 * w2 - sv2 * w1),
+        (v2 * sw0 - v0 * sw2) + (sv2 * w0 - sv0 * w2),
+        (v0 * sw1 - v1 * sw0) + (sv0 * w1 - sv1 * w0),
+        sw0 * w0,
+        sw0 * w1 + sw1 * w0,
+        sw1 * w1,
+        sw0 * w2 + sw2 * w0,
+        sw1 * w2 + sw2 * w1,
+        sw2 * w2,
+    )
+
+
+@inline
+def _put(y, row, col, e):
+    """``y[row, col:col+10] = e``."""
+    for c in range(10):
+        y[row, col + c] = e[c]
+
+
+@inline
+def _put2(y, row, col, a, e, b, f):
+    """``y[row, col:col+10] = a e + b f``."""
+    for c in range(10):
+        y[row, col + c] = a * e[c] + b * f[c]
+
+
+@inline
+def _zero_off_support(y, n):
+    """The entries of a standard regressor (n x 13n) that are zero for every state (link i's columns in
+    the rows after i, the friction and armature columns): each is written once, the rest by the caller
+    (writing every entry once, not adding to a zeroed array, is what makes these regressors fast)."""
+    for i in range(n):
+        for j in range(i + 1, n):
+            for c in range(10):
+                y[j, 10 * i + c] = 0.0
+    for j in range(n):
+        for c in range(10 * n, 13 * n):
+            y[j, c] = 0.0
 
 
 @inline
@@ -450,11 +487,11 @@ def gravity_torque(ch, pi, g):
 def momentum_regressor(ch, qd, y):
     """Standard Y_p (n x 13n): ``p = Y_p pi`` (eq. 3.2); friction columns are zero, armature ones diag(qd)."""
     n = ch.shape[0]
-    y[:, :] = 0.0
+    _zero_off_support(y, n)
     for i in range(n):
         vi = _v6(ch, i, n + i)
         for j in range(i + 1):
-            _sk(y, j, 10 * i, 1.0, _v6(ch, i, j), vi)
+            _put(y, j, 10 * i, _k10(_v6(ch, i, j), vi))
     for j in range(n):
         y[j, 12 * n + j] = qd[j]
 
@@ -463,14 +500,13 @@ def momentum_regressor(ch, qd, y):
 def beta_regressor(ch, qd, y):
     """Standard Y_beta (n x 13n): ``beta = G + tau_f - C^T qd = Y_beta pi`` (eq. 3.3); armature columns zero."""
     n = ch.shape[0]
-    y[:, :] = 0.0
+    _zero_off_support(y, n)
     for i in range(n):
         vi = _v6(ch, i, n + i)
         gi = _v6(ch, i, 2 * n + 1)
         for j in range(i + 1):
             s = _v6(ch, i, j)
-            _sk(y, j, 10 * i, -1.0, _mcross(_v6(ch, i, n + j), s), vi)
-            _sk(y, j, 10 * i, -1.0, s, gi)
+            _put2(y, j, 10 * i, -1.0, _k10(_mcross(_v6(ch, i, n + j), s), vi), -1.0, _k10(s, gi))
     for j in range(n):
         y[j, 10 * n + j] = qd[j]
         y[j, 11 * n + j] = _smooth_sign(qd[j])
@@ -480,18 +516,49 @@ def beta_regressor(ch, qd, y):
 def id_regressor(ch, qd, qdd, y):
     """Standard Y (n x 13n) of eq. 2.3 at acceleration qdd: ``tau = Y pi``."""
     n = ch.shape[0]
-    y[:, :] = 0.0
+    _zero_off_support(y, n)
     for i in range(n):
         acc = _acceleration(ch, i, qdd)
         vi = _v6(ch, i, n + i)
         for j in range(i + 1):
             s = _v6(ch, i, j)
-            _sk(y, j, 10 * i, 1.0, s, acc)
-            _sk(y, j, 10 * i, -1.0, _mcross(vi, s), vi)
+            _put2(y, j, 10 * i, 1.0, _k10(s, acc), -1.0, _k10(_mcross(vi, s), vi))
     for j in range(n):
         y[j, 10 * n + j] = qd[j]
         y[j, 11 * n + j] = _smooth_sign(qd[j])
         y[j, 12 * n + j] = qdd[j]
+
+
+def regressor_support(n: int, columns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the standard regressors of an n-joint chain can be non-zero, at the base columns ``columns``.
+
+    Row j of :func:`id_regressor`, :func:`momentum_regressor` and :func:`beta_regressor` holds link i's
+    ten columns only for i >= j (a link's parameters act on the joints between it and the base), and
+    joint j's own viscous, Coulomb and armature columns; every other entry is written as an exact zero.
+    So a sum over row j (or over a column) restricted to this support is the sum over all of it, to the
+    bit, wherever the other factor is finite: the terms left out are +-0.
+
+    Args:
+        n: the number of joints.
+        columns: (c,) the standard columns (of 13 n) of the base parameters, in the order of X.
+
+    Returns:
+        ``support`` (n, c) int64 and ``count`` (n,) int64: row j's positions b in ``columns`` that can be
+        non-zero are ``support[j, :count[j]]``, ascending (the rest of the row is -1); and ``rows`` (c, 2)
+        int64: the first and last row in which column b can be non-zero.
+    """
+    cols = np.asarray(columns, dtype=np.int64)
+    rows = np.empty((cols.size, 2), dtype=np.int64)
+    for b, col in enumerate(cols):
+        # link i's ten columns: rows 0..i; the three friction and armature blocks: joint j's row alone
+        rows[b] = (0, col // 10) if col < 10 * n else (col % n, col % n)
+    support = np.full((n, cols.size), -1, dtype=np.int64)
+    count = np.zeros(n, dtype=np.int64)
+    for j in range(n):
+        inside = np.flatnonzero((rows[:, 0] <= j) & (j <= rows[:, 1]))
+        support[j, : inside.size] = inside
+        count[j] = inside.size
+    return support, count, rows
 
 
 # ---------------------------------------------------------------- points of links
@@ -562,7 +629,7 @@ def poses_many(kin, qs, rots, orgs):
         poses(kin, qs[k], rots[k], orgs[k])
 
 
-@jit
+@counted
 def point_positions(kin, qs, link, point, out):
     """Positions (N, 3) [m], world, of a point of ``link`` at many configurations qs (N, n)."""
     n = qs.shape[1]
@@ -573,7 +640,7 @@ def point_positions(kin, qs, link, point, out):
         point_jacobian(kin, rot, org, link, point, out[k], jac)
 
 
-@jit
+@counted
 def point_jacobians(kin, qs, link, point, out):
     """Position Jacobians (N, 3, n) of a point of ``link`` at many configurations qs (N, n)."""
     n = qs.shape[1]
@@ -584,7 +651,7 @@ def point_jacobians(kin, qs, link, point, out):
         point_jacobian(kin, rot, org, link, point, p, out[k])
 
 
-@jit
+@counted
 def mass_row_norms(kin, qs, pi, out):
     """``out[k, j] = ||row j of M(q_k)||_2`` (N, n) at many configurations qs (N, n) (:func:`mass_matrix`)."""
     n = qs.shape[1]
