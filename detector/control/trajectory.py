@@ -57,11 +57,13 @@ def _smooth_time(t: np.ndarray, ramp: float) -> tuple[np.ndarray, np.ndarray, np
     """s(t), s_dot, s_ddot with s_dot a quintic smoothstep 0 -> 1 over [0, ramp], then s_dot = 1."""
     if ramp <= 0.0:
         return t.copy(), np.ones_like(t), np.zeros_like(t)
-    u = np.clip(t / ramp, 0.0, 1.0)
+    s, s_dot, s_ddot = t - ramp / 2.0, np.ones_like(t), np.zeros_like(t)
     on_ramp = t < ramp
-    s = np.where(on_ramp, ramp * (2.5 * u**4 - 3.0 * u**5 + u**6), t - ramp / 2.0)
-    s_dot = np.where(on_ramp, 10.0 * u**3 - 15.0 * u**4 + 6.0 * u**5, 1.0)
-    s_ddot = np.where(on_ramp, (30.0 * u**2 - 60.0 * u**3 + 30.0 * u**4) / ramp, 0.0)
+    if np.any(on_ramp):  # the powers only where they are used: a chunk after the ramp needs none
+        u = np.clip(t[on_ramp] / ramp, 0.0, 1.0)
+        s[on_ramp] = ramp * (2.5 * u**4 - 3.0 * u**5 + u**6)
+        s_dot[on_ramp] = 10.0 * u**3 - 15.0 * u**4 + 6.0 * u**5
+        s_ddot[on_ramp] = (30.0 * u**2 - 60.0 * u**3 + 30.0 * u**4) / ramp
     return s, s_dot, s_ddot
 
 
