@@ -244,6 +244,25 @@ def test_regressor_support_holds_every_nonzero_entry(setup, states) -> None:
     assert np.array_equal(seen[:, 10 * n :], inside[:, 10 * n :])
 
 
+def test_regressor_kernels_write_every_entry(setup, states) -> None:
+    """The detectors reuse their regressor buffers from sample to sample: each kernel writes every entry
+    of its n x 13n output, whatever the buffer held (NaN here), the same values as into a zeroed one."""
+    from detector.model import kernels
+
+    model, _, _ = setup
+    n = model.n
+    rot, org, ch = np.zeros((n, 3, 3)), np.zeros((n, 3)), np.zeros((n, kernels.chain_rows(n), 6))
+    buffers = {name: np.full((n, 13 * n), np.nan) for name in ("id", "momentum", "beta")}
+    for q, qd, qdd in (tuple(np.ascontiguousarray(v, dtype=float) for v in state) for state in states[:3]):
+        kernels.chain(model.kinematics, q, qd, rot, org, ch)
+        kernels.id_regressor(ch, qd, qdd, buffers["id"])
+        kernels.momentum_regressor(ch, qd, buffers["momentum"])
+        kernels.beta_regressor(ch, qd, buffers["beta"])
+        np.testing.assert_array_equal(buffers["id"], model.standard_regressor(q, qd, qdd))
+        np.testing.assert_array_equal(buffers["momentum"], model.standard_momentum_regressor(q, qd))
+        np.testing.assert_array_equal(buffers["beta"], model.standard_beta_regressor(q, qd))
+
+
 def test_base_regressor_has_full_column_rank(arm: ArmParams) -> None:
     model = AnalyticModel(arm)
     sample = random_states(max(30, 4 * arm.n), seed=3, joints=arm.n)

@@ -82,35 +82,53 @@ def _per_sample(fn: Callable[[], object], m: int, repeats: int) -> float:
     return median_time(fn, repeats)[0] / m * 1e6
 
 
-def _beyond(fn: Callable[[], object], base: Callable[[], object], m: int, repeats: int) -> float:
+def _nothing() -> None:
+    pass
+
+
+def _beyond(
+    fn: Callable[[], object], base: Callable[[], object], m: int, repeats: int, setup: Callable[[], object] = _nothing
+) -> float:
     """What ``fn`` costs beyond ``base`` [us per sample]: the median over ``repeats`` pairs, each timed back
-    to back, so that a slow spell of the machine lands on both sides of a pair."""
+    to back, so that a slow spell of the machine lands on both sides of a pair; ``setup`` runs untimed
+    before each pair (and before the untimed first call)."""
+    setup()
     fn(), base()
-    return statistics.median(median_time(fn, 1)[0] - median_time(base, 1)[0] for _ in range(repeats)) / m * 1e6
+    differences = []
+    for _ in range(repeats):
+        setup()
+        differences.append(median_time(fn, 1)[0] - median_time(base, 1)[0])
+    return statistics.median(differences) / m * 1e6
 
 
 def _detector_cost(plan: Plan, spec: DetectorSpec, samples: tuple, kinematics: Callable, repeats: int) -> float | None:
     """One compiled detector's step per sample [us], on a kinematics pass it does not pay for; None if its
-    parameters diverged on these samples (it stopped, and what it costs then is no figure)."""
+    parameters diverged on these samples (it stopped, and what it costs then is no figure).
+
+    Each repetition replays a freshly built detector over the episode's samples, so that every one does
+    the work the episode's detector did (an adaptive one continued from where the last replay left its
+    parameters would adapt, or not, at other samples)."""
     q, qd, tau = samples
     m = q.shape[0]
     index = plan.specs.index(spec)
     det = plan.detectors[index]
-    out = detect.output(det.width, m, 0, plan.thresholds[index])
-    lists = {name: detect.empty_list(name) for name, k in KINDS.items() if k.compiled}
-    fresh = build_detector(spec, det.dt_s, plan.config.changes.announcements())
-    detect.append(lists[spec.kind], fresh.slot(out, m + 1, False))
-    geometries = detect.empty_geometries()
-    a = fresh.arrays
-    detect.append(geometries, Geometry(a.kinematics, a.rot, a.org, a.chain))
-    dets = detect.loop_detectors(geometries, lists)
+    current: dict = {}
+
+    def setup() -> None:
+        out = detect.output(det.width, m, 0, plan.thresholds[index])
+        lists = {name: detect.empty_list(name) for name, k in KINDS.items() if k.compiled}
+        fresh = build_detector(spec, det.dt_s, plan.config.changes.announcements())
+        detect.append(lists[spec.kind], fresh.slot(out, m + 1, False))
+        geometries = detect.empty_geometries()
+        a = fresh.arrays
+        detect.append(geometries, Geometry(a.kinematics, a.rot, a.org, a.chain))
+        current["dets"], current["out"] = detect.loop_detectors(geometries, lists), out
 
     def run() -> None:
-        _detectors(dets, q, qd, tau)
+        _detectors(current["dets"], q, qd, tau)
 
-    # Every call continues the same detector over the same samples, at the same cost per sample.
-    cost = _beyond(run, kinematics, m, repeats)
-    return cost if out.stopped[0] < 0 else None
+    cost = _beyond(run, kinematics, m, repeats, setup)
+    return cost if current["out"].stopped[0] < 0 else None
 
 
 def stage_costs(result: EpisodeResult, specs: tuple[DetectorSpec, ...], repeats: int = 5) -> dict[str, float | None]:

@@ -690,7 +690,9 @@ class ChunkRunner:
     numba's dispatcher types every argument of every call, and typing these records (nested tuples of
     arrays and typed lists) takes about as long as 300 physics steps of the paper's arm. What changes from
     chunk to chunk, ``steps`` and the :class:`ChunkInputs`, is typed at each call, and the compiled entry
-    is chosen by the full signature as the dispatcher would choose it (compiled or loaded on first use).
+    of that exact signature is taken (loaded or compiled on first use). The entry unboxes its arguments
+    without checking their types: that is safe because the records are immutable named tuples, the same
+    objects for the whole episode, and the rest is typed at every call.
     """
 
     def __init__(self, mj: MjViews, cfg: StepConfig, st: LoopState, logs: Logs, stream: Stream, dets: Detectors):

@@ -99,11 +99,12 @@ whose sign changes over a few 0.01 rad/s (the Panda's identified sigmoids, Gaz e
 a sensed velocity near 0 moves the term by about 0.1 f_c per standard deviation, not by 2 f_c as a hard
 sign would."""
 
-# The kernels allocate nothing, so they are compiled without numba's reference counting (``_nrt=False``):
-# every use of an array or of a record of arrays would otherwise be an atomic increment and decrement,
-# which cost about as much as the arithmetic of a small arm. The caller (Python, or compiled code) holds
-# the arrays for the call. What needs the counts (typed lists) is compiled with ``counted``; both say
-# their setting outright, since a function numba compiles for a caller otherwise inherits the caller's.
+# The kernels the step loop calls allocate nothing, so they are compiled without numba's reference
+# counting (``_nrt=False``): every use of an array or of a record of arrays would otherwise be an atomic
+# increment and decrement, which cost about as much as the arithmetic of a small arm. The caller (Python,
+# or compiled code) holds the arrays for the call, and the compiler refuses an allocation. What needs the
+# counts (typed lists, or scratch allocated by a batch helper called from Python) is ``counted``; both
+# say their setting outright, since a function numba compiles for a caller otherwise inherits the caller's.
 jit = numba.njit(cache=True, error_model="numpy", _nrt=False)
 counted = numba.njit(cache=True, error_model="numpy", _nrt=True)
 inline = numba.njit(cache=True, error_model="numpy", inline="always")
@@ -198,9 +199,10 @@ def _put2(y, row, col, a, e, b, f):
 
 @inline
 def _zero_off_support(y, n):
-    """The entries of a standard regressor (n x 13n) that are zero for every state (link i's columns in
-    the rows after i, the friction and armature columns): each is written once, the rest by the caller
-    (writing every entry once, not adding to a zeroed array, is what makes these regressors fast)."""
+    """Zeros into link i's columns in the rows after i and into the whole friction and armature blocks of
+    a standard regressor (n x 13n); the caller then writes the rest, link i's columns in rows j <= i, and
+    the blocks' diagonals that are not zero. Every entry is written on every call, the link blocks once:
+    adding into a zeroed matrix instead made these regressors several times slower."""
     for i in range(n):
         for j in range(i + 1, n):
             for c in range(10):
