@@ -16,8 +16,11 @@ def test_bench_prints_every_figure_as_json(capsys) -> None:
 
     assert main(["bench", "--json", "--repeats", "1", "--workers", "1"]) == 0
     figures = json.loads(capsys.readouterr().out)
-    for key in ("mujoco_only_s", "episode_s", "ratio", "controller_us", "rerun_write_s", "first_episode_s"):
+    for key in ("mujoco_only_s", "episode_s", "ratio", "rerun_write_s", "first_episode_s"):
         assert figures[key] > 0, key
+    # The controller's cost is a difference with the kinematics replay (0.2 us on the paper's arm), which
+    # one repetition on a shared machine can put below zero: only finite, like the stages below.
+    assert math.isfinite(figures["controller_us"]) and figures["controller_us"] == figures["stage_us"]["controller"]
     assert set(figures["detector_update_us"]) == {"momentum", "paper", "adaptive"}
     stages = figures["stage_us"]
     assert list(stages) == ["sensing", "desired_motion", "kinematics", "controller", "momentum", "paper", "adaptive"]
